@@ -1,0 +1,3 @@
+from animatronic.cli import main
+
+raise SystemExit(main())

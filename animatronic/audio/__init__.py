@@ -1,0 +1,1 @@
+"""Audio: reading files, features, mouth classes and gesture generators."""

@@ -1,0 +1,1 @@
+"""Subcommands of the ``animatronic`` CLI, one module each (see :mod:`animatronic.cli`)."""

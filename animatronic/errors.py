@@ -1,0 +1,84 @@
+"""Errors a user can act on.
+
+Every problem caused by the user's input (a show file, an audio file, a command-line
+value) is raised as :class:`UserError`. The CLI prints it as one line naming the file and
+the place, and exits with status 2; it is never shown as a traceback.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from os import PathLike
+
+__all__ = ["UserError", "ShowWarning", "EXIT_USAGE"]
+
+#: Exit status for bad input (the convention of argparse and most Unix tools).
+EXIT_USAGE = 2
+
+
+class UserError(Exception):
+    """A problem with the user's input.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong and, where it helps, what was expected.
+    file : path-like, optional
+        The file the problem is in.
+    where : str, optional
+        The place in the file: a key path such as ``tracks[2].keys[5]``, a frame number.
+    line : int, optional
+        1-based line number in ``file`` when it is known.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | PathLike[str] | None = None,
+        where: str | None = None,
+        line: int | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.message = message
+        self.file = None if file is None else str(file)
+        self.where = where
+        self.line = line
+
+    def __str__(self) -> str:
+        prefix = ""
+        if self.file:
+            prefix = self.file
+            if self.line:
+                prefix += f":{self.line}"
+            prefix += ": "
+        if self.where:
+            prefix += f"{self.where}: "
+        return prefix + self.message
+
+
+@dataclass(frozen=True)
+class ShowWarning:
+    """Something in a show that works but probably is not what the artist wants.
+
+    Attributes
+    ----------
+    message : str
+        Human-readable text naming the track, string and time span.
+    kind : str
+        A short tag: ``"travel"``, ``"speed"``, ``"force"``, ``"channel"``, ``"hash"``,
+        ``"audio"``, ...
+    string : str or None
+        The string concerned, if any.
+    start, end : float or None
+        The time span in seconds, if any.
+    """
+
+    message: str
+    kind: str = "general"
+    string: str | None = None
+    start: float | None = None
+    end: float | None = None
+
+    def __str__(self) -> str:
+        return self.message

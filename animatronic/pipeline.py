@@ -1,0 +1,101 @@
+"""The one way from a show to frames: duration, generated tracks, render.
+
+Commands (``render``, ``check``, ``info``, ``play``, the editor, ``simulate``) call
+:func:`render_show` instead of wiring the stages themselves, so every one of them sees the
+same frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from animatronic.errors import ShowWarning, UserError
+from animatronic.rig import Rig
+from animatronic.render import Frames, frame_times, render
+from animatronic.show.model import Show
+
+__all__ = ["show_duration", "audio_warnings", "generated_values", "render_show", "RenderResult"]
+
+
+def show_duration(show: Show) -> float:
+    """Length of a show in seconds: its explicit ``duration``, else the audio's length,
+    else the last keyframe.
+
+    Raises
+    ------
+    UserError
+        The audio file is missing or unreadable, or there is nothing to time the show by.
+    """
+    if show.duration is not None:
+        return show.duration
+    path = show.audio_path()
+    if path is not None:
+        from animatronic.audio.info import audio_info
+
+        try:
+            return audio_info(path).duration
+        except UserError as exc:
+            where = f"audio.path = {show.audio!r}"
+            raise UserError(exc.message, file=exc.file, where=where) from None
+    last = show.last_key_time()
+    if last <= 0:
+        raise UserError("the show has no audio, no duration and no keyframes: nothing to render", file=show.path)
+    return last
+
+
+def audio_warnings(show: Show) -> list[ShowWarning]:
+    """A warning when the audio's content no longer matches the hash in the show."""
+    path = show.audio_path()
+    if path is None or not show.audio_sha256 or not path.exists():
+        return []
+    from animatronic.fileio import file_sha256
+
+    actual = file_sha256(path)
+    if actual != show.audio_sha256:
+        return [ShowWarning(
+            f"audio {show.audio!r} has changed since the show was made (sha256 {actual[:12]}…, "
+            f"show says {show.audio_sha256[:12]}…); generated tracks follow the new audio",
+            kind="hash",
+        )]
+    return []
+
+
+def generated_values(show: Show, rig: Rig, t: np.ndarray) -> dict[str, np.ndarray]:
+    """Generator output of every generated, unmuted track on the time grid ``t``."""
+    tracks = [tr for tr in show.tracks if tr.generator is not None and not tr.mute]
+    if not tracks:
+        return {}
+    try:
+        from animatronic.audio.generators import generate_tracks  # provided by the audio package
+    except ImportError:
+        names = ", ".join(repr(tr.name) for tr in tracks)
+        raise UserError(
+            f"tracks {names} use audio generators, which this version cannot run yet", file=show.path
+        ) from None
+    return generate_tracks(show, rig, t)
+
+
+@dataclass
+class RenderResult:
+    frames: Frames
+    duration: float
+    warnings: list[ShowWarning] = field(default_factory=list)
+
+
+def render_show(show: Show, rig: Rig, *, rate: float | None = None, check_hash: bool = True) -> RenderResult:
+    """Render a loaded show: duration → generators → frames.
+
+    Returns
+    -------
+    RenderResult
+        The frames and every warning (audio hash, limits).
+    """
+    duration = show_duration(show)
+    rate = float(rate or show.rate)
+    t = frame_times(duration, rate)
+    gen = generated_values(show, rig, t)
+    frames = render(show, rig, duration=duration, rate=rate, generated=gen)
+    warnings = (audio_warnings(show) if check_hash else []) + frames.warnings
+    return RenderResult(frames=frames, duration=duration, warnings=warnings)

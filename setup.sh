@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# One-time set-up on a fresh Debian/Ubuntu machine (safe to re-run; a re-run is quick):
+#   - Debian packages: espeak-ng (speech for the tests and the example narration), tmux;
+#   - a virtual environment in .venv with animatronic and its test tools.
+set -euo pipefail
+cd "$(dirname "$0")"
+
+need=()
+command -v espeak-ng >/dev/null 2>&1 || need+=(espeak-ng)
+command -v tmux >/dev/null 2>&1 || need+=(tmux)
+if [ ${#need[@]} -gt 0 ]; then
+  if [ "$(id -u)" = 0 ]; then sudo=""; elif command -v sudo >/dev/null 2>&1; then sudo="sudo"; else sudo=none; fi
+  if [ "$sudo" = none ]; then
+    echo "setup: please install these Debian packages: ${need[*]}" >&2
+  else
+    export DEBIAN_FRONTEND=noninteractive
+    $sudo apt-get install -y -qq "${need[@]}" >/dev/null 2>&1 \
+      || { $sudo apt-get update -qq >/dev/null && $sudo apt-get install -y -qq "${need[@]}" >/dev/null; }
+  fi
+fi
+
+if [ ! -x .venv/bin/python ]; then
+  python3 -m venv .venv
+  .venv/bin/python -m pip install -q --upgrade pip
+fi
+.venv/bin/python -m pip install -q -e '.[test]'
+echo "setup: done (.venv/bin/animatronic)" >&2
