@@ -1,0 +1,206 @@
+"""``animatronic play SHOW``: play a show on servos in sync with its audio."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from animatronic.commands.common import add_show_argument, check_span, nonneg_float, positive_float, print_warnings
+
+HELP = "play a show: audio out and servo frames in sync (Dynamixel, Maestro, or the virtual bus)"
+
+DESCRIPTION = """\
+Play SHOW's audio and send its frames to the servos, one frame every 1/rate s (100 Hz
+by default). The audio device's clock is the master: each frame goes out when the
+listener hears its moment (minus the lead), so the servos never drift from the sound.
+
+Ports (--port, default: the show's [bus] port, usually 'sim'):
+  sim             a virtual Dynamixel bus (one XL330 per string) served on a
+                  pseudo-terminal; the real Dynamixel code drives it
+  PATH            Dynamixel X-series servos (Protocol 2.0) on a serial port,
+                  e.g. /dev/ttyUSB0 (set the FTDI latency timer to 1 ms)
+  maestro:PATH    a Pololu Maestro (Mini Maestro 12/18/24), e.g. maestro:/dev/ttyACM0
+
+Audio: the default device; --audio-device NAME (or part of a name); --audio-device null
+for miniaudio's null device (silent, real time); without a sound card it falls back to
+null with a warning. --no-audio plays the servos on the system clock.
+
+Safety: frames are clamped to each channel's limits and speed; the servos ease from
+where they are into the first frame and, at the end, on Ctrl-C or SIGTERM and on any
+fault, ease to the rest pose (a second Ctrl-C goes there at once). Torque stays on
+unless --torque-off-at-end. A servo missing at start is reported and left out (or the
+show stops, with --strict); a servo that stops answering is reported once; a port that
+disappears ends the show (exit status 1).
+
+At the end a report: frames sent, late frames, interval jitter, audio–servo offset,
+errors per servo. --log FILE.csv writes every frame sent with its send time.
+"""
+
+#: A Bus Watchdog that outlasts a hiccup but stops the servos soon after a crash.
+WATCHDOG_MS = 1000.0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("play", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_show_argument(p)
+    p.add_argument("--port", metavar="PORT", help="sim, a serial port (Dynamixel), or maestro:PATH (default: the show's bus.port)")
+    p.add_argument("--baud", type=int, metavar="N", help="Dynamixel baud rate (default: the show's bus.baud, usually 1000000)")
+    audio = p.add_mutually_exclusive_group()
+    audio.add_argument("--audio-device", "--audio", dest="audio_device", metavar="NAME", default="default",
+                       help="audio output: 'default', 'null', or a device name (default: default)")
+    audio.add_argument("--no-audio", action="store_true", help="no sound: servos on the system clock")
+    p.add_argument("--start", type=nonneg_float, metavar="S", help="start at this show time (s)")
+    p.add_argument("--end", type=nonneg_float, metavar="S", help="stop at this show time (s)")
+    p.add_argument("--lead-ms", type=float, metavar="N", help="servos run N ms ahead of the sound (default: the show's bus.lead_ms)")
+    p.add_argument("--audio-latency-ms", type=nonneg_float, metavar="N",
+                   help="output latency of the audio device (default: what miniaudio buffers, 20 ms)")
+    p.add_argument("--log", metavar="FILE.csv", help="write every frame sent, with its send time, to a CSV file")
+    p.add_argument("--strict", action="store_true", help="stop (exit 1) if a servo is missing at start")
+    p.add_argument("--torque-off-at-end", action="store_true", help="turn torque off after reaching the rest pose")
+    p.add_argument("--monitor-hz", type=nonneg_float, default=10.0, metavar="HZ",
+                   help="read back positions this often to notice lost servos (0: never; default 10)")
+    p.add_argument("--rate", type=positive_float, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no live status line")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from animatronic.errors import UserError
+    from animatronic.fileio import check_output_path
+    from animatronic.pipeline import render_show
+    from animatronic.playback.audio import Transport, load_audio
+    from animatronic.playback.player import Player, bus_frames
+    from animatronic.render import channels_for
+    from animatronic.servo import EXIT_FAULT, BusError, make_bus
+    from animatronic.show import load_show
+
+    show, rig = load_show(args.show)
+    log_path = None
+    if args.log:
+        protect = tuple(p for p in (Path(args.show), show.audio_path()) if p is not None)
+        log_path = check_output_path(args.log, protect=protect)
+    result = render_show(show, rig, rate=args.rate)
+    check_span(args.start, args.end, result.duration, file=args.show)
+    at = args.start or 0.0
+    lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0
+    err = sys.stderr
+
+    if args.no_audio:
+        transport = Transport(None, device=None)
+    elif show.audio_path() is None:
+        print("note: the show has no audio; the servos play on the system clock", file=err)
+        transport = Transport(None, device=None)
+    else:
+        samples, sr = load_audio(show.audio_path())
+        transport = Transport(samples, sr, device=args.audio_device, latency_ms=args.audio_latency_ms)
+        transport.open()
+        for w in transport.warnings:
+            print(f"warning: {w}", file=err)
+
+    channels = channels_for(show, rig)
+    spec = args.port or show.bus.port
+    bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=channels)
+    try:
+        bus.open()
+    except BusError as exc:
+        transport.close()
+        print(f"animatronic: error: {exc}", file=err)
+        return EXIT_FAULT
+    frames = bus_frames(show, rig, result.frames, bus.units)
+    print_warnings(result.warnings + frames.warnings)
+
+    interrupted: list[int] = []
+    player = Player(transport, bus, frames, lead=lead, end=args.end, monitor_hz=args.monitor_hz)
+
+    def on_signal(signum: int, _frame: object) -> None:
+        interrupted.append(signum)
+        player.stop(abort=len(interrupted) > 1)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        try:
+            missing = bus.configure(channels, speeds=frames.speeds, watchdog_ms=WATCHDOG_MS)
+        except BusError as exc:
+            print(f"animatronic: error: {exc}", file=err)
+            return EXIT_FAULT
+        advice = _latency_advice(bus)
+        if advice:
+            print(f"tip: {advice}", file=err)
+        for dxl_id in missing:
+            print(f"{'error' if args.strict else 'warning'}: {bus.id_name(dxl_id)} did not answer on {bus.port}"
+                  + ("" if args.strict else "; the show goes on without it"), file=err)
+        if missing and args.strict:
+            return EXIT_FAULT
+        if not bus.active.any():
+            print(f"animatronic: error: no servo answered on {bus.port}", file=err)
+            return EXIT_FAULT
+        audio_desc = "no audio" if transport.device_name is None else f"audio: {transport.backend}"
+        print(f"playing {args.show} on {bus.describe()}, {audio_desc}, {frames.rate:g} Hz, lead {lead * 1e3:g} ms", file=err)
+        player.start(at)
+        live = err.isatty() and not args.quiet
+        while not player.wait(0.25):
+            _drain(player, err, live)
+            if live:
+                s = player.status()
+                err.write(f"\r{s.phase:>14}  t {s.position:7.2f} s  frame {s.frame + 1}/{s.frames}  late {s.late}  offset {s.offset_ms:+.2f} ms\x1b[K")
+                err.flush()
+        _drain(player, err, live)
+        if live:
+            err.write("\r\x1b[K")
+        res = player.result
+        for line in res.report_lines(bus):
+            print(line, file=err)
+        if interrupted:
+            print(f"stopped by {signal.Signals(interrupted[0]).name}; servos {'at rest' if res.rested else 'NOT at rest'}", file=err)
+        if log_path is not None:
+            _write_log(log_path, res, frames)
+        if res.fault:
+            print(f"animatronic: error: {res.fault}" + ("" if res.rested else "; the servos could not be sent to rest"), file=err)
+            return EXIT_FAULT
+        if interrupted:
+            return 128 + interrupted[0]
+        return 0
+    except UserError:
+        raise
+    finally:
+        if player.started:
+            player.stop()
+            player.wait(15)
+        bus.close(torque_off=args.torque_off_at_end)
+        transport.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _latency_advice(bus) -> str | None:
+    from animatronic.servo.dynamixel import DynamixelBus, latency_advice
+
+    if isinstance(bus, DynamixelBus) and bus.kind != "sim":
+        return latency_advice(bus.port)
+    return None
+
+
+def _drain(player, err, live: bool) -> None:
+    while not player.events.empty():
+        msg = player.events.get()
+        err.write(("\r\x1b[K" if live else "") + f"warning: {msg}\n")
+    err.flush()
+
+
+def _write_log(path: Path, res, frames) -> None:
+    """Every frame sent: index, show time, due and send time (s since the show started),
+    how late (ms), and the values sent per string."""
+    import numpy as np
+
+    from animatronic.csvout import write_csv
+    from animatronic.fileio import atomic_write
+
+    k, due, sent = res.log.view()
+    values = frames.values[k]
+    header = ["frame", "time_s", "due_s", "sent_s", "late_ms", *[c.string for c in frames.channels]]
+    cols = [k, frames.t[k], due - res.t_ref, sent - res.t_ref, (sent - due) * 1e3, *values.T]
+    dec = 0 if frames.units == "ticks" else 2
+    with atomic_write(path, "wb") as fh:
+        write_csv(fh, header, [np.asarray(c) for c in cols], [0, 3, 6, 6, 3] + [dec] * len(frames.channels))

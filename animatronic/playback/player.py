@@ -1,0 +1,463 @@
+"""The player: servo frames on a bus, in step with the sound.
+
+:class:`Player` runs one sending thread that
+
+1. reads where the servos are and eases them into the first frame (at half their speed
+   limit, on the wall clock), so a show never starts with a jump;
+2. starts the :class:`~animatronic.playback.audio.Transport` and, on a fixed period in
+   show time (the show's rate), sends frame *k* at the monotonic moment the audio clock
+   says its sound is heard, minus the lead — so frames never drift from the sound, and
+   a frame that is late is sent late, never early, while frames more than a period
+   behind are skipped (counted) instead of sent in a burst;
+3. between frames, when there is time, polls the bus (a Sync Read of Present Position
+   on Dynamixel) to notice a servo that stopped answering;
+4. at the end, on :meth:`Player.stop` and on any fault, eases to the rest pose.
+
+Nothing slow (rendering, printing, the UI) runs on that thread: it writes numbers into a
+preallocated :class:`~animatronic.playback.sender.SendLog` and messages into
+:attr:`Player.events`.
+
+For the terminal editor
+-----------------------
+``Player(transport, bus=None)`` plays audio alone; with a bus it drives live servos too.
+All methods return at once: ``start(at=)``, ``stop()``, ``position()`` (the audio
+clock: draw the playhead from it), ``status()`` for a status line, ``wait()``; the result
+is in :attr:`Player.result` once :attr:`Player.done` is set. A Player plays once; make a
+new one (on the same transport and bus) for the next start.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from animatronic.errors import ShowWarning
+from animatronic.playback.audio import Transport
+from animatronic.playback.sender import SendLog, interval_errors, summary_ms, try_realtime, wait_until
+from animatronic.render import Frames, Units, channels_for, to_units
+from animatronic.rig import Rig
+from animatronic.servo.bus import BusError, PortGone, ServoBus, ServoErrors
+from animatronic.show.model import Channel, Show
+
+__all__ = ["BusFrames", "bus_frames", "Player", "PlayResult", "PlayStatus"]
+
+
+@dataclass
+class BusFrames:
+    """A show's frames in one bus's units, with what the player needs for safety.
+
+    Attributes
+    ----------
+    t : np.ndarray, shape=(n,)
+        Show times of the frames (s).
+    values : np.ndarray, shape=(n, k)
+        Per channel, in ``units`` (int64 ticks or float µs), clamped to each channel.
+    rest : np.ndarray, shape=(k,)
+        The rest pose (zero pull) in ``units``.
+    speeds : np.ndarray, shape=(k,)
+        Speed limit per channel in ``units`` per second.
+    channels : list of Channel
+    units : {"ticks", "us"}
+    rate : float
+    warnings : list of ShowWarning
+    """
+
+    t: np.ndarray
+    values: np.ndarray
+    rest: np.ndarray
+    speeds: np.ndarray
+    channels: list[Channel]
+    units: Units
+    rate: float
+    warnings: list[ShowWarning] = field(default_factory=list)
+
+
+def bus_frames(show: Show, rig: Rig, frames: Frames, units: Units) -> BusFrames:
+    """Convert rendered frames to a bus's units (see :func:`animatronic.render.to_units`)."""
+    channels = channels_for(show, rig)
+    values, warnings = to_units(frames, channels, units)
+    zero = Frames(t=np.zeros(1), pulls=np.zeros((1, len(channels))), strings=frames.strings, rate=frames.rate)
+    rest, _ = to_units(zero, channels, units)
+    per_mm = np.array([c.ticks_per_mm_eff() if units == "ticks" else c.us_per_mm_eff() for c in channels])
+    mm_s = np.array([
+        min(rig.strings[c.string].max_speed_mm_s, c.max_speed_mm_s or math.inf) for c in channels
+    ])
+    return BusFrames(
+        t=frames.t, values=values, rest=rest[0], speeds=mm_s * per_mm, channels=channels,
+        units=units, rate=frames.rate, warnings=warnings,
+    )
+
+
+@dataclass
+class PlayStatus:
+    """What a live status line shows."""
+
+    phase: str
+    position: float
+    frame: int
+    frames: int
+    late: int
+    skipped: int
+    offset_ms: float
+
+
+@dataclass
+class PlayResult:
+    """What happened during a play (see :meth:`PlayResult.report_lines`)."""
+
+    frames_sent: int = 0
+    frames_total: int = 0
+    late: int = 0
+    skipped: int = 0
+    jitter_ms: dict[str, float] = field(default_factory=dict)
+    offset_ms: dict[str, float] = field(default_factory=dict)
+    errors: dict[int, ServoErrors] = field(default_factory=dict)
+    events: list[str] = field(default_factory=list)
+    fault: str | None = None
+    port_gone: bool = False
+    stopped: bool = False
+    rested: bool = False
+    realtime: bool = False
+    log: SendLog | None = None
+    t_ref: float = 0.0
+    #: Frames written before the first show frame (ease-in, holding while audio starts).
+    sends_before_show: int = 0
+
+    def report_lines(self, bus: ServoBus | None = None) -> list[str]:
+        lines = [
+            f"frames sent: {self.frames_sent} of {self.frames_total}"
+            + (f", {self.skipped} skipped" if self.skipped else "") + f", late: {self.late}",
+        ]
+        j, o = self.jitter_ms, self.offset_ms
+        if j and not math.isnan(j["p50"]):
+            lines.append(f"interval jitter: p50 {j['p50']:.3f} ms, p99 {j['p99']:.3f} ms, max {j['max']:.3f} ms")
+        if o and not math.isnan(o["mean"]):
+            lines.append(f"audio–servo offset (send − due): mean {o['mean']:+.3f} ms, max {o['max']:+.3f} ms")
+        bad = {i: e for i, e in self.errors.items() if e.total or e.missing_since is not None}
+        if self.errors:
+            if bad:
+                for i, e in sorted(bad.items()):
+                    name = bus.id_name(i) if bus else f"servo {i}"
+                    what = ", ".join(f"{v} {k}" for k, v in (("timeouts", e.timeouts), ("corrupt", e.corrupt), ("hardware errors", e.hardware)) if v)
+                    lines.append(f"errors: {name}: {what or 'no answer'}")
+            else:
+                lines.append("errors: none")
+        return lines
+
+
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    return u * u * (3.0 - 2.0 * u)
+
+
+class Player:
+    """Play frames on a bus in step with a transport (see the module docstring).
+
+    Parameters
+    ----------
+    transport : Transport
+        Audio (or the wall clock) — the master clock.
+    bus : ServoBus, optional
+        Configured bus; ``None`` plays audio alone.
+    frames : BusFrames, optional
+        Required with a bus.
+    lead : float
+        Seconds the servos run ahead of the sound (the show's ``bus.lead_ms``).
+    end : float, optional
+        Show time to stop at (default: the last frame; without frames, the audio's end).
+    monitor_hz : float
+        How often to read back from the bus (0: never).
+    ease_min : float
+        Shortest ease into the first frame and out to the rest pose (s).
+    rest_at_end : bool
+        Ease to the rest pose at the end (the editor may prefer to hold).
+    spin_ms : float
+        How long before each deadline the thread stops sleeping and spins.
+    realtime : bool
+        Ask the OS for real-time priority for the sending thread (silently refused
+        without the privilege; see :attr:`PlayResult.realtime`).
+    """
+
+    def __init__(
+        self,
+        transport: Transport,
+        bus: ServoBus | None = None,
+        frames: BusFrames | None = None,
+        *,
+        lead: float = 0.0,
+        end: float | None = None,
+        monitor_hz: float = 10.0,
+        ease_min: float = 0.3,
+        rest_at_end: bool = True,
+        spin_ms: float = 1.0,
+        realtime: bool = True,
+    ) -> None:
+        if bus is not None and frames is None:
+            raise ValueError("a Player with a bus needs frames")
+        self.transport = transport
+        self.bus = bus
+        self.frames = frames
+        self.lead = float(lead)
+        self.end = end
+        self.monitor_hz = monitor_hz
+        self.ease_min = ease_min
+        self.rest_at_end = rest_at_end
+        self.spin = spin_ms / 1000.0
+        self.realtime = realtime
+        self.events: queue.SimpleQueue[str] = queue.SimpleQueue()
+        self.result = PlayResult()
+        self.done = threading.Event()
+        self._stop = threading.Event()
+        self._abort = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._phase = "idle"
+        self._k = 0
+        self._last_offset = 0.0
+        self._last_sent: np.ndarray | None = None
+        self._sends = 0  # every frame written, ease and rest included
+        n = 0 if frames is None else len(frames.t)
+        self._log = SendLog.empty(n + 16)
+
+    # -- control (any thread) ------------------------------------------------------------
+
+    def start(self, at: float = 0.0) -> None:
+        """Begin: ease in, start the audio at show time ``at``, play. Returns at once."""
+        if self._thread is not None:
+            raise RuntimeError("a Player plays once; make a new one to play again")
+        self._at = float(at)
+        self._thread = threading.Thread(target=self._run, name="animatronic-sender", daemon=True)
+        self._thread.start()
+
+    def stop(self, *, abort: bool = False) -> None:
+        """Ask the show to stop; the servos ease to the rest pose (``abort``: go there at
+        once, no easing). Returns at once; :meth:`wait` for the end."""
+        if abort:
+            self._abort.set()
+        self._stop.set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait for the end; ``True`` when done."""
+        return self.done.wait(timeout)
+
+    @property
+    def started(self) -> bool:
+        return self._thread is not None
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and not self.done.is_set()
+
+    def position(self) -> float:
+        """Show time heard now (the audio clock)."""
+        return self.transport.position()
+
+    def status(self) -> PlayStatus:
+        n = 0 if self.frames is None else len(self.frames.t)
+        return PlayStatus(
+            phase=self._phase, position=self.transport.position(), frame=self._k, frames=n,
+            late=self.result.late, skipped=self.result.skipped, offset_ms=self._last_offset * 1e3,
+        )
+
+    # -- the sending thread ------------------------------------------------------------------
+
+    def _event(self, msg: str) -> None:
+        self.result.events.append(msg)
+        self.events.put(msg)
+
+    def _run(self) -> None:
+        old_switch = sys.getswitchinterval()
+        # Other Python threads give the GIL back within 1 ms instead of 5 ms.
+        sys.setswitchinterval(min(old_switch, 0.001))
+        res = self.result
+        try:
+            res.realtime = self.realtime and try_realtime()
+            if self.bus is None:
+                self._play_audio_only()
+            else:
+                self._play()
+        except PortGone as exc:
+            res.fault, res.port_gone = str(exc), True
+        except BusError as exc:
+            res.fault = str(exc)
+            self._rest_safely()
+        except Exception as exc:  # noqa: BLE001 - a fault must still rest the servos
+            res.fault = f"unexpected fault on the sending thread: {type(exc).__name__}: {exc}"
+            self._rest_safely()
+        finally:
+            try:
+                self.transport.stop()
+            except Exception:  # noqa: BLE001
+                pass
+            self._finish()
+            sys.setswitchinterval(old_switch)
+            self._phase = "done"
+            self.done.set()
+
+    def _play_audio_only(self) -> None:
+        self._phase = "playing"
+        self.transport.start(self._at)
+        end = self.end
+        if end is None and self.transport.samples is not None:
+            end = len(self.transport.samples) / self.transport.samplerate
+        while not self._stop.is_set():
+            if end is not None and self.transport.position() >= end:
+                break
+            self._stop.wait(0.01)
+        self.result.stopped = self._stop.is_set()
+
+    def _play(self) -> None:
+        bus, fr, res = self.bus, self.frames, self.result
+        assert bus is not None and fr is not None
+        period = 1.0 / fr.rate
+        t = fr.t
+        values = fr.values
+        res.frames_total = len(t)
+        # Frames whose moment (minus the lead) is already past at the start are skipped.
+        k = int(np.searchsorted(t, self._at + self.lead - 1e-9))
+        k_end = len(t) if self.end is None else int(np.searchsorted(t, self.end + 1e-9, side="right"))
+        if k >= k_end:
+            return
+        self._phase = "easing in"
+        present = bus.present()
+        if not self._ease(present, values[k].astype(float), period):
+            self._finish_stop()
+            return
+
+        self._phase = "starting audio"
+        tr = self.transport
+        tr.start(self._at)
+        hold = values[k]
+        t_wait = time.monotonic() + 5.0
+        next_hold = 0.0
+        while tr.when(t[k]) is None:  # the first audio callback sets the clock
+            now = time.monotonic()
+            if now > t_wait:
+                raise BusError("the audio device did not start (no callback in 5 s)")
+            if now >= next_hold:  # keep the Bus Watchdog fed while we wait
+                self._send(hold)
+                next_hold = now + period
+            if not wait_until(now + 0.0005, stop=self._stop):
+                self._finish_stop()
+                return
+        res.t_ref = tr.when(self._at) or 0.0
+
+        self._phase = "playing"
+        lead = self.lead
+        late_after = 0.5 * period
+        poll_every = max(1, round(fr.rate / self.monitor_hz)) if self.monitor_hz > 0 and bus.can_monitor else 0
+        log = self._log
+        stop = self._stop
+        when = tr.when
+        spin = self.spin
+        while k < k_end and not stop.is_set():
+            due = when(t[k] - lead)
+            now = time.monotonic()
+            if now - due > period:
+                # More than a period behind: jump to the newest frame that is due.
+                pos = tr.position(now) + lead
+                k_new = min(k_end - 1, int(np.searchsorted(t, pos + 1e-9, side="right")) - 1)
+                if k_new > k:
+                    res.skipped += k_new - k
+                    k = k_new
+                    due = when(t[k] - lead)
+            if not wait_until(due, spin=spin, stop=stop):
+                break
+            due = when(t[k] - lead)  # the clock may have been refined while we slept
+            if due > time.monotonic() + 0.0005:
+                wait_until(due, spin=spin, stop=stop)
+            bus.send(values[k])
+            sent = time.monotonic()
+            if log.n == 0:
+                res.sends_before_show = self._sends
+            self._sends += 1
+            log.add(k, due, sent)
+            self._last_sent = values[k]
+            self._last_offset = sent - due
+            if sent - due > late_after:
+                res.late += 1
+            self._k = k
+            k += 1
+            if poll_every and k % poll_every == 0 and k < k_end:
+                nxt = when(t[k] - lead)
+                if nxt - time.monotonic() > 0.004:
+                    for msg in bus.poll(time.monotonic()):
+                        self._event(msg)
+        res.stopped = stop.is_set()
+        tr.stop()
+        self._phase = "resting"
+        self._rest(period)
+
+    def _send(self, values: np.ndarray) -> None:
+        self.bus.send(values)
+        self._sends += 1
+        self._last_sent = values
+
+    def _ease(self, start: np.ndarray, target: np.ndarray, period: float) -> bool:
+        """Move from ``start`` (``nan``: unknown, go straight) to ``target`` at half the speed
+        limit, sending a frame every period; ``False`` if stopped on the way."""
+        fr = self.frames
+        a = np.where(np.isnan(start), target, start)
+        dist = np.abs(target - a)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            need = np.where(dist > 0, dist / (0.5 * fr.speeds), 0.0)
+        duration = float(np.clip(np.nan_to_num(need, nan=0.0, posinf=10.0).max(initial=0.0), self.ease_min, 10.0))
+        steps = max(1, int(math.ceil(duration / period)))
+        t0 = time.monotonic()
+        integer = np.issubdtype(fr.values.dtype, np.integer)
+        for i in range(1, steps + 1):
+            if self._abort.is_set() or (self._stop.is_set() and self._phase == "easing in"):
+                return False
+            v = a + (target - a) * _smoothstep(np.array(i / steps))
+            self._send(np.rint(v).astype(np.int64) if integer else v)
+            if not wait_until(t0 + i * period, spin=self.spin):
+                return False
+        return True
+
+    def _rest(self, period: float) -> None:
+        if not self.rest_at_end and not self._stop.is_set():
+            return
+        fr = self.frames
+        start = self._last_sent.astype(float) if self._last_sent is not None else self.bus.present()
+        if self._abort.is_set():
+            self._send(fr.rest)
+        else:
+            self._phase = "resting"
+            if not self._ease(start, fr.rest.astype(float), period):
+                self._send(fr.rest)
+        self.result.rested = True
+
+    def _finish_stop(self) -> None:
+        """Stopped before the show began: still go to rest."""
+        self.result.stopped = True
+        self._rest(1.0 / self.frames.rate)
+
+    def _rest_safely(self) -> None:
+        if self.bus is None or self.frames is None:
+            return
+        try:
+            self._abort.clear()
+            self._stop.set()
+            self._rest(1.0 / self.frames.rate)
+        except Exception:  # noqa: BLE001 - nothing more can be done for the servos here
+            pass
+
+    def _finish(self) -> None:
+        res = self.result
+        res.log = self._log
+        if self.bus is not None:
+            res.errors = self.bus.errors
+        if self.frames is None:
+            return
+        frame, due, sent = self._log.view()
+        res.frames_sent = len(frame)
+        res.jitter_ms = summary_ms(interval_errors(sent, frame, 1.0 / self.frames.rate))
+        off = sent - due
+        o = summary_ms(off)
+        if len(off):
+            o["max"] = float(off[np.argmax(np.abs(off))]) * 1e3  # signed, largest magnitude
+        res.offset_ms = o
