@@ -28,6 +28,7 @@ new one (on the same transport and bus) for the next start.
 
 from __future__ import annotations
 
+import gc
 import math
 import queue
 import sys
@@ -273,6 +274,10 @@ class Player:
         old_switch = sys.getswitchinterval()
         # Other Python threads give the GIL back within 1 ms instead of 5 ms.
         sys.setswitchinterval(min(old_switch, 0.001))
+        # A full garbage collection walks every object of the process (numba alone
+        # brings hundreds of thousands) while holding the GIL: tens of ms. Freezing what
+        # exists now keeps collections during the show to the objects made since.
+        gc.freeze()
         res = self.result
         try:
             res.realtime = self.realtime and try_realtime()
@@ -294,6 +299,7 @@ class Player:
             except Exception:  # noqa: BLE001
                 pass
             self._finish()
+            gc.unfreeze()
             sys.setswitchinterval(old_switch)
             self._phase = "done"
             self.done.set()

@@ -33,7 +33,7 @@ import tty
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -223,14 +223,18 @@ class SimServo:
         return 0
 
 
-@dataclass(frozen=True)
-class Record:
-    """One packet the virtual bus received: arrival time, instruction, id, parameters."""
+class Record(NamedTuple):
+    """One packet the virtual bus received: arrival time, instruction, id, parameters.
+
+    A tuple, not a dataclass: a long show records hundreds of thousands of them, and
+    tuples of plain values are not walked by the garbage collector.
+    """
 
     t: float
     inst: int
     id: int
     params: bytes
+    raw: bytes
     corrupt: bool = False
 
 
@@ -256,13 +260,13 @@ class SimServer:
         for p in self.reader.feed(data):
             if isinstance(p, Corrupt):
                 self.counts["corrupt_in"] += 1
-                self.records.append(Record(now, -1, p.id, p.raw, corrupt=True))
+                self.records.append(Record(now, -1, p.id, b"", p.raw, corrupt=True))
                 s = self._online(p.id)
                 if s is not None:
                     out += self._status(s, ERR["crc"])
                 continue
             self.counts["packets"] += 1
-            self.records.append(Record(now, p.inst, p.id, p.params))
+            self.records.append(Record(now, p.inst, p.id, p.params, p.raw))
             out += self.handle(p, now)
         return bytes(out)
 
@@ -522,19 +526,30 @@ def _open_pty() -> tuple[int, int, str]:
     return master, slave, os.ttyname(slave)
 
 
-def _child_entry(fd: int) -> None:
+def _child_entry(fd: int, realtime: bool = False) -> None:
     """Entry point of the virtual-bus process (``fd``: its end of the control socket)."""
     import signal
 
+    if realtime:
+        # Real servos answer from their own microcontroller; a virtual one should not
+        # wait behind whatever else the machine runs, or its arrival times would
+        # measure the scheduler instead of the player. Above the player's sender (10).
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
+        except (AttributeError, PermissionError, OSError):
+            pass
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _child_main(Connection(fd))
 
 
 def _child_main(conn: Any) -> None:
     """Serve one virtual bus: read the config, open the pty, report its path, serve."""
+    import gc
+
     config = conn.recv()
     master, slave, path = _open_pty()
     server = _make_server(config)
+    gc.freeze()  # what exists now never needs collecting: keep collections short
     conn.send(("ready", path))
     try:
         _serve(master, conn, server)
@@ -556,6 +571,9 @@ class VirtualBus:
     process : bool
         Serve from a separate process (default) so that the server never takes the GIL
         from the caller's threads; ``False`` serves from a thread (quicker to start).
+    realtime : bool
+        Ask for real-time (SCHED_FIFO) priority for the server process, as a servo's own
+        microcontroller would have; silently refused without the privilege.
 
     Examples
     --------
@@ -569,6 +587,7 @@ class VirtualBus:
         *,
         positions: Mapping[int, int] | None = None,
         process: bool = True,
+        realtime: bool = True,
     ) -> None:
         table = dict(servos) if isinstance(servos, Mapping) else {int(i): MODEL_DEFAULT for i in servos}
         for dxl_id in table:
@@ -576,6 +595,7 @@ class VirtualBus:
                 raise ValueError(f"Dynamixel ids are 0..252, got {dxl_id}")
         self.config = {"servos": table, "positions": dict(positions or {})}
         self.process = process
+        self.realtime = realtime
         self.port = ""
         self._conn: Any = None
         self._worker: Any = None
@@ -589,7 +609,7 @@ class VirtualBus:
             # session, so a Ctrl-C meant for the player does not kill the servos first.
             fd = b.fileno()
             self._worker = subprocess.Popen(
-                [sys.executable, "-c", f"from animatronic.servo.sim import _child_entry; _child_entry({fd})"],
+                [sys.executable, "-c", f"from animatronic.servo.sim import _child_entry; _child_entry({fd}, {self.realtime})"],
                 pass_fds=(fd,), stdin=subprocess.DEVNULL, start_new_session=True,
             )
             b.close()

@@ -1,0 +1,110 @@
+"""The transport (audio out and its clock) and the clocks themselves."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from animatronic.playback.audio import Transport, load_audio
+from animatronic.playback.clock import AudioClock, WallClock
+from animatronic.playback.player import Player
+
+
+def test_audio_clock_takes_the_least_delayed_callback():
+    c = AudioClock(1000, latency=0.02)
+    c.start(5.0)
+    c.callback(0, now=100.000)       # on time: sample 0 heard at 100.02
+    c.callback(10, now=100.013)      # 3 ms late: must not move the clock back
+    assert c.when(5.0) == pytest.approx(100.02)
+    assert c.position(100.02) == pytest.approx(5.0)
+    c.callback(20, now=100.019)      # 1 ms early compared with the first: the clock follows
+    assert c.when(5.0) == pytest.approx(100.019)
+
+
+def test_audio_clock_follows_a_slow_device_at_the_decay_rate():
+    c = AudioClock(1000, latency=0.0, decay_ppm=200)
+    c.start(0.0)
+    # A device 100 ppm slow: each 10-ms period takes 10.001 ms.
+    for i in range(10_001):
+        c.callback(10 * i, now=i * 0.010001)
+    assert c.position(100.01) == pytest.approx(100.0, abs=0.0005)
+
+
+def test_wall_clock():
+    w = WallClock()
+    assert w.position() is None and w.when(1.0) is None
+    w.start(2.0, now=50.0)
+    assert w.position(51.5) == 3.5 and w.when(3.5) == 51.5
+
+
+def test_null_device_keeps_real_time_and_can_restart_anywhere():
+    sr = 8000
+    tr = Transport(np.zeros((sr * 2, 1), np.float32), sr, device="null", record=True)
+    try:
+        tr.start(at=1.0)
+        assert tr.backend == "Null"
+        t0 = time.monotonic()
+        time.sleep(0.3)
+        p = tr.position()
+        elapsed = time.monotonic() - t0
+        assert 1.0 + 0.5 * elapsed < p < 1.0 + elapsed + 0.05
+        tr.stop()
+        held = tr.position()
+        time.sleep(0.05)
+        assert tr.position() == held  # stopped: the playhead stays
+        assert tr.when(2.0) is None
+        n_callbacks = len(tr.callback_log)
+        assert n_callbacks > 10  # the device really pulled samples
+        tr.start(at=0.25)
+        time.sleep(0.1)
+        assert 0.25 < tr.position() < 0.5
+    finally:
+        tr.close()
+
+
+def test_default_device_falls_back_to_null_with_a_warning():
+    tr = Transport(np.zeros((800, 1), np.float32), 8000, device="default")
+    try:
+        tr.open()
+        if tr.backend.lower() == "null":
+            assert tr.warnings == ["no sound device found; playing on the null audio device (silent, real time)"]
+        else:  # a machine with a sound card
+            assert tr.warnings == []
+    finally:
+        tr.close()
+
+
+def test_player_without_a_bus_plays_the_audio_to_its_end():
+    sr = 8000
+    tr = Transport(np.zeros((int(sr * 0.3), 1), np.float32), sr, device="null")
+    player = Player(tr)
+    player.start(at=0.1)
+    assert player.running
+    assert player.wait(5)
+    assert player.result.fault is None and not player.result.stopped
+    assert player.position() >= 0.3
+    tr.close()
+
+
+def test_player_stop_returns_at_once_and_ends():
+    tr = Transport(None, device=None)
+    player = Player(tr)
+    player.start()
+    time.sleep(0.05)
+    t0 = time.monotonic()
+    player.stop()
+    assert time.monotonic() - t0 < 0.01
+    assert player.wait(2) and player.result.stopped
+
+
+def test_load_audio_errors_name_the_file(tmp_path):
+    from animatronic.errors import UserError
+
+    with pytest.raises(UserError, match="not found"):
+        load_audio(tmp_path / "none.wav")
+    bad = tmp_path / "bad.wav"
+    bad.write_bytes(b"not audio at all")
+    with pytest.raises(UserError, match="cannot read audio"):
+        load_audio(bad)
