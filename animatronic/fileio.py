@@ -59,6 +59,11 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO]
         if target.exists():
             # Keep the user's permissions on the file we replace.
             os.chmod(tmp, target.stat().st_mode & 0o7777)
+        else:
+            # mkstemp makes 0600; a new file gets what open() would give it.
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, target)
     except BaseException:
         try:

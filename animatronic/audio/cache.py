@@ -1,0 +1,114 @@
+"""Feature and phone cache, keyed by the audio's content hash and the analysis version.
+
+A second run on the same audio loads a small ``.npz`` file instead of analysing again.
+The cache lives in ``$ANIMATRONIC_CACHE`` or ``~/.cache/animatronic``; deleting it is
+always safe. A cache that cannot be written (read-only home, full disk) only costs time.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from animatronic.audio.features import FEATURE_VERSION, Features, features_from_file
+from animatronic.audio.load import Progress, audio_hash
+
+__all__ = ["cache_dir", "cached_features", "cached_phones", "clear_memo"]
+
+PHONES_VERSION = 1
+
+# In-process memo: the editor and `play` re-render often; this keeps it instant.
+_memo: dict[str, object] = {}
+
+
+def cache_dir() -> Path:
+    """``$ANIMATRONIC_CACHE`` if set, else ``~/.cache/animatronic``."""
+    env = os.environ.get("ANIMATRONIC_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "animatronic"
+
+
+def clear_memo() -> None:
+    """Forget what this process has loaded (the files stay)."""
+    _memo.clear()
+
+
+def _entry(kind: str, key: str) -> Path:
+    return cache_dir() / kind / key[:2] / f"{key}.npz"
+
+
+def _save(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    from animatronic.fileio import atomic_write_bytes
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        atomic_write_bytes(path, buf.getvalue())
+    except OSError:
+        pass  # no cache, just slower next time
+
+
+def _load(path: Path) -> dict[str, np.ndarray] | None:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, KeyError, EOFError):
+        return None  # missing or damaged: recompute
+
+
+def cached_features(path: str | os.PathLike[str], *, progress: Progress | None = None, use_cache: bool = True) -> Features:
+    """Features of an audio file, from the cache when the same audio was analysed before.
+
+    Parameters
+    ----------
+    path : path-like
+        The audio file.
+    progress : callable, optional
+        ``progress(seconds_done, seconds_total)`` while analysing (not called on a hit).
+    use_cache : bool
+        False to analyse again and refresh the cache entry.
+    """
+    key = f"{audio_hash(path)}-f{FEATURE_VERSION}"
+    if use_cache and key in _memo:
+        return _memo[key]  # type: ignore[return-value]
+    entry = _entry("features", key)
+    data = _load(entry) if use_cache else None
+    if data is not None and "meta" in data:
+        meta = json.loads(str(data.pop("meta")))
+        f = Features(
+            columns={k: v for k, v in data.items()}, rate=meta["rate"], duration=meta["duration"],
+            speech_db=meta["speech_db"], hf_vowel_db=meta["hf_vowel_db"], warnings=meta["warnings"],
+        )
+    else:
+        f = features_from_file(path, progress=progress)
+        meta = {"rate": f.rate, "duration": f.duration, "speech_db": f.speech_db, "hf_vowel_db": f.hf_vowel_db, "warnings": f.warnings}
+        _save(entry, {**f.columns, "meta": np.array(json.dumps(meta))})
+    _memo[key] = f
+    return f
+
+
+def cached_phones(
+    path: str | os.PathLike[str], *, engine: str = "pocketsphinx", progress: Progress | None = None, use_cache: bool = True
+) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Recognised phones of an audio file: ``(starts s, ends s, phones)`` (cached).
+
+    Only ``engine="pocketsphinx"`` exists (see :func:`animatronic.audio.phonemes.recognise_phones`).
+    """
+    from animatronic.audio.phonemes import recognise_phones
+
+    key = f"{audio_hash(path)}-{engine}{PHONES_VERSION}"
+    if use_cache and key in _memo:
+        return _memo[key]  # type: ignore[return-value]
+    entry = _entry("phones", key)
+    data = _load(entry) if use_cache else None
+    if data is not None and {"starts", "ends", "phones"} <= set(data):
+        out = (data["starts"], data["ends"], [str(p) for p in data["phones"]])
+    else:
+        out = recognise_phones(path, progress=progress)
+        _save(entry, {"starts": out[0], "ends": out[1], "phones": np.array(out[2], dtype=str)})
+    _memo[key] = out
+    return out

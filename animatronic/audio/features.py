@@ -1,0 +1,409 @@
+"""Speech features on a 100 Hz frame grid, computed as whole arrays.
+
+One short-time spectrum (40 ms Hann window, 10 ms hop, at 16 kHz) gives every spectral
+feature; pitch comes from ``librosa.yin`` at 4 kHz (fast; ``pyin`` is 30 times slower).
+Long files are analysed in blocks with enough context on either side that the result
+is the same as for the whole file at once; only the 100 Hz feature arrays are kept, so
+a two-hour file needs a few tens of MB.
+
+Frame ``i`` is centred on ``t = i / FEATURE_RATE`` seconds. The columns:
+
+============== =====================================================================
+loudness_db    energy in the voice band 100–4000 Hz (dB, full scale ≈ 0)
+envelope       loudness scaled to 0..1 against the file's speech level
+speech         1 where someone speaks (above the noise gate), else 0
+voiced         1 for voiced frames (periodic, little high-band energy)
+f0_hz          pitch of voiced frames (``librosa.yin``), 0 elsewhere
+onset          spectral flux of a 40-band log-mel spectrum (onset strength)
+centroid_hz    spectral centroid 100–8000 Hz
+flatness       spectral flatness 100–8000 Hz (0 tonal .. 1 noise)
+low_db         energy in 200–1000 Hz, the first-formant region (dB)
+hf_ratio_db    energy 4–8 kHz over the voice band (dB): fricatives are high
+nasal_ratio_db energy 100–400 Hz over the voice band (dB): nasal murmur is high
+mid_ratio_db   energy 1–3 kHz over the voice band (dB): low in closures
+f1_hz, f2_hz   peaks of the cepstrally smoothed spectrum in 250–1000 / 900–2800 Hz
+openness       F1-like jaw-openness estimate, 0..1 (F1 rises as the jaw opens)
+nucleus        1 on syllable nuclei (envelope peaks in voiced speech)
+stress         0..1 on nuclei: loudness and pitch above their neighbourhood
+pause          1 in pauses of at least 150 ms
+phrase_end     1 on the last speech frame before a pause of at least 250 ms
+question       1 on phrase ends whose pitch rises (a question's intonation)
+============== =====================================================================
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from animatronic.audio.load import ANALYSIS_SR, Progress, stream_audio
+
+__all__ = [
+    "FEATURE_RATE",
+    "FEATURE_VERSION",
+    "RAW_COLUMNS",
+    "COLUMNS",
+    "Features",
+    "features_from_array",
+    "features_from_file",
+    "derive",
+]
+
+#: Feature frames per second.
+FEATURE_RATE = 100
+#: Bumped whenever the analysis changes, so cached features are recomputed.
+FEATURE_VERSION = 2
+
+_HOP = ANALYSIS_SR // FEATURE_RATE  # 160 samples
+_WIN = 640  # 40 ms: long enough for the autocorrelation of 60 Hz voices
+_NFFT = 1024
+_CTX = 7 * _HOP  # context either side of a block: > half of every window used
+_BLOCK = 30 * ANALYSIS_SR  # 30 s blocks (a multiple of the hop)
+_YIN_SR = 4_000
+_YIN_FRAME = 160  # 40 ms
+_FMIN, _FMAX = 60.0, 500.0
+
+RAW_COLUMNS: tuple[str, ...] = (
+    "loudness_db", "f0_raw", "onset", "centroid_hz", "flatness", "low_db",
+    "hf_ratio_db", "nasal_ratio_db", "mid_ratio_db", "f1_hz", "f2_hz",
+)
+COLUMNS: tuple[str, ...] = (
+    "loudness_db", "envelope", "speech", "voiced", "f0_hz", "onset", "centroid_hz", "flatness",
+    "low_db", "hf_ratio_db", "nasal_ratio_db", "mid_ratio_db", "f1_hz", "f2_hz", "openness",
+    "nucleus", "stress", "pause", "phrase_end", "question",
+)
+
+
+@dataclass
+class Features:
+    """Per-frame features of one recording.
+
+    Attributes
+    ----------
+    columns : dict of str to np.ndarray, shape=(n,), dtype=float32
+        See the module docstring; frame ``i`` is at ``i / rate`` s.
+    rate : float
+        Frames per second (:data:`FEATURE_RATE`).
+    duration : float
+        Length of the audio in seconds.
+    speech_db : float
+        The file's speech level (95th percentile of loudness in speech), dB.
+    hf_vowel_db : float
+        The speaker's typical ``hf_ratio_db`` on vowels (breathy voices are high).
+    warnings : list of str
+        Things about the audio worth telling the user (clipping, silence, ...).
+    """
+
+    columns: dict[str, np.ndarray]
+    rate: float
+    duration: float
+    speech_db: float = 0.0
+    hf_vowel_db: float = -30.0
+    warnings: list[str] = field(default_factory=list)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+    def __len__(self) -> int:
+        return len(self.columns["loudness_db"])
+
+    @property
+    def t(self) -> np.ndarray:
+        """Frame times in seconds, shape=(n,)."""
+        return np.arange(len(self)) / self.rate
+
+
+# -- frame-level analysis ----------------------------------------------------------------
+
+
+@lru_cache(maxsize=1)
+def _filters() -> tuple[np.ndarray, np.ndarray, np.float32]:
+    import librosa
+
+    freqs = librosa.fft_frequencies(sr=ANALYSIS_SR, n_fft=_NFFT)
+    mel = librosa.filters.mel(sr=ANALYSIS_SR, n_fft=_NFFT, n_mels=40, fmin=60.0, fmax=7600.0).astype(np.float32)
+    win = librosa.filters.get_window("hann", _WIN, fftbins=True)
+    norm = np.float32(np.sum(win) ** 2 / 4.0)  # a full-scale sine has 0 dB in its band
+    return freqs.astype(np.float32), mel, norm
+
+
+def _bins(freqs: np.ndarray, lo: float, hi: float) -> slice:
+    """FFT bins with ``lo <= f < hi`` (the bins are sorted: a slice, no copy)."""
+    return slice(int(np.searchsorted(freqs, lo)), int(np.searchsorted(freqs, hi)))
+
+
+def _db(x: np.ndarray) -> np.ndarray:
+    return (10.0 * np.log10(np.maximum(x, 1e-12))).astype(np.float32)
+
+
+def _segment_features(seg: np.ndarray) -> dict[str, np.ndarray]:
+    """Raw features of every frame centred on ``seg[j * hop]``.
+
+    Parameters
+    ----------
+    seg : np.ndarray, shape=(m,), dtype=float32
+        Mono audio at 16 kHz.
+
+    Returns
+    -------
+    dict of str to np.ndarray, shape=(m // hop + 1,)
+    """
+    import librosa
+    import soxr
+    from scipy import ndimage
+
+    freqs, mel_fb, norm = _filters()
+    spec = librosa.stft(seg, n_fft=_NFFT, hop_length=_HOP, win_length=_WIN, center=True, pad_mode="constant")
+    p = (spec.real**2 + spec.imag**2) / norm  # (n_freq, n_frames) float32
+    eps = np.float32(1e-12)
+
+    def band(lo: float, hi: float) -> np.ndarray:
+        return p[_bins(freqs, lo, hi)].sum(axis=0)
+
+    voice = band(100, 4000)
+    voice_db = _db(voice + eps)
+    out: dict[str, np.ndarray] = {
+        "loudness_db": voice_db,
+        "low_db": _db(band(200, 1000)),
+        "hf_ratio_db": _db(band(4000, 8000) + eps) - voice_db,
+        "nasal_ratio_db": _db(band(100, 400) + eps) - voice_db,
+        "mid_ratio_db": _db(band(1000, 3000) + eps) - voice_db,
+    }
+    wide_sl = _bins(freqs, 100, 8000)
+    wide = p[wide_sl]
+    wsum = wide.sum(axis=0) + eps
+    out["centroid_hz"] = ((freqs[wide_sl, None] * wide).sum(axis=0) / wsum).astype(np.float32)
+    logw = np.log(wide + eps)
+    out["flatness"] = (np.exp(logw.mean(axis=0)) / (wsum / wide.shape[0])).astype(np.float32)
+
+    # Formant-like peaks of the log spectrum smoothed across frequency (the smoothing
+    # removes the pitch harmonics): F1 in 250–1000 Hz, F2 in 900–2800 Hz.
+    lo_sl = _bins(freqs, 100, 3000)
+    env = ndimage.gaussian_filter1d(logw[lo_sl.start - wide_sl.start : lo_sl.stop - wide_sl.start], 5.0, axis=0, mode="nearest")
+    ef = freqs[lo_sl]
+    for name, lo, hi in (("f1_hz", 250, 1000), ("f2_hz", 900, 2800)):
+        sl = _bins(ef, lo, hi)
+        out[name] = ef[sl][np.argmax(env[sl], axis=0)].astype(np.float32)
+
+    mel = mel_fb @ p
+    out["onset"] = librosa.onset.onset_strength(S=librosa.power_to_db(mel, ref=1.0, top_db=None), sr=ANALYSIS_SR, center=False).astype(np.float32)
+
+    # Pitch at 4 kHz is plenty for voices (60–500 Hz) and 4× cheaper than at 16 kHz.
+    seg4 = soxr.resample(seg, ANALYSIS_SR, _YIN_SR, quality="LQ")
+    f0 = librosa.yin(seg4, fmin=_FMIN, fmax=_FMAX, sr=_YIN_SR, frame_length=_YIN_FRAME, hop_length=_HOP * _YIN_SR // ANALYSIS_SR, center=True, pad_mode="constant")
+    n = p.shape[1]
+    f0 = f0[:n] if len(f0) >= n else np.pad(f0, (0, n - len(f0)), mode="edge")
+    out["f0_raw"] = f0.astype(np.float32)
+    return out
+
+
+def _raw_features(blocks, *, block: int = _BLOCK) -> tuple[dict[str, np.ndarray], int, float]:
+    """Raw features of a stream of 16 kHz blocks; also the sample count and clipped share."""
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in RAW_COLUMNS}
+    buf = np.zeros(_CTX, np.float32)  # the file starts after zeros, as center=True would pad
+    total = 0
+    clipped = 0
+    k0 = _CTX // _HOP
+
+    def emit(seg: np.ndarray, nframes: int) -> None:
+        f = _segment_features(seg)
+        for k in RAW_COLUMNS:
+            parts[k].append(f[k][k0 : k0 + nframes])
+
+    for chunk in blocks:
+        total += len(chunk)
+        clipped += int(np.count_nonzero(np.abs(chunk) >= 0.999))
+        buf = np.concatenate((buf, chunk))
+        while len(buf) >= _CTX + block + _CTX:
+            emit(buf[: _CTX + block + _CTX], block // _HOP)
+            buf = buf[block:]
+    rest = len(buf) - _CTX
+    emit(np.concatenate((buf, np.zeros(_CTX, np.float32))), rest // _HOP + 1)
+    cols = {k: np.concatenate(v) if v else np.zeros(0, np.float32) for k, v in parts.items()}
+    return cols, total, clipped / max(total, 1)
+
+
+# -- whole-file features -----------------------------------------------------------------
+
+
+def _runs(mask: np.ndarray) -> np.ndarray:
+    """Start/end (exclusive) of the runs of True, shape=(k, 2)."""
+    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    return np.column_stack((np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def _fill_short(mask: np.ndarray, value: bool, shorter_than: int) -> np.ndarray:
+    """Set runs of ``value`` shorter than ``shorter_than`` frames to ``not value``."""
+    out = mask.copy()
+    r = _runs(mask == value)
+    short = r[(r[:, 1] - r[:, 0]) < shorter_than]
+    delta = np.zeros(len(mask) + 1, np.int64)
+    np.add.at(delta, short[:, 0], 1)
+    np.add.at(delta, short[:, 1], -1)
+    out[np.cumsum(delta[:-1]) > 0] = not value
+    return out
+
+
+def derive(raw: dict[str, np.ndarray], *, duration: float, clipped: float = 0.0, samplerate: int | None = None) -> Features:
+    """Whole-file features from the raw frame features (levels, voicing, syllables, pauses).
+
+    Parameters
+    ----------
+    raw : dict of str to np.ndarray, shape=(n,)
+        The :data:`RAW_COLUMNS`.
+    duration : float
+        Seconds of audio.
+    clipped : float
+        Share of samples at full scale.
+    samplerate : int, optional
+        The file's own sample rate (for a warning about narrow-band audio).
+    """
+    from scipy import ndimage, signal
+
+    n = len(raw["loudness_db"])
+    warnings: list[str] = []
+    db = raw["loudness_db"].astype(np.float32)
+    floor = float(np.percentile(db, 10)) if n else -120.0
+    peak = float(db.max()) if n else -120.0
+    above = db[db > floor + 10.0]
+    ref = float(np.percentile(above if len(above) > 0.05 * n else db, 95)) if n else -120.0
+
+    silent = peak < -70.0
+    if silent:
+        warnings.append(f"no speech found: the audio is silent (peak level {peak:.0f} dB); the mouth stays closed")
+    if clipped > 0.001:
+        warnings.append(f"the audio is clipped ({100 * clipped:.1f} % of samples at full scale); levels may be off")
+    if samplerate is not None and samplerate < 16_000:
+        warnings.append(f"the audio is sampled at {samplerate} Hz: nothing above {samplerate // 2} Hz, so fricatives are detected less well")
+
+    range_db = 30.0
+    envelope = np.clip((db - (ref - range_db)) / range_db, 0.0, 1.0).astype(np.float32)
+    gate = max(ref - 35.0, floor + 6.0, -75.0)
+    speech = (db > gate) & (not silent)
+    speech = _fill_short(speech, True, 4)  # blips under 40 ms are not speech
+    speech = _fill_short(speech, False, 4)  # nor are gaps under 40 ms pauses
+    if ref - floor < 6.0 and not silent:
+        warnings.append("the audio has no quiet parts (a steady tone or noise?): no pauses found")
+
+    hf = raw["hf_ratio_db"]
+    flat = raw["flatness"]
+    f0r = raw["f0_raw"]
+    # The speaker's own high-band level on loud (vowel) frames: breathy voices have far
+    # more energy at 4–8 kHz than others, so voicing and fricatives are judged against it.
+    loud = speech & (envelope > 0.7)
+    hf_vowel = float(np.median(hf[loud])) if loud.sum() >= 10 else -30.0
+    hf_vowel = min(max(hf_vowel, -40.0), -8.0)
+    voiced = speech & (hf < hf_vowel + 8.0) & (flat < 0.3) & (f0r > _FMIN * 1.02) & (f0r < _FMAX * 0.98) & (envelope > 0.2)
+    voiced = _fill_short(voiced, True, 3)
+    f0 = np.where(voiced, f0r, 0.0).astype(np.float32)
+
+    f1 = raw["f1_hz"]
+    openness = np.where(voiced, np.clip((f1 - 250.0) / 500.0, 0.0, 1.0), 0.0).astype(np.float32)
+
+    pause = _fill_short(~speech, True, 15)  # pauses are >= 150 ms
+    phrase_end = np.zeros(n, np.float32)
+    question = np.zeros(n, np.float32)
+    semis = np.where(f0 > 0, 12.0 * np.log2(np.maximum(f0, 1.0) / 100.0), np.nan)
+    # The end of the file ends a phrase too.
+    tail_pause = _runs(~speech)
+    ends = [(a, b) for a, b in _runs(pause) if b - a >= 25 and a > 0]
+    if len(tail_pause) and tail_pause[-1, 1] == n and tail_pause[-1, 0] > 0 and (not ends or ends[-1][1] != n):
+        ends.append((int(tail_pause[-1, 0]), n))
+    elif n and speech[-1]:
+        ends.append((n, n))
+    for a, b in ends:
+        if a > 0:
+            phrase_end[a - 1] = 1.0
+            # A question's pitch rises at the end: the last voiced 100 ms well above the
+            # lowest point of the 500 ms before.
+            tail = semis[max(0, a - 60) : a]
+            tail = tail[np.isfinite(tail)]
+            if len(tail) >= 15:
+                end = float(np.median(tail[-10:]))
+                low = float(np.percentile(tail[:-10], 10))
+                if end - low >= 2.5:
+                    question[a - 1] = 1.0
+
+    # Syllable nuclei: peaks of the smoothed envelope in voiced speech.
+    env_s = ndimage.gaussian_filter1d(envelope, 2.0)
+    peaks, props = signal.find_peaks(np.where(voiced, env_s, 0.0), prominence=0.06, distance=10)
+    nucleus = np.zeros(n, np.float32)
+    nucleus[peaks] = 1.0
+    stress = np.zeros(n, np.float32)
+    if len(peaks):
+        # Louder and higher than the other syllables within ±1.5 s: 0.5 is average.
+        w = 3 * FEATURE_RATE + 1
+        st = ndimage.maximum_filter1d(np.nan_to_num(semis, nan=-99.0), 7)[peaks]
+        st = np.where(st > -90.0, st, np.nan)
+        cnt = ndimage.uniform_filter1d(nucleus.astype(np.float64), w, mode="constant")[peaks] * w
+        loud_sum = np.zeros(n)
+        loud_sum[peaks] = db[peaks]
+        loud_mu = ndimage.uniform_filter1d(loud_sum, w, mode="constant")[peaks] * w / np.maximum(cnt, 1)
+        pitch_sum = np.zeros(n)
+        pitch_cnt = np.zeros(n)
+        okp = np.isfinite(st)
+        pitch_sum[peaks[okp]] = st[okp]
+        pitch_cnt[peaks[okp]] = 1.0
+        pitch_mu = ndimage.uniform_filter1d(pitch_sum, w, mode="constant")[peaks] / np.maximum(
+            ndimage.uniform_filter1d(pitch_cnt, w, mode="constant")[peaks], 1e-9)
+        z = (db[peaks] - loud_mu) / 3.0 + np.where(okp, (st - pitch_mu) / 2.0, 0.0)
+        stress[peaks] = 1.0 / (1.0 + np.exp(-2.0 * z))
+
+    cols = {
+        "loudness_db": db,
+        "envelope": envelope,
+        "speech": speech.astype(np.float32),
+        "voiced": voiced.astype(np.float32),
+        "f0_hz": f0,
+        "onset": raw["onset"],
+        "centroid_hz": raw["centroid_hz"],
+        "flatness": raw["flatness"],
+        "low_db": raw["low_db"],
+        "hf_ratio_db": raw["hf_ratio_db"],
+        "nasal_ratio_db": raw["nasal_ratio_db"],
+        "mid_ratio_db": raw["mid_ratio_db"],
+        "f1_hz": raw["f1_hz"],
+        "f2_hz": raw["f2_hz"],
+        "openness": openness,
+        "nucleus": nucleus,
+        "stress": stress.astype(np.float32),
+        "pause": pause.astype(np.float32),
+        "phrase_end": phrase_end,
+        "question": question,
+    }
+    cols = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in cols.items()}
+    return Features(columns=cols, rate=float(FEATURE_RATE), duration=duration, speech_db=ref, hf_vowel_db=hf_vowel, warnings=warnings)
+
+
+def features_from_array(y: np.ndarray, sr: int) -> Features:
+    """Features of audio in memory (mono or ``(n, channels)``; any sample rate).
+
+    Parameters
+    ----------
+    y : np.ndarray, shape=(n,) or (n, channels)
+    sr : int
+    """
+    import soxr
+
+    y = np.asarray(y)
+    x = y.astype(np.float32) / np.float32(np.iinfo(y.dtype).max) if y.dtype.kind in "iu" else y.astype(np.float32)
+    if x.ndim == 2:
+        x = x.mean(axis=1)
+    duration = len(x) / sr
+    if sr != ANALYSIS_SR:
+        x = soxr.resample(x, sr, ANALYSIS_SR, quality="HQ").astype(np.float32)
+    raw, total, clipped = _raw_features(iter([x]))
+    return derive(raw, duration=duration, clipped=clipped, samplerate=sr)
+
+
+def features_from_file(path: str | os.PathLike[str], *, progress: Progress | None = None) -> Features:
+    """Features of an audio file, streamed in blocks (bounded memory). No cache: see
+    :func:`animatronic.audio.cache.cached_features`."""
+    from animatronic.audio.load import check_audio
+
+    info = check_audio(path)
+    raw, total, clipped = _raw_features(stream_audio(path, progress=progress))
+    return derive(raw, duration=info.duration, clipped=clipped, samplerate=info.samplerate)

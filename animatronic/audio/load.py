@@ -1,0 +1,115 @@
+"""Reading audio for analysis: any file soundfile reads, mixed to mono, resampled.
+
+Analysis runs at :data:`ANALYSIS_SR` (16 kHz: the voice band and the fricative band up to
+8 kHz, and what pocketsphinx wants). Files are streamed in blocks, so a two-hour
+recording needs no more memory than a minute of it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from animatronic.audio.info import AudioInfo, audio_info
+from animatronic.errors import UserError
+
+__all__ = ["ANALYSIS_SR", "MIN_SR", "MAX_SR", "check_audio", "stream_audio", "read_audio", "audio_hash"]
+
+#: Sample rate of every analysis (Hz).
+ANALYSIS_SR = 16_000
+#: Range of input sample rates the analysis is made for.
+MIN_SR, MAX_SR = 8_000, 192_000
+
+#: ``progress(seconds_done, seconds_total)`` is called after every block.
+Progress = Callable[[float, float], None]
+
+_hash_memo: dict[tuple[str, int, int], str] = {}
+
+
+def check_audio(path: str | os.PathLike[str]) -> AudioInfo:
+    """Open an audio file's header and check that it can be analysed.
+
+    Raises
+    ------
+    UserError
+        Missing, empty, corrupt or unsupported file; no samples; a sample rate outside
+        8 kHz .. 192 kHz.
+    """
+    info = audio_info(path)
+    if info.frames <= 0:
+        raise UserError("audio file has no samples", file=info.path)
+    if not MIN_SR <= info.samplerate <= MAX_SR:
+        raise UserError(
+            f"sample rate {info.samplerate} Hz is not supported (expected {MIN_SR // 1000}..{MAX_SR // 1000} kHz)",
+            file=info.path,
+        )
+    return info
+
+
+def audio_hash(path: str | os.PathLike[str]) -> str:
+    """SHA-256 of the file's bytes (memoised per path, size and modification time)."""
+    from animatronic.fileio import file_sha256
+
+    p = Path(path)
+    st = p.stat()
+    key = (str(p.resolve()), st.st_size, st.st_mtime_ns)
+    h = _hash_memo.get(key)
+    if h is None:
+        h = _hash_memo[key] = file_sha256(p)
+    return h
+
+
+def stream_audio(
+    path: str | os.PathLike[str],
+    *,
+    sr: int = ANALYSIS_SR,
+    block_s: float = 20.0,
+    progress: Progress | None = None,
+) -> Iterator[np.ndarray]:
+    """Yield the file as mono float32 blocks at ``sr``.
+
+    Channels are averaged; the resampler (soxr) runs as a stream, so block edges are
+    seamless. Blocks are about ``block_s`` seconds long (the last is shorter).
+
+    Yields
+    ------
+    np.ndarray, shape=(m,), dtype=float32
+
+    Raises
+    ------
+    UserError
+        See :func:`check_audio`; also a file that turns out corrupt while decoding.
+    """
+    import soundfile as sf
+    import soxr
+
+    info = check_audio(path)
+    total = info.duration
+    native = max(1, int(block_s * info.samplerate))
+    rs = None if info.samplerate == sr else soxr.ResampleStream(info.samplerate, sr, 1, dtype="float32", quality="HQ")
+    done = 0
+    try:
+        with sf.SoundFile(str(info.path)) as fh:
+            while True:
+                x = fh.read(native, dtype="float32", always_2d=True)
+                last = len(x) < native
+                mono = x.mean(axis=1, dtype=np.float32) if x.shape[1] > 1 else x[:, 0]
+                done += len(x)
+                out = mono if rs is None else rs.resample_chunk(mono, last=last)
+                if len(out):
+                    yield np.ascontiguousarray(out, dtype=np.float32)
+                if progress is not None:
+                    progress(done / info.samplerate, total)
+                if last:
+                    break
+    except (sf.LibsndfileError, RuntimeError) as exc:
+        raise UserError(f"audio file is corrupt after {done / info.samplerate:.1f} s ({exc})", file=info.path) from None
+
+
+def read_audio(path: str | os.PathLike[str], *, sr: int = ANALYSIS_SR) -> np.ndarray:
+    """The whole file as one mono float32 array at ``sr`` (for short files and tests)."""
+    blocks = list(stream_audio(path, sr=sr))
+    return np.concatenate(blocks) if blocks else np.zeros(0, np.float32)

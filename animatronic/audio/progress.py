@@ -1,0 +1,58 @@
+"""A rich progress bar for long analyses, on stderr and only on a terminal."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+__all__ = ["AnalysisProgress"]
+
+
+class AnalysisProgress:
+    """``progress(seconds_done, seconds_total)`` callback that draws a bar.
+
+    Parameters
+    ----------
+    label : str
+        Text before the bar.
+    min_total : float
+        Audio shorter than this (seconds) gets no bar: it is over before one is seen.
+    force : bool
+        Draw even when stderr is not a terminal (rich then prints plain lines).
+    """
+
+    def __init__(self, label: str, *, min_total: float = 30.0, force: bool = False) -> None:
+        self.label = label
+        self.min_total = min_total
+        self.force = force
+        self._bar: Any = None
+        self._task: Any = None
+        self.calls = 0
+
+    def __call__(self, done: float, total: float) -> None:
+        self.calls += 1
+        if self._bar is None:
+            if total < self.min_total or not (self.force or sys.stderr.isatty()):
+                return
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+            self._bar = Progress(
+                TextColumn(self.label), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                TextColumn("{task.completed:.0f}/{task.total:.0f} s of audio"), TimeElapsedColumn(), TimeRemainingColumn(),
+                console=Console(stderr=True), transient=True,
+            )
+            self._bar.start()
+            self._task = self._bar.add_task("audio", total=total)
+        self._bar.update(self._task, completed=done)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+            self._bar = None
+
+    def __enter__(self) -> "AnalysisProgress":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,226 @@
+"""``animatronic new SHOW --audio AUDIO``: a complete, playable show from a voice recording."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+HELP = "make a new show from a voice recording, with every gesture generator"
+
+DESCRIPTION = """\
+Analyse AUDIO (wav, flac, ogg; any rate from 8 to 96 kHz; stereo is mixed to mono) and
+write SHOW: the audio's path (relative to the show) and content hash, the rig, one servo
+channel per string (Dynamixel ids 1..N on the virtual bus 'sim' at 1 Mbps, X-series
+positions, spool radius 10 mm) and one generated track per gesture the rig has:
+
+  jaw     mouth opening from the voice's mouth classes and loudness (control jaw)
+  nod     forward nods on stressed syllables                         (control nod)
+  brow    brow raised on pitch peaks and loud emphasis                (control brow)
+  tilt    a small tilt at phrase ends, larger for questions            (control tilt)
+  turn    slow small turns at phrase boundaries                      (control turn)
+  breath  idle breathing in long pauses                               (control breath)
+
+Generated tracks keep only their parameters; the values are re-derived from the audio
+(features are cached by the audio's hash, so a re-run is instant). Edit the parameters in
+the show, or add keyframes to a generated track as an offset layer; 'animatronic regen'
+re-derives them after the audio or the parameters changed.
+
+--phonemes chooses where the mouth classes come from: 'features' (default, from the
+audio), 'pocketsphinx' (phone recognition, English model, needs the 'phonemes' extra),
+or a Rhubarb Lip Sync TSV / Audacity label file.
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from animatronic.commands.common import positive_float
+
+    p = sub.add_parser("new", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("show", metavar="SHOW", help="the show file to write (*.show)")
+    p.add_argument("--audio", required=True, metavar="AUDIO", help="the voice recording (wav, flac, ogg)")
+    p.add_argument("--rig", default="head", metavar="RIG", help="built-in rig name or path of a .rig file (default: head)")
+    p.add_argument(
+        "--phonemes", default="features", metavar="SOURCE",
+        help="mouth classes from: features (default) | pocketsphinx | FILE.tsv (Rhubarb) | FILE.txt (Audacity labels)",
+    )
+    p.add_argument("--title", metavar="TEXT", help="show title (default: from the audio's file name)")
+    p.add_argument("--rate", type=positive_float, default=100.0, metavar="HZ", help="frame rate (default: 100)")
+    p.add_argument("--plot", metavar="OUT.png", help="also draw the tracks under the waveform to a PNG")
+    p.add_argument("--force", action="store_true", help="overwrite SHOW if it exists")
+    p.add_argument("--no-cache", action="store_true", help="analyse again even if the audio is in the cache")
+    p.add_argument("-q", "--quiet", action="store_true", help="no summary")
+    p.set_defaults(func=run)
+
+
+def relative_to(path: Path, folder: Path) -> str:
+    """``path`` relative to ``folder`` when possible (POSIX separators), else absolute."""
+    try:
+        return Path(os.path.relpath(path.resolve(), folder.resolve())).as_posix()
+    except ValueError:  # another drive on Windows
+        return str(path.resolve())
+
+
+def run(args: argparse.Namespace) -> int:
+    from animatronic.audio.generators import DEFAULT_KINDS, GENERATORS
+    from animatronic.audio.load import audio_hash, check_audio
+    from animatronic.errors import UserError
+    from animatronic.fileio import check_output_path
+    from animatronic.rig import load_rig
+    from animatronic.show.model import Bus, Generator, Show, Track
+
+    show_path = Path(args.show)
+    audio_path = Path(args.audio)
+    check_output_path(show_path, protect=(audio_path,))
+    if show_path.exists() and not args.force:
+        raise UserError("show file exists; use 'animatronic regen' to update it, or --force to replace it", file=show_path)
+    folder = show_path.parent if str(show_path.parent) else Path(".")
+    info = check_audio(audio_path)
+    rig = load_rig(args.rig)  # built-in name or path relative to the working directory
+    rig_ref = args.rig if not (args.rig.endswith(".rig") or "/" in args.rig) else relative_to(Path(args.rig), folder)
+
+    phonemes = args.phonemes
+    if phonemes not in ("features", "pocketsphinx"):
+        from animatronic.audio.phonemes import read_label_file
+
+        read_label_file(phonemes)  # fail now, with its line, not at render time
+        phonemes = relative_to(Path(phonemes), folder)
+    elif phonemes == "pocketsphinx":
+        from animatronic.audio.phonemes import pocketsphinx_available
+
+        if not pocketsphinx_available():
+            raise UserError("--phonemes pocketsphinx needs the pocketsphinx package: pip install 'animatronic[phonemes]'")
+
+    t0 = time.perf_counter()
+    features = _analyse(audio_path, phonemes, use_cache=not args.no_cache)
+    t_analysis = time.perf_counter() - t0
+
+    show = Show(
+        rig=rig_ref, rate=float(args.rate), audio=relative_to(audio_path, folder), audio_sha256=audio_hash(audio_path),
+        title=args.title if args.title is not None else audio_path.stem.replace("_", " "),
+        bus=Bus(port="sim", baud=1_000_000, lead_ms=0.0), channels=default_channels(rig),
+    )
+    skipped = []
+    for kind in DEFAULT_KINDS:
+        if kind not in rig.controls:
+            skipped.append(kind)
+            continue
+        params = {"phonemes": phonemes} if kind == "jaw" else {}
+        show.tracks.append(Track(name=kind, control=kind, generator=Generator(kind=kind, params=params)))
+    if not show.tracks:
+        raise UserError(
+            f"rig {rig.name!r} has none of the controls the generators drive ({', '.join(GENERATORS)}); "
+            "add a 'jaw' control to the rig, or make the show by hand",
+        )
+    show.path = show_path.resolve()
+    text = _header(args, audio_path) + _dumps(show)
+    result = _check(show, rig)
+    from animatronic.fileio import atomic_write_text
+
+    atomic_write_text(show_path, text)
+
+    from animatronic.commands.common import print_warnings
+
+    print_warnings([*(_w(m) for m in features.warnings), *result.warnings])
+    if args.plot:
+        write_plot(args.plot, show, rig, result)
+    if not args.quiet:
+        names = ", ".join(tr.name for tr in show.tracks)
+        note = f"; rig {rig.name!r} has no control for {', '.join(skipped)}" if skipped else ""
+        print(
+            f"wrote {show_path}: {info.duration:.1f} s of audio, {len(show.tracks)} generated tracks ({names}), "
+            f"{len(show.channels)} channels on bus 'sim'; analysis {t_analysis:.2f} s{note}",
+            file=sys.stderr,
+        )
+    return 0
+
+
+def _w(message: str):
+    from animatronic.errors import ShowWarning
+
+    return ShowWarning(message, kind="audio")
+
+
+def _analyse(audio_path: Path, phonemes: str, *, use_cache: bool):
+    from animatronic.audio.cache import cached_features, cached_phones
+    from animatronic.audio.progress import AnalysisProgress
+
+    with AnalysisProgress(f"analysing {audio_path.name}") as bar:
+        features = cached_features(audio_path, progress=bar, use_cache=use_cache)
+    if phonemes == "pocketsphinx":
+        with AnalysisProgress(f"recognising phones in {audio_path.name}", min_total=5.0) as bar:
+            cached_phones(audio_path, progress=bar, use_cache=use_cache)
+    return features
+
+
+def default_channels(rig) -> dict:
+    """One Dynamixel X-series channel per string: ids 1..N in rig order, zero 2048 at the
+    taut rest pose, spool radius 10 mm, limits from a little slack to the full travel."""
+    import math
+
+    from animatronic.show.model import TICKS_PER_TURN, Channel
+
+    out = {}
+    for i, (sid, spec) in enumerate(rig.strings.items(), start=1):
+        zero = 2048.0
+        travel_ticks = spec.travel_mm / (2.0 * math.pi * 10.0) * TICKS_PER_TURN
+        out[sid] = Channel(
+            string=sid, id=i, zero=zero, direction=1, spool_radius_mm=10.0,
+            min=zero - 64.0, max=float(math.ceil(zero + travel_ticks + 64.0)),
+        )
+    return out
+
+
+def _header(args: argparse.Namespace, audio: Path) -> str:
+    cmd = f"animatronic new {Path(args.show).name} --audio {audio.name}"
+    if args.rig != "head":
+        cmd += f" --rig {args.rig}"
+    if args.phonemes != "features":
+        cmd += f" --phonemes {args.phonemes}"
+    return (
+        f"# Made by: {cmd}\n"
+        "# Generated tracks store only their parameters; edit them here, then run\n"
+        "# 'animatronic regen' (or just render/play: values are re-derived from the audio).\n"
+        "# Keys on a generated track are an offset layer on top of the generated values.\n"
+    )
+
+
+def _dumps(show) -> str:
+    from animatronic.show.file import dumps_show
+
+    return dumps_show(show)
+
+
+def _check(show, rig):
+    """Render once: proves the show plays, and collects its warnings."""
+    from animatronic.pipeline import render_show
+
+    return render_show(show, rig)
+
+
+def write_plot(out: str, show, rig, result) -> None:
+    """The show's generated tracks under the waveform, plus a zoom on the first speech."""
+    import numpy as np
+
+    from animatronic.audio.cache import cached_features
+    from animatronic.audio.generators import mouth_classes, resolve_params
+    from animatronic.audio.plot import plot_tracks
+    from animatronic.fileio import check_output_path
+
+    check_output_path(out, protect=(Path(show.path), show.audio_path()))
+    features = cached_features(show.audio_path())
+    frames = result.frames
+    tracks = {}
+    classes = None
+    for i, tr in enumerate(show.tracks):
+        if tr.control is not None and tr.control in frames.controls and tr.control not in tracks:
+            tracks[tr.control] = frames.controls[tr.control]
+        if tr.generator is not None and tr.generator.kind == "jaw" and classes is None:
+            _, params = resolve_params(show, i, tr)
+            classes = mouth_classes(features, params["phonemes"], show=show)
+    speech = np.flatnonzero(features["speech"] > 0)
+    start = float(speech[0] / features.rate) if len(speech) else 0.0
+    zoom = (max(0.0, start - 0.3), min(features.duration, start + 6.0)) if features.duration > 8.0 else None
+    plot_tracks(out, audio=show.audio_path(), features=features, t=frames.t, tracks=tracks, classes=classes, title=show.title, zoom=zoom)
+    print(f"wrote {out}", file=sys.stderr)
