@@ -50,3 +50,9 @@ def simple_show(write_show) -> Path:
         ]
         """
     )
+
+
+@pytest.fixture(autouse=True)
+def _animatronic_cache(tmp_path_factory, monkeypatch):
+    """Feature caches of the tests go to a temporary folder, never to ~/.cache."""
+    monkeypatch.setenv("ANIMATRONIC_CACHE", str(tmp_path_factory.mktemp("cache")))

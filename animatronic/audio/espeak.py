@@ -26,6 +26,7 @@ _EVENT_LIST_TERMINATED = 0
 _EVENT_PHONEME = 7
 _POS_CHARACTER = 1
 _CHARS_UTF8 = 1
+_SSML = 0x10
 _PARAM_RATE = 1
 _PARAM_PITCH = 3
 
@@ -137,7 +138,7 @@ def espeak_available() -> bool:
     return True
 
 
-def synthesize(text: str, *, voice: str = "en-us", wpm: int = 165, pitch: int = 50) -> Speech:
+def synthesize(text: str, *, voice: str = "en-us", wpm: int = 165, pitch: int = 50, ssml: bool = False) -> Speech:
     """Speak ``text`` with espeak-ng and return the audio with its phoneme starts.
 
     Parameters
@@ -150,6 +151,8 @@ def synthesize(text: str, *, voice: str = "en-us", wpm: int = 165, pitch: int = 
         Speaking rate in words per minute.
     pitch : int
         Base pitch, 0..100.
+    ssml : bool
+        ``text`` is SSML (``<speak>... <break time="1s"/> ...</speak>``).
 
     Raises
     ------
@@ -165,7 +168,7 @@ def synthesize(text: str, *, voice: str = "en-us", wpm: int = 165, pitch: int = 
         _chunks.clear()
         _events.clear()
         data = text.encode("utf-8") + b"\0"
-        err = lib.espeak_Synth(data, len(data), 0, _POS_CHARACTER, 0, _CHARS_UTF8, None, None)
+        err = lib.espeak_Synth(data, len(data), 0, _POS_CHARACTER, 0, _CHARS_UTF8 | (_SSML if ssml else 0), None, None)
         if err != 0:
             raise UserError(f"espeak-ng could not speak the text (error {err})")
         samples = np.concatenate(_chunks) if _chunks else np.zeros(0, np.int16)

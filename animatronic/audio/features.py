@@ -281,7 +281,7 @@ def derive(raw: dict[str, np.ndarray], *, duration: float, clipped: float = 0.0,
 
     range_db = 30.0
     envelope = np.clip((db - (ref - range_db)) / range_db, 0.0, 1.0).astype(np.float32)
-    gate = max(ref - 35.0, floor + 6.0, -75.0)
+    gate = max(ref - 35.0, min(floor + 6.0, ref - 6.0), -75.0)
     speech = (db > gate) & (not silent)
     speech = _fill_short(speech, True, 4)  # blips under 40 ms are not speech
     speech = _fill_short(speech, False, 4)  # nor are gaps under 40 ms pauses
