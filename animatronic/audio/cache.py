@@ -7,7 +7,6 @@ always safe. A cache that cannot be written (read-only home, full disk) only cos
 
 from __future__ import annotations
 
-import io
 import json
 import os
 from pathlib import Path
@@ -41,13 +40,12 @@ def _entry(kind: str, key: str) -> Path:
 
 
 def _save(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    from animatronic.fileio import atomic_write_bytes
+    from animatronic.fileio import atomic_write
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        buf = io.BytesIO()
-        np.savez(buf, **arrays)
-        atomic_write_bytes(path, buf.getvalue())
+        with atomic_write(path, "wb") as fh:
+            np.savez(fh, **arrays)
     except OSError:
         pass  # no cache, just slower next time
 

@@ -339,8 +339,16 @@ def _breath(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
     runs = _runs(quiet)
     need = int(p["min_pause_ms"] * rate / 1000)
     long_runs = runs[(runs[:, 1] - runs[:, 0]) >= need] if len(runs) else runs
-    mask = _paint(n, long_runs[:, 0], long_runs[:, 1]).astype(float) if len(long_runs) else np.zeros(n)
-    window = np.clip(_smooth(mask, p["fade_ms"], rate) * mask, 0.0, 1.0)
+    # Inside each long pause: ramp up from its start and down to its end over fade_ms,
+    # so breathing never jumps when the voice starts again.
+    window = np.zeros(n)
+    if len(long_runs):
+        lengths = long_runs[:, 1] - long_runs[:, 0]
+        frames = np.concatenate([np.arange(a, b) for a, b in long_runs])
+        pos = frames - np.repeat(long_runs[:, 0], lengths)
+        left = np.repeat(lengths, lengths) - pos - 1
+        fade = max(1.0, p["fade_ms"] * rate / 1000.0)
+        window[frames] = np.sin(0.5 * np.pi * np.clip(np.minimum(pos, left) / fade, 0.0, 1.0)) ** 2
     t = np.arange(n) / rate
     wave = 0.5 * (1.0 - np.cos(2.0 * np.pi * t / p["period_s"]))
     return np.clip(p["amount"] * window * wave, 0.0, 1.0)

@@ -229,7 +229,7 @@ def recognise_phones(path: str | os.PathLike[str], *, progress=None) -> tuple[np
         dec.start_utt()
         dec.process_raw(pcm, full_utt=True)
         dec.end_utt()
-        for seg in dec.seg():
+        for seg in dec.seg() or ():  # None when nothing was recognised
             starts.append(offset + seg.start_frame * frame_s)
             ends.append(offset + (seg.end_frame + 1) * frame_s)
             phones.append(seg.word)
