@@ -25,40 +25,58 @@ def time_decimals(rate: float) -> int:
     return 6
 
 
-def _column_chars(x: np.ndarray, decimals: int) -> tuple[np.ndarray, np.ndarray]:
-    """ASCII of one column, right-aligned in a fixed width, and a mask of real characters.
+# '0000' .. '9999' as one uint32 each: digits come four at a time from one lookup.
+_LUT = np.array([list(f"{i:04d}".encode()) for i in range(10000)], dtype=np.uint8).view(np.uint32).ravel()
 
-    Returns
-    -------
-    chars : np.ndarray of uint8, shape=(n, width)
-    keep : np.ndarray of bool, shape=(n, width)
-    """
+
+def _layout(x: np.ndarray, decimals: int) -> tuple[np.ndarray, int, bool]:
+    """Scaled integers of a column, the digits its largest value needs, any negatives."""
     q = np.rint(np.asarray(x, dtype=float) * 10.0**decimals).astype(np.int64)
-    neg = q < 0
-    a = np.abs(q)
-    top = int(a.max()) if len(a) else 0
-    ndig = max(len(str(top)), decimals + 1)
-    pows = 10 ** np.arange(ndig - 1, -1, -1, dtype=np.int64)
-    digits = (a[:, None] // pows[None, :]) % 10
-    # Number of digits each value needs (at least one before the point).
-    lens = np.maximum(np.searchsorted(pows[::-1], a, side="right"), decimals + 1)
-    width = 1 + ndig + (1 if decimals else 0)
-    chars = np.empty((len(a), width), dtype=np.uint8)
-    keep = np.empty((len(a), width), dtype=bool)
-    chars[:, 0] = ord("-")
-    keep[:, 0] = neg
-    first = ndig - lens  # index of the first significant digit
-    cols = np.arange(ndig)
-    sig = cols[None, :] >= first[:, None]
+    if not len(q):
+        return q, decimals + 1, False
+    lo, hi = int(q.min()), int(q.max())
+    return q, max(len(str(max(abs(lo), abs(hi)))), decimals + 1), lo < 0
+
+
+def _width(ndig: int, decimals: int, signed: bool) -> int:
+    return int(signed) + ndig + (1 if decimals else 0)
+
+
+def _write_column(chars: np.ndarray, keep: np.ndarray, q: np.ndarray, ndig: int, decimals: int, signed: bool) -> None:
+    """Fill ``chars``/``keep`` (shape (width, n): one row per character position, so every
+    write is contiguous) with one column, right-aligned.
+
+    The layout is ``[sign][digits][.decimals]``; ``keep`` masks the sign of positive
+    numbers and leading zeros.
+    """
+    n = len(q)
+    a = np.abs(q) if signed else q
+    nchunk = -(-ndig // 4)
+    digits = np.empty((n, nchunk), dtype=np.uint32)
+    rest = a
+    for k in range(nchunk - 1, -1, -1):
+        if k == 0:
+            low = rest
+        else:
+            rest, low = np.divmod(rest, 10000)
+        digits[:, k] = _LUT[low]
+    d8 = digits.view(np.uint8)[:, nchunk * 4 - ndig :]
+    row = 0
+    if signed:
+        chars[0] = ord("-")
+        keep[0] = q < 0
+        row = 1
     int_digits = ndig - decimals
-    chars[:, 1 : 1 + int_digits] = digits[:, :int_digits] + _ZERO
-    keep[:, 1 : 1 + int_digits] = sig[:, :int_digits]
+    chars[row : row + int_digits] = d8[:, :int_digits].T
+    # A leading digit is kept when the value reaches its place (the units digit always).
+    for j in range(int_digits - 1):
+        np.greater_equal(a, 10 ** (ndig - 1 - j), out=keep[row + j])
+    keep[row + int_digits - 1] = True
     if decimals:
-        chars[:, 1 + int_digits] = ord(".")
-        keep[:, 1 + int_digits] = True
-        chars[:, 2 + int_digits :] = digits[:, int_digits:] + _ZERO
-        keep[:, 2 + int_digits :] = True
-    return chars, keep
+        row += int_digits
+        chars[row] = ord(".")
+        chars[row + 1 : row + 1 + decimals] = d8[:, int_digits:].T
+        keep[row : row + 1 + decimals] = True
 
 
 def format_csv(header: Sequence[str], columns: Sequence[np.ndarray], decimals: Sequence[int]) -> bytes:
@@ -81,19 +99,20 @@ def format_csv(header: Sequence[str], columns: Sequence[np.ndarray], decimals: S
     if not columns or len(columns[0]) == 0:
         return head
     n = len(columns[0])
-    parts_c, parts_k = [], []
-    sep_c = np.full((n, 1), ord(","), dtype=np.uint8)
-    end_c = np.full((n, 1), ord("\n"), dtype=np.uint8)
-    ones = np.ones((n, 1), dtype=bool)
-    for i, (col, dec) in enumerate(zip(columns, decimals)):
-        c, k = _column_chars(col, dec)
-        parts_c.append(c)
-        parts_k.append(k)
-        parts_c.append(sep_c if i < len(columns) - 1 else end_c)
-        parts_k.append(ones)
-    chars = np.hstack(parts_c)
-    keep = np.hstack(parts_k)
-    return head + chars[keep].tobytes()
+    laid = [_layout(c, d) for c, d in zip(columns, decimals)]
+    widths = [_width(nd, d, sg) for (_, nd, sg), d in zip(laid, decimals)]
+    total = sum(widths) + len(columns)  # one separator or newline after each column
+    chars = np.empty((total, n), dtype=np.uint8)
+    keep = np.empty((total, n), dtype=bool)
+    pos = 0
+    for (q, nd, sg), d, w in zip(laid, decimals, widths):
+        _write_column(chars[pos : pos + w], keep[pos : pos + w], q, nd, d, sg)
+        pos += w
+        chars[pos] = ord(",")
+        keep[pos] = True
+        pos += 1
+    chars[-1] = ord("\n")
+    return head + np.ascontiguousarray(chars.T)[np.ascontiguousarray(keep.T)].tobytes()
 
 
 def write_csv(fh: BinaryIO, header: Sequence[str], columns: Sequence[np.ndarray], decimals: Sequence[int], *, chunk: int = 200_000) -> None:

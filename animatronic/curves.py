@@ -59,6 +59,49 @@ def smooth_tangents(t: np.ndarray, v: np.ndarray) -> np.ndarray:
     return m
 
 
+def segment_coefficients(t_keys: np.ndarray, v_keys: np.ndarray, ease: np.ndarray) -> np.ndarray:
+    """Cubic coefficients of every segment of a keyframe curve.
+
+    Every easing is a cubic in the segment's local time ``u`` in [0, 1): step holds,
+    linear is ``u``, ease-in ``u²``, ease-out ``2u − u²``, smooth is cubic Hermite.
+    Segment 0 holds the first value before the first key, segment ``n`` the last after it.
+
+    Returns
+    -------
+    np.ndarray, shape=(4, n_keys + 1)
+        ``c0 + c1 u + c2 u² + c3 u³`` per segment.
+    """
+    nk = len(t_keys)
+    c = np.zeros((4, nk + 1))
+    c[0, 0] = v_keys[0]
+    c[0, 1:] = v_keys
+    if nk < 2:
+        return c
+    v0 = v_keys[:-1]
+    dv = np.diff(v_keys)
+    e = ease[:-1]
+    seg = slice(1, nk)
+    lin = e == _LINEAR
+    c[1, seg][lin] = dv[lin]
+    sel = e == _IN
+    c[2, seg][sel] = dv[sel]
+    sel = e == _OUT
+    c[1, seg][sel] = 2 * dv[sel]
+    c[2, seg][sel] = -dv[sel]
+    sel = e == _SMOOTH
+    if sel.any():
+        m = smooth_tangents(t_keys, v_keys)
+        h = np.diff(t_keys)
+        hm0 = (h * m[:-1])[sel]
+        hm1 = (h * m[1:])[sel]
+        d = dv[sel]
+        c[1, seg][sel] = hm0
+        c[2, seg][sel] = 3 * d - 2 * hm0 - hm1
+        c[3, seg][sel] = -2 * d + hm0 + hm1
+    c[0, seg] = v0
+    return c
+
+
 def sample_keys(t_keys: np.ndarray, v_keys: np.ndarray, ease: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Sample a keyframe curve at times ``t``.
 
@@ -80,36 +123,31 @@ def sample_keys(t_keys: np.ndarray, v_keys: np.ndarray, ease: np.ndarray, t: np.
     nk = len(t_keys)
     if nk == 0:
         return np.zeros_like(t)
-    if nk == 1:
-        return np.full_like(t, float(v_keys[0]))
-    idx = np.clip(np.searchsorted(t_keys, t, side="right") - 1, 0, nk - 2)
-    t0 = t_keys[idx]
-    h = t_keys[idx + 1] - t0
-    u = np.clip((t - t0) / h, 0.0, 1.0)
-    v0 = v_keys[idx]
-    dv = v_keys[idx + 1] - v0
-    e = ease[idx]
-    out = v0 + dv * u  # linear by default
-    sel = e == _STEP
-    if sel.any():
-        out[sel] = np.where(u[sel] >= 1.0, v0[sel] + dv[sel], v0[sel])
-    sel = e == _IN
-    if sel.any():
-        out[sel] = v0[sel] + dv[sel] * u[sel] ** 2
-    sel = e == _OUT
-    if sel.any():
-        uu = 1.0 - u[sel]
-        out[sel] = v0[sel] + dv[sel] * (1.0 - uu * uu)
-    sel = e == _SMOOTH
-    if sel.any():
-        m = smooth_tangents(t_keys, v_keys)
-        us, hs = u[sel], h[sel]
-        u2 = us * us
-        u3 = u2 * us
-        h00 = 2 * u3 - 3 * u2 + 1
-        h10 = u3 - 2 * u2 + us
-        h01 = -2 * u3 + 3 * u2
-        h11 = u3 - u2
-        i = idx[sel]
-        out[sel] = h00 * v_keys[i] + h10 * hs * m[i] + h01 * v_keys[i + 1] + h11 * hs * m[i + 1]
+    c = segment_coefficients(np.asarray(t_keys, float), np.asarray(v_keys, float), np.asarray(ease))
+    # Segment start times and 1/length; the hold segments have u = 0.
+    t0 = np.concatenate(([0.0], t_keys))
+    inv = np.zeros(nk + 1)
+    if nk > 1:
+        inv[1:nk] = 1.0 / np.diff(t_keys)
+    if len(t) > 1 and np.all(t[1:] >= t[:-1]):
+        # Sorted times (a frame grid): each segment is one contiguous run of frames.
+        counts = np.diff(np.concatenate(([0], np.searchsorted(t, t_keys, side="left"), [len(t)])))
+
+        def take(a: np.ndarray) -> np.ndarray:
+            return np.repeat(a, counts)
+    else:
+        idx = np.searchsorted(t_keys, t, side="right")
+
+        def take(a: np.ndarray) -> np.ndarray:
+            return a[idx]
+
+    u = (t - take(t0)) * take(inv)
+    # Horner on the gathered coefficients.
+    out = take(c[3])
+    out *= u
+    out += take(c[2])
+    out *= u
+    out += take(c[1])
+    out *= u
+    out += take(c[0])
     return out

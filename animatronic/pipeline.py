@@ -37,8 +37,7 @@ def show_duration(show: Show) -> float:
         try:
             return audio_info(path).duration
         except UserError as exc:
-            where = f"audio.path = {show.audio!r}"
-            raise UserError(exc.message, file=exc.file, where=where) from None
+            raise UserError(f"{exc.message}: {exc.file}", file=show.path, where="audio.path") from None
     last = show.last_key_time()
     if last <= 0:
         raise UserError("the show has no audio, no duration and no keyframes: nothing to render", file=show.path)

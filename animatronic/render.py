@@ -123,20 +123,11 @@ def rate_limit(x: np.ndarray, max_step: np.ndarray) -> np.ndarray:
     np.ndarray, shape=(n, k)
         ``y[0] = x[0]``, ``y[i] = y[i-1] + clip(x[i] - y[i-1], -step, step)``.
     """
-    x = np.ascontiguousarray(x, dtype=float)
+    rows = np.ascontiguousarray(np.asarray(x, dtype=float).T)
     step = np.asarray(max_step, dtype=float)
-    # Columns that never exceed their step need no work.
-    d = np.abs(np.diff(x, axis=0))
-    cols = np.flatnonzero((d > step[None, :] + 1e-12).any(axis=0)) if len(x) > 1 else np.array([], int)
-    if len(cols) == 0:
-        return x
-    y = x.copy()
-    y[:, cols] = _rate_limit_kernel(x[:, cols].copy(), step[cols].copy())
-    return y
-
-
-def _rate_limit_kernel(x: np.ndarray, step: np.ndarray) -> np.ndarray:
-    return _kernel()(x, step)
+    for j in range(rows.shape[0]):
+        _kernel()(rows[j], float(step[j]))
+    return rows.T.copy()
 
 
 _KERNEL = None
@@ -150,20 +141,13 @@ def _kernel():
         import numba
 
         @numba.njit(cache=True, nogil=True)
-        def kernel(x, step):  # pragma: no cover - compiled
-            n, k = x.shape
-            y = np.empty_like(x)
-            for j in range(k):
-                y[0, j] = x[0, j]
-                s = step[j]
-                for i in range(1, n):
-                    d = x[i, j] - y[i - 1, j]
-                    if d > s:
-                        d = s
-                    elif d < -s:
-                        d = -s
-                    y[i, j] = y[i - 1, j] + d
-            return y
+        def kernel(y, step):  # pragma: no cover - compiled
+            for i in range(1, y.shape[0]):
+                d = y[i] - y[i - 1]
+                if d > step:
+                    y[i] = y[i - 1] + step
+                elif d < -step:
+                    y[i] = y[i - 1] - step
 
         _KERNEL = kernel
     return _KERNEL
@@ -201,92 +185,99 @@ def render(
     ids = rig.string_ids
     col = {s: j for j, s in enumerate(ids)}
     warnings: list[ShowWarning] = []
+    # Arrays are (channel, frame): every per-string or per-control operation is contiguous.
 
     # 1–2: control sums.
-    ctrl_names = list(rig.controls)
-    ctrl = np.empty((n, len(ctrl_names)))
-    for i, name in enumerate(ctrl_names):
-        ctrl[:, i] = rig.controls[name].rest
-    raw = np.zeros((n, len(ids)))
+    ctrl = {name: np.full(n, c.rest) for name, c in rig.controls.items()}
+    demand = np.zeros((len(ids), n))
     contributors: dict[str, list[tuple[Track, np.ndarray]]] = {}
     for tr in show.tracks:
         if tr.mute:
             continue
         v = track_values(tr, t, generated.get(tr.name))
         if tr.control is not None:
-            ctrl[:, ctrl_names.index(tr.control)] += v
+            ctrl[tr.control] += v
         else:
-            raw[:, col[tr.string]] += v
+            demand[col[tr.string]] += v
         contributors.setdefault(tr.target, []).append((tr, v))
 
-    for i, name in enumerate(ctrl_names):
-        c = rig.controls[name]
-        over = (ctrl[:, i] > c.hi + 1e-9) | (ctrl[:, i] < c.lo - 1e-9)
+    for name, c in rig.controls.items():
+        cv = ctrl[name]
+        if name not in contributors:
+            continue
+        over = (cv > c.hi + 1e-9) | (cv < c.lo - 1e-9)
         if over.any():
             spans = runs(over)
             names = ", ".join(tr.name for tr, _ in contributors.get(name, []))
             warnings.append(ShowWarning(
-                f"control {name!r}: tracks {names} add up to {ctrl[over, i].min():.2f}..{ctrl[over, i].max():.2f}, "
+                f"control {name!r}: tracks {names} add up to {cv[over].min():.2f}..{cv[over].max():.2f}, "
                 f"outside {c.lo:g}..{c.hi:g}, at {describe_spans(t, spans)}; clamped",
                 kind="control", start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
             ))
-    np.clip(ctrl, [rig.controls[c].lo for c in ctrl_names], [rig.controls[c].hi for c in ctrl_names], out=ctrl)
+        np.clip(cv, c.lo, c.hi, out=cv)
 
-    # 3: mix to pulls.
-    pos, neg = rig.mix_matrices(ctrl_names)
-    demand = np.maximum(ctrl, 0.0) @ pos + np.maximum(-ctrl, 0.0) @ neg + raw
+    # 3: mix to pulls (each control touches a few strings: sparse adds, no matrix product).
+    for name, c in rig.controls.items():
+        cv = ctrl[name]
+        if c.positive and cv.max() > 0:
+            pos = np.maximum(cv, 0.0)
+            for sid, k in c.positive.items():
+                demand[col[sid]] += k * pos
+        if c.negative and cv.min() < 0:
+            neg = np.maximum(-cv, 0.0)
+            for sid, k in c.negative.items():
+                demand[col[sid]] += k * neg
     travel = rig.travel()
-    pulls = np.clip(demand, 0.0, travel)
-    over = demand > travel + 1e-9
-    for j in np.flatnonzero(over.any(axis=0)):
-        sid = ids[j]
-        spans = runs(over[:, j])
-        names = _tracks_on_string(rig, contributors, sid, over[:, j])
+    pulls = np.clip(demand, 0.0, travel[:, None])
+    for j, sid in enumerate(ids):
+        over = demand[j] > travel[j] + 1e-9
+        if not over.any():
+            continue
+        spans = runs(over)
+        names = _tracks_on_string(rig, contributors, sid, over)
         warnings.append(ShowWarning(
-            f"string {sid}: {names} ask up to {demand[:, j].max():.2f} mm, more than its travel "
+            f"string {sid}: {names} ask up to {demand[j].max():.2f} mm, more than its travel "
             f"{travel[j]:g} mm, at {describe_spans(t, spans)}; clamped",
             kind="travel", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
         ))
 
     # 4: speed.
-    max_speed = np.array([
-        min(rig.strings[s].max_speed_mm_s, show.channels[s].max_speed_mm_s or np.inf) if s in show.channels
-        else rig.strings[s].max_speed_mm_s
-        for s in ids
-    ])
-    if n > 1:
-        speed = np.abs(np.diff(pulls, axis=0)) * rate
-        fast = speed > max_speed[None, :] * (1 + 1e-9)
-        for j in np.flatnonzero(fast.any(axis=0)):
-            sid = ids[j]
-            spans = runs(fast[:, j])
-            names = _tracks_on_string(rig, contributors, sid, np.concatenate(([False], fast[:, j])))
-            warnings.append(ShowWarning(
-                f"string {sid}: {names} ask up to {speed[:, j].max():.0f} mm/s, faster than its limit "
-                f"{max_speed[j]:g} mm/s, at {describe_spans(t[1:], spans)}; slowed down",
-                kind="speed", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1]]),
-            ))
-        pulls = rate_limit(pulls, max_speed / rate)
+    for j, sid in enumerate(ids):
+        limit = rig.strings[sid].max_speed_mm_s
+        if sid in show.channels and show.channels[sid].max_speed_mm_s:
+            limit = min(limit, show.channels[sid].max_speed_mm_s)
+        if n < 2:
+            break
+        speed = np.abs(np.diff(pulls[j])) * rate
+        fast = speed > limit * (1 + 1e-9)
+        if not fast.any():
+            continue
+        spans = runs(fast)
+        names = _tracks_on_string(rig, contributors, sid, np.concatenate(([False], fast)))
+        warnings.append(ShowWarning(
+            f"string {sid}: {names} ask up to {speed.max():.0f} mm/s, faster than its limit "
+            f"{limit:g} mm/s, at {describe_spans(t[1:], spans)}; slowed down",
+            kind="speed", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1]]),
+        ))
+        _kernel()(pulls[j], limit / rate)
 
     # Force: the paper's spring model on what is actually pulled.
-    force = rig.tension(pulls)
-    fmax = np.array([rig.strings[s].max_force_n for s in ids])
-    strong = force > fmax + 1e-9
-    for j in np.flatnonzero(strong.any(axis=0)):
-        sid = ids[j]
-        spans = runs(strong[:, j])
-        names = _tracks_on_string(rig, contributors, sid, strong[:, j])
+    for j, sid in enumerate(ids):
+        spec = rig.strings[sid]
+        force = spec.preload_n + spec.stiffness_n_per_mm * pulls[j]
+        strong = force > spec.max_force_n + 1e-9
+        if not strong.any():
+            continue
+        spans = runs(strong)
+        names = _tracks_on_string(rig, contributors, sid, strong)
         warnings.append(ShowWarning(
-            f"string {sid}: {names} pull with up to {force[:, j].max():.2f} N "
-            f"(k = {rig.strings[sid].stiffness_n_per_mm:g} N/mm), more than its limit {fmax[j]:g} N, "
+            f"string {sid}: {names} pull with up to {force.max():.2f} N "
+            f"(k = {spec.stiffness_n_per_mm:g} N/mm), more than its limit {spec.max_force_n:g} N, "
             f"at {describe_spans(t, spans)}",
             kind="force", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
         ))
 
-    return Frames(
-        t=t, pulls=pulls, strings=ids, rate=rate,
-        controls={name: ctrl[:, i] for i, name in enumerate(ctrl_names)}, warnings=warnings,
-    )
+    return Frames(t=t, pulls=pulls.T, strings=ids, rate=rate, controls=ctrl, warnings=warnings)
 
 
 def _tracks_on_string(

@@ -127,6 +127,9 @@ class Reader:
                 later = [n for n in range(start + 1, len(lines)) if re.match(r"^\s*\[", lines[n])]
                 end = min(end, later[0]) if later else end
                 table = table + [part]
+            elif any(re.match(r"^\s*\[+\s*" + re.escape(table_name) + r"\.", lines[n]) for n in range(start, end)):
+                # Only dotted sub-table headers (``[channels.a]``): descend without a line.
+                table = table + [part]
             else:
                 key = self._find_key(part, start, end)
                 if key is None:

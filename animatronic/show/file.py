@@ -130,7 +130,7 @@ def show_from_dict(
         ct = r.table(("channels",), data["channels"])
         for sid, raw in ct.items():
             p: KeyPath = ("channels", sid)
-            r.string(p, sid, choices=rig.strings, what=f"string (rig {rig.name!r} has {', '.join(rig.strings)})")
+            r.string(p, sid, choices=rig.strings, what="string")
             show.channels[sid] = _channel(r, p, sid, raw)
         ids: dict[int, str] = {}
         for sid, ch in show.channels.items():
