@@ -96,5 +96,10 @@ def render_show(show: Show, rig: Rig, *, rate: float | None = None, check_hash: 
     t = frame_times(duration, rate)
     gen = generated_values(show, rig, t)
     frames = render(show, rig, duration=duration, rate=rate, generated=gen)
-    warnings = (audio_warnings(show) if check_hash else []) + frames.warnings
+    late = [
+        ShowWarning(f"track {tr.name!r} has keys after the end of the show ({tr.last_key_time():.2f} s > {duration:.2f} s); "
+                    "they are not rendered", kind="keys")
+        for tr in show.tracks if tr.last_key_time() > duration + 1e-9
+    ]
+    warnings = (audio_warnings(show) if check_hash else []) + late + frames.warnings
     return RenderResult(frames=frames, duration=duration, warnings=warnings)

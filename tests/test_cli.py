@@ -129,3 +129,13 @@ def test_subprocess_no_traceback_and_help(tmp_path: Path) -> None:
     assert r.returncode == 0 and "--units" in r.stdout and "ticks" in r.stdout
     r = subprocess.run([sys.executable, "-m", "animatronic", "render", "x.show", "--rate", "0", "-o", "x.csv"], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "expected a positive number" in r.stderr
+
+
+def test_keys_after_audio_end_warn(tmp_path: Path, capsys) -> None:
+    sf.write(tmp_path / "v.wav", np.zeros(8000), 8000)
+    p = tmp_path / "x.show"
+    p.write_text('format = "animatronic-show/1"\n[audio]\npath = "v.wav"\n[[tracks]]\nname = "j"\ncontrol = "jaw"\nkeys = [[0.5, 0.2], [3.0, 0.0]]\n')
+    out = tmp_path / "o.csv"
+    assert run("render", str(p), "-o", str(out)) == 0
+    assert "track 'j' has keys after the end of the show (3.00 s > 1.00 s)" in capsys.readouterr().err
+    assert len(out.read_text().splitlines()) == 1 + 101

@@ -349,6 +349,8 @@ def _merge(container: Any, new: Mapping[str, Any]) -> None:
                 if i < len(body):
                     _merge(body[i], x)
                 else:
+                    if i and i == len(body):
+                        body[-1].add(tomlkit.nl())  # a blank line before the new [[table]]
                     tbl = tomlkit.table()
                     _merge(tbl, x)
                     old.append(tbl)
