@@ -139,3 +139,13 @@ def test_keys_after_audio_end_warn(tmp_path: Path, capsys) -> None:
     assert run("render", str(p), "-o", str(out)) == 0
     assert "track 'j' has keys after the end of the show (3.00 s > 1.00 s)" in capsys.readouterr().err
     assert len(out.read_text().splitlines()) == 1 + 101
+
+
+def test_rig_command(capsys) -> None:
+    assert run("rig") == 0
+    assert "head: Soft animatronic head" in capsys.readouterr().out
+    assert run("rig", str(ROOT / "shows" / "bunny.rig")) == 0
+    out = capsys.readouterr().out
+    assert "0.05" in out and "0.86" in out and "right_ear" in out
+    assert run("rig", "hed") == 2
+    assert "did you mean 'head'" in capsys.readouterr().err
