@@ -37,8 +37,7 @@ def show_duration(show: Show) -> float:
         try:
             return audio_info(path).duration
         except UserError as exc:
-            where = f"audio.path = {show.audio!r}"
-            raise UserError(exc.message, file=exc.file, where=where) from None
+            raise UserError(f"{exc.message}: {exc.file}", file=show.path, where="audio.path") from None
     last = show.last_key_time()
     if last <= 0:
         raise UserError("the show has no audio, no duration and no keyframes: nothing to render", file=show.path)
@@ -97,5 +96,10 @@ def render_show(show: Show, rig: Rig, *, rate: float | None = None, check_hash: 
     t = frame_times(duration, rate)
     gen = generated_values(show, rig, t)
     frames = render(show, rig, duration=duration, rate=rate, generated=gen)
-    warnings = (audio_warnings(show) if check_hash else []) + frames.warnings
+    late = [
+        ShowWarning(f"track {tr.name!r} has keys after the end of the show ({tr.last_key_time():.2f} s > {duration:.2f} s); "
+                    "they are not rendered", kind="keys")
+        for tr in show.tracks if tr.last_key_time() > duration + 1e-9
+    ]
+    warnings = (audio_warnings(show) if check_hash else []) + late + frames.warnings
     return RenderResult(frames=frames, duration=duration, warnings=warnings)
