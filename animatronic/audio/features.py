@@ -55,7 +55,7 @@ __all__ = [
 #: Feature frames per second.
 FEATURE_RATE = 100
 #: Bumped whenever the analysis changes, so cached features are recomputed.
-FEATURE_VERSION = 2
+FEATURE_VERSION = 3
 
 _HOP = ANALYSIS_SR // FEATURE_RATE  # 160 samples
 _WIN = 640  # 40 ms: long enough for the autocorrelation of 60 Hz voices
@@ -130,6 +130,18 @@ def _filters() -> tuple[np.ndarray, np.ndarray, np.float32]:
     return freqs.astype(np.float32), mel, norm
 
 
+@lru_cache(maxsize=1)
+def _band_matrix() -> np.ndarray:
+    """Rows: voice 100–4000, low 200–1000, high 4–8 kHz, nasal 100–400, mid 1–3 kHz,
+    wide 100–8000 Hz (ones), and the wide band weighted by frequency (for the centroid)."""
+    freqs = _filters()[0]
+    rows = []
+    for lo, hi in ((100, 4000), (200, 1000), (4000, 8000), (100, 400), (1000, 3000), (100, 8000)):
+        rows.append(((freqs >= lo) & (freqs < hi)).astype(np.float32))
+    rows.append(rows[-1] * freqs)
+    return np.stack(rows)
+
+
 def _bins(freqs: np.ndarray, lo: float, hi: float) -> slice:
     """FFT bins with ``lo <= f < hi`` (the bins are sorted: a slice, no copy)."""
     return slice(int(np.searchsorted(freqs, lo)), int(np.searchsorted(freqs, hi)))
@@ -160,24 +172,21 @@ def _segment_features(seg: np.ndarray) -> dict[str, np.ndarray]:
     p = (spec.real**2 + spec.imag**2) / norm  # (n_freq, n_frames) float32
     eps = np.float32(1e-12)
 
-    def band(lo: float, hi: float) -> np.ndarray:
-        return p[_bins(freqs, lo, hi)].sum(axis=0)
-
-    voice = band(100, 4000)
-    voice_db = _db(voice + eps)
+    # Every band sum (and the centroid's weighted sum) in one matrix product.
+    sums = _band_matrix() @ p
+    voice, low, hf, nasal, mid, wsum, fsum = sums + eps
+    voice_db = _db(voice)
     out: dict[str, np.ndarray] = {
         "loudness_db": voice_db,
-        "low_db": _db(band(200, 1000)),
-        "hf_ratio_db": _db(band(4000, 8000) + eps) - voice_db,
-        "nasal_ratio_db": _db(band(100, 400) + eps) - voice_db,
-        "mid_ratio_db": _db(band(1000, 3000) + eps) - voice_db,
+        "low_db": _db(low),
+        "hf_ratio_db": _db(hf) - voice_db,
+        "nasal_ratio_db": _db(nasal) - voice_db,
+        "mid_ratio_db": _db(mid) - voice_db,
+        "centroid_hz": (fsum / wsum).astype(np.float32),
     }
     wide_sl = _bins(freqs, 100, 8000)
-    wide = p[wide_sl]
-    wsum = wide.sum(axis=0) + eps
-    out["centroid_hz"] = ((freqs[wide_sl, None] * wide).sum(axis=0) / wsum).astype(np.float32)
-    logw = np.log(wide + eps)
-    out["flatness"] = (np.exp(logw.mean(axis=0)) / (wsum / wide.shape[0])).astype(np.float32)
+    logw = np.log(p[wide_sl] + eps)
+    out["flatness"] = (np.exp(logw.mean(axis=0)) / (wsum / (wide_sl.stop - wide_sl.start))).astype(np.float32)
 
     # Formant-like peaks of the log spectrum smoothed across frequency (the smoothing
     # removes the pitch harmonics): F1 in 250–1000 Hz, F2 in 900–2800 Hz.

@@ -18,7 +18,7 @@ exactly as they are; comments in the show file are kept too.
   animatronic regen life_of_pi.show                       after replacing the audio
   animatronic regen life_of_pi.show --audio my_voice.wav  point the show at other audio
   animatronic regen life_of_pi.show --track jaw --set lead_ms=120 --set envelope=0.7
-  animatronic regen life_of_pi.show --track jaw --set phonemes=\\"pocketsphinx\\"
+  animatronic regen life_of_pi.show --track jaw --set phonemes=pocketsphinx
 
 --set KEY=VALUE changes a generator parameter of the selected tracks (all generated
 tracks without --track); VALUE is a TOML value (numbers, true/false, "strings",
