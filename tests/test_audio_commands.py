@@ -117,7 +117,8 @@ def test_regen_set_parameter_and_track(tmp_path, audio, capsys):
     assert run("regen", show_path, "--track", "jaw", "--set", "lead_ms=0", "--set", "openness={ open = 0.5 }") == 0
     show, rig = load_show(show_path)
     assert show.track("jaw").generator.params["lead_ms"] == 0
-    assert show.track("jaw").generator.params["openness"] == {"open": 0.5}
+    openness = show.track("jaw").generator.params["openness"]
+    assert openness["open"] == 0.5 and openness["closed"] == 0.0 and len(openness) == 7
     after = render_show(show, rig).frames.controls["jaw"]
     assert not np.allclose(before, after)
     # Bad input: unknown track, unknown parameter, out of range; the file is untouched.

@@ -106,7 +106,10 @@ def run(args: argparse.Namespace) -> int:
         if kind not in rig.controls:
             skipped.append(kind)
             continue
-        params = {"phonemes": phonemes} if kind == "jaw" else {}
+        # Every parameter is written out, so the artist sees what there is to tune.
+        params = GENERATORS[kind].defaults()
+        if kind == "jaw":
+            params["phonemes"] = phonemes
         show.tracks.append(Track(name=kind, control=kind, generator=Generator(kind=kind, params=params)))
     if not show.tracks:
         raise UserError(
