@@ -108,3 +108,17 @@ def test_load_audio_errors_name_the_file(tmp_path):
     bad.write_bytes(b"not audio at all")
     with pytest.raises(UserError, match="cannot read audio"):
         load_audio(bad)
+
+
+def test_audio_clock_waits_for_the_start_up_burst():
+    # A device with a 3-period buffer asks for all three at once when it starts; only
+    # the third request has the steady-state latency of 2 periods.
+    c = AudioClock(1000, latency=0.020, warmup=3)
+    c.start(0.0)
+    c.callback(0, now=10.0000)
+    c.callback(10, now=10.0001)
+    assert c.when(0.0) is None
+    c.callback(20, now=10.0002)
+    assert c.when(0.0) == pytest.approx(10.0002)  # sample 0 plays once the burst is queued
+    c.callback(30, now=10.0102)  # steady state: one period later, same answer
+    assert c.when(0.0) == pytest.approx(10.0002)

@@ -149,7 +149,7 @@ class Transport:
         self._device = None
         self._lock = threading.Lock()
         self._wall = WallClock()
-        self._audio = AudioClock(self.samplerate, self.latency, log=self.callback_log)
+        self._audio = AudioClock(self.samplerate, self.latency, warmup=periods, log=self.callback_log)
         self._clock: AudioClock | WallClock = self._wall if device is None else self._audio
         self._at = 0.0
         self.playing = False
@@ -200,6 +200,7 @@ class Transport:
     # -- transport -------------------------------------------------------------------------
 
     def _generator(self, first: int):
+        """Feed the device from sample ``first`` on (negative: silence before the audio)."""
         samples = self.samples
         nch = self.nchannels
         n_total = 0 if samples is None else len(samples)
@@ -210,27 +211,33 @@ class Transport:
         while True:
             clock.callback(delivered, time.monotonic())
             end = pos + want
-            if pos < n_total:
-                chunk = samples[pos:end]
-                if len(chunk) < want:
-                    chunk = np.concatenate([chunk, np.zeros((want - len(chunk), nch), np.float32)])
-                data = chunk.tobytes()
-            else:
+            if pos >= 0 and end <= n_total:
+                data = samples[pos:end].tobytes()
+            elif end <= 0 or pos >= n_total:
                 data = bytes(want * nch * 4)
+            else:
+                chunk = np.zeros((want, nch), np.float32)
+                lo, hi = max(pos, 0), min(end, n_total)
+                chunk[lo - pos : hi - pos] = samples[lo:hi]
+                data = chunk.tobytes()
             pos = end
             delivered += want
             want = yield data
 
-    def start(self, at: float = 0.0) -> None:
-        """Play from show time ``at`` (seconds; past the end plays silence). Returns at once."""
+    def start(self, at: float = 0.0, *, preroll: float = 0.0) -> None:
+        """Play from show time ``at`` (seconds; past the end plays silence). Returns at once.
+
+        ``preroll`` seconds of silence come first, so that the clock has settled (the
+        device's start-up burst is over) before show time ``at`` is heard.
+        """
         with self._lock:
             self._stop_locked()
             self._at = float(at)
             if self.device_name is None:
-                self._wall.start(self._at)
+                self._wall.start(self._at - preroll)
             else:
                 self.open()
-                first = max(0, int(round(self._at * self.samplerate)))
+                first = int(round(self._at * self.samplerate)) - int(round(preroll * self.samplerate))
                 self._audio.start(first / self.samplerate)
                 gen = self._generator(first)
                 next(gen)

@@ -64,38 +64,52 @@ class AudioClock:
     decay_ppm : float
         How fast the estimate may fall behind the best callback seen, in parts per million
         (the largest clock-rate error between sound card and system tolerated).
+    warmup : int
+        Callbacks before the clock answers: a device asks for its whole buffer at once
+        when it starts, and only the last of those first requests has the steady-state
+        latency (earlier ones would put every deadline ``latency`` too late).
     log : list, optional
         If given, every callback appends ``(monotonic time, frames before it)`` (the
         benchmark's ground truth).
     """
 
-    def __init__(self, samplerate: int, latency: float, *, decay_ppm: float = 200.0, log: list | None = None) -> None:
+    def __init__(
+        self, samplerate: int, latency: float, *, decay_ppm: float = 200.0, warmup: int = 1, log: list | None = None
+    ) -> None:
         self.samplerate = samplerate
         self.latency = latency
         self.decay = decay_ppm * 1e-6
         self.log = log
+        self.warmup = max(1, warmup)
         self.offset: float | None = None
+        self._estimate: float | None = None
+        self._count = 0
         self._at = 0.0
         self._last = 0.0
 
     def start(self, at: float) -> None:
         """Forget the old estimate; the next callback delivers show time ``at``."""
         self._at = at
-        self.offset = None
+        self.offset = self._estimate = None
+        self._count = 0
 
     def stop(self) -> None:
-        self.offset = None
+        self.offset = self._estimate = None
 
     def callback(self, frames_before: int, now: float) -> None:
         """Called from the audio thread when the device asks for samples from
         ``frames_before`` (counted from :meth:`start`) on."""
         o = self._at + frames_before / self.samplerate - self.latency - now
-        prev = self.offset
+        prev = self._estimate
         if prev is None:
-            self.offset = o
+            est = o
         else:
             decayed = prev - self.decay * (now - self._last)
-            self.offset = o if o > decayed else decayed
+            est = o if o > decayed else decayed
+        self._estimate = est
+        self._count += 1
+        if self._count >= self.warmup:
+            self.offset = est  # readers see one float, swapped whole
         self._last = now
         if self.log is not None:
             self.log.append((now, frames_before))

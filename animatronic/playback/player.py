@@ -182,6 +182,9 @@ class Player:
     realtime : bool
         Ask the OS for real-time priority for the sending thread (silently refused
         without the privilege; see :attr:`PlayResult.realtime`).
+    preroll : float
+        Seconds of silence the audio starts with (plus the lead), so the audio clock
+        has settled before the first frame is due.
     """
 
     def __init__(
@@ -197,6 +200,7 @@ class Player:
         rest_at_end: bool = True,
         spin_ms: float = 1.0,
         realtime: bool = True,
+        preroll: float = 0.1,
     ) -> None:
         if bus is not None and frames is None:
             raise ValueError("a Player with a bus needs frames")
@@ -210,6 +214,7 @@ class Player:
         self.rest_at_end = rest_at_end
         self.spin = spin_ms / 1000.0
         self.realtime = realtime
+        self.preroll = preroll
         self.events: queue.SimpleQueue[str] = queue.SimpleQueue()
         self.result = PlayResult()
         self.done = threading.Event()
@@ -336,7 +341,8 @@ class Player:
 
         self._phase = "starting audio"
         tr = self.transport
-        tr.start(self._at)
+        # A little silence first: the first frame is then due after the clock settled.
+        tr.start(self._at, preroll=max(0.0, self.lead) + self.preroll)
         hold = values[k]
         t_wait = time.monotonic() + 5.0
         next_hold = 0.0
