@@ -107,6 +107,38 @@ def heard_times(log: list[tuple[float, int]], samplerate: int, at: float, latenc
     return (show_t + latency - icpt) / (1.0 + slope)
 
 
+PROBE = r"""
+import os, sys, time
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(15))
+except OSError:
+    pass
+out = []
+end = time.monotonic() + float(sys.argv[1])
+while True:
+    t = time.monotonic()
+    if t > end:
+        break
+    time.sleep(0.001)
+    late = time.monotonic() - t - 0.001
+    if late > 0.004:
+        out.append(f"{t:.6f} {late:.6f}")
+print("\n".join(out))
+"""
+
+
+def start_probe(seconds: float) -> subprocess.Popen:
+    """An independent process that sleeps 1 ms at a time (real-time priority if allowed)
+    and notes every wake-up more than 4 ms late: stalls of the machine itself."""
+    return subprocess.Popen([sys.executable, "-c", PROBE, str(seconds)], stdout=subprocess.PIPE, text=True)
+
+
+def probe_stalls(proc: subprocess.Popen) -> np.ndarray:
+    out, _ = proc.communicate()
+    rows = [line.split() for line in out.splitlines() if line.strip()]
+    return np.array([[float(a), float(b)] for a, b in rows]).reshape(-1, 2)
+
+
 def run_once(show_path: Path, *, spin_ms: float, realtime: bool, monitor_hz: float, lead_ms: float) -> dict[str, float]:
     show, rig = load_show(show_path)
     result = render_show(show, rig)
@@ -120,8 +152,10 @@ def run_once(show_path: Path, *, spin_ms: float, realtime: bool, monitor_hz: flo
     lead = lead_ms / 1000.0
     player = Player(transport, bus, fr, lead=lead, monitor_hz=monitor_hz, spin_ms=spin_ms, realtime=realtime)
     records_before = bus.virtual.count()
+    probe = start_probe(len(fr.t) / fr.rate + 2.0)
     player.start(0.0)
     player.wait()
+    stalls = probe_stalls(probe)
     res = player.result
     ids = [c.id for c in channels]
     arrive, goals = bus.virtual.goal_frames(ids, records_before)
@@ -138,7 +172,7 @@ def run_once(show_path: Path, *, spin_ms: float, realtime: bool, monitor_hz: flo
     period = 1.0 / fr.rate
     consecutive = np.diff(k) == 1
     ierr = np.abs(np.diff(arrive)[consecutive] - period) * 1e3
-    heard = heard_times(transport.callback_log, sr, 0.0, transport.latency, fr.t[k])
+    heard = heard_times(transport.callback_log, sr, transport.origin, transport.latency, fr.t[k])
     offset = (arrive - (heard - lead)) * 1e3
     tk = fr.t[k]
     first = offset[tk <= tk[0] + 5.0]
@@ -158,6 +192,12 @@ def run_once(show_path: Path, *, spin_ms: float, realtime: bool, monitor_hz: flo
         "transfer p50": float(np.percentile(transfer, 50)), "transfer p99": float(np.percentile(transfer, 99)),
         "transfer max": float(transfer.max()),
         "realtime": float(res.realtime),
+        "probe stalls": float(len(stalls)), "probe max stall": float(stalls[:, 1].max() * 1e3) if len(stalls) else 0.0,
+        "sender stalls": float(np.count_nonzero(send_err > 4.0)),
+        "sender stalls with probe": float(sum(
+            1 for i in np.flatnonzero(np.diff(sent)[consecutive] - period > 0.004)
+            if len(stalls) and np.any(np.abs(stalls[:, 0] - sent[:-1][consecutive][i]) < 0.05)
+        )),
     }
 
 
@@ -197,6 +237,8 @@ def main() -> int:
             print("       where it goes: sender interval error p99 {send p99 interval error:.3f} / max {send max interval error:.3f} ms, "
                   "sent after due p99 {late after due p99:.3f} ms; pty transfer (write returned → virtual bus read) "
                   "p50 {transfer p50:.3f} / p99 {transfer p99:.3f} / max {transfer max:.3f} ms".format(**m))
+            print("       stalls over 4 ms: sender {sender stalls:.0f} ({sender stalls with probe:.0f} of them while an independent "
+                  "probe process also stalled); probe {probe stalls:.0f}, longest {probe max stall:.1f} ms".format(**m))
             print(f"       load: {load()}")
     print("median over runs:")
     ok = True

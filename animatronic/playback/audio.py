@@ -152,6 +152,8 @@ class Transport:
         self._audio = AudioClock(self.samplerate, self.latency, warmup=periods, log=self.callback_log)
         self._clock: AudioClock | WallClock = self._wall if device is None else self._audio
         self._at = 0.0
+        #: Show time of the first sample delivered since the last :meth:`start`.
+        self.origin = 0.0
         self.playing = False
 
     # -- device ---------------------------------------------------------------------------
@@ -234,11 +236,13 @@ class Transport:
             self._stop_locked()
             self._at = float(at)
             if self.device_name is None:
-                self._wall.start(self._at - preroll)
+                self.origin = self._at - preroll
+                self._wall.start(self.origin)
             else:
                 self.open()
                 first = int(round(self._at * self.samplerate)) - int(round(preroll * self.samplerate))
-                self._audio.start(first / self.samplerate)
+                self.origin = first / self.samplerate
+                self._audio.start(self.origin)
                 gen = self._generator(first)
                 next(gen)
                 self._device.start(gen)
