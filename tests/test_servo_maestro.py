@@ -108,3 +108,53 @@ def test_channel_out_of_range_is_a_bus_error(maestro):
             bus.configure([Channel(string="a", id=30)])
     finally:
         bus.close()
+
+
+def _frames_from_wire(data: bytes) -> list[dict[int, float]]:
+    """Decode the compact-protocol byte stream into one {channel: µs} per 9F command."""
+    out, i = [], 0
+    while i < len(data):
+        op = data[i]
+        if op in (0x84, 0x87, 0x89):
+            i += 4
+        elif op == 0x90:
+            i += 2
+        elif op == 0x9F:
+            n, first = data[i + 1], data[i + 2]
+            vals = data[i + 3 : i + 3 + 2 * n]
+            out.append({first + j: (vals[2 * j] | vals[2 * j + 1] << 7) / 4.0 for j in range(n)})
+            i += 3 + 2 * n
+        else:
+            raise AssertionError(f"unexpected byte {op:#x} at {i}")
+    return out
+
+
+def test_a_show_played_on_a_maestro_sends_every_frame_in_quarter_microseconds(maestro, tmp_path):
+    from test_play import write_show
+
+    from animatronic.pipeline import render_show
+    from animatronic.playback.audio import Transport
+    from animatronic.playback.player import Player, bus_frames
+    from animatronic.render import channels_for
+    from animatronic.show import load_show
+
+    show, rig = load_show(write_show(tmp_path, 0.6, audio=False))
+    channels = channels_for(show, rig)
+    maestro.positions = {ch.id: int(ch.zero_us * 4) for ch in channels}
+    bus = MaestroBus(maestro.port)
+    bus.open()
+    fr = bus_frames(show, rig, render_show(show, rig).frames, bus.units)
+    bus.configure(channels, speeds=fr.speeds)
+    player = Player(Transport(None, device=None), bus, fr)
+    player.start()
+    assert player.wait(20)
+    bus.close()
+    time.sleep(0.1)
+    sent = _frames_from_wire(maestro.wait_for(0))
+    ids = [ch.id for ch in channels]
+    wire = np.array([[f[i] for i in ids] for f in sent])
+    expect = np.round(fr.values * 4) / 4
+    i0 = player.result.sends_before_show
+    assert np.array_equal(wire[i0 : i0 + len(expect)], expect)
+    assert np.array_equal(wire[-1], np.round(fr.rest * 4) / 4)  # ends at rest
+    assert player.result.frames_sent == len(expect)

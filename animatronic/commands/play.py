@@ -67,7 +67,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from animatronic.errors import UserError
     from animatronic.fileio import check_output_path
     from animatronic.pipeline import render_show
     from animatronic.playback.audio import Transport, load_audio
@@ -162,8 +161,6 @@ def run(args: argparse.Namespace) -> int:
         if interrupted:
             return 128 + interrupted[0]
         return 0
-    except UserError:
-        raise
     finally:
         if player.started:
             player.stop()

@@ -250,7 +250,7 @@ class Transport:
 
     def _stop_locked(self) -> None:
         if self.playing:
-            self._at = self.position() or self._at
+            self._at = self.position()
         if self._device is not None:
             self._device.stop()
         self._clock.stop()

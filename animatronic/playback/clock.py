@@ -29,17 +29,13 @@ class Clock(Protocol):
         """Monotonic time at which show time ``t`` is heard; ``None`` before it runs."""
 
 
-class WallClock:
-    """Show time from the system's monotonic clock (``--no-audio``)."""
+class _OffsetClock:
+    """``position(now) = now + offset``; ``offset`` is ``None`` until the clock runs.
 
-    def __init__(self) -> None:
-        self.offset: float | None = None
+    The offset is one float, replaced whole, so readers on other threads need no lock.
+    """
 
-    def start(self, at: float = 0.0, now: float | None = None) -> None:
-        self.offset = at - (time.monotonic() if now is None else now)
-
-    def stop(self) -> None:
-        self.offset = None
+    offset: float | None = None
 
     def position(self, now: float | None = None) -> float | None:
         off = self.offset
@@ -52,7 +48,20 @@ class WallClock:
         return None if off is None else t - off
 
 
-class AudioClock:
+class WallClock(_OffsetClock):
+    """Show time from the system's monotonic clock (``--no-audio``)."""
+
+    def __init__(self) -> None:
+        self.offset = None
+
+    def start(self, at: float = 0.0, now: float | None = None) -> None:
+        self.offset = at - (time.monotonic() if now is None else now)
+
+    def stop(self) -> None:
+        self.offset = None
+
+
+class AudioClock(_OffsetClock):
     """Show time from an audio device's callbacks (see the module docstring).
 
     Parameters
@@ -113,13 +122,3 @@ class AudioClock:
         self._last = now
         if self.log is not None:
             self.log.append((now, frames_before))
-
-    def position(self, now: float | None = None) -> float | None:
-        off = self.offset
-        if off is None:
-            return None
-        return (time.monotonic() if now is None else now) + off
-
-    def when(self, t: float) -> float | None:
-        off = self.offset
-        return None if off is None else t - off

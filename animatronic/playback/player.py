@@ -397,7 +397,7 @@ class Player:
             if poll_every and k % poll_every == 0 and k < k_end:
                 nxt = when(t[k] - lead)
                 if nxt - time.monotonic() > 0.004:
-                    for msg in bus.poll(time.monotonic()):
+                    for msg in bus.poll(time.monotonic(), nxt - spin - 0.0005):
                         self._event(msg)
         res.stopped = stop.is_set()
         tr.stop()

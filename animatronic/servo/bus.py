@@ -140,9 +140,9 @@ class ServoBus(ABC):
         Raises :class:`PortGone` if the port went away.
         """
 
-    def poll(self, now: float) -> list[str]:
-        """Read back what the bus can (between frames); returns messages worth showing
-        once, e.g. a servo that stopped answering."""
+    def poll(self, now: float, deadline: float | None = None) -> list[str]:
+        """Read back what the bus can (between frames), done by monotonic ``deadline``;
+        returns messages worth showing once, e.g. a servo that stopped answering."""
         return []
 
     @abstractmethod

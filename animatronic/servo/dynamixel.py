@@ -300,24 +300,36 @@ class DynamixelBus(ServoBus):
         every status packet in the reply window is collected with the SDK's own parser,
         so one lost servo does not hide the others.
         """
+        got, missing, _ = self._sync_read(ids, address, length)
+        return got, missing
+
+    def _sync_read(
+        self, ids: Sequence[int], address: int, length: int, deadline: float | None = None
+    ) -> tuple[dict[int, bytes], list[int], bool]:
+        """:meth:`sync_read` that gives up at monotonic ``deadline`` (the next frame);
+        the third value says whether it had to (then silence proves nothing)."""
         port, ph = self.sdk
+        cut = False
         if not ids:
-            return {}, []
+            return {}, [], cut
         gr = GroupSyncRead(port, ph, address, length)
         for i in ids:
             gr.addParam(i)
         got: dict[int, bytes] = {}
         try:
             if gr.txPacket() != COMM_SUCCESS:
-                return {}, list(ids)
+                return {}, list(ids), cut
             want = set(ids)
             fd = port.ser.fileno()
             while want - got.keys():
                 # Sleep until bytes arrive instead of letting the SDK spin: a spinning
                 # (possibly real-time) thread would starve whatever has to answer.
                 remaining = (port.packet_timeout - port.getTimeSinceStart()) / 1000.0
+                if deadline is not None and deadline - time.monotonic() < remaining:
+                    remaining, cut = deadline - time.monotonic(), True
                 if port.ser.in_waiting == 0 and (remaining <= 0 or not select.select([fd], [], [], remaining)[0]):
                     break
+                cut = False
                 pkt, result = ph.rxPacket(port, False)
                 if result == COMM_SUCCESS:
                     i = pkt[4]
@@ -339,7 +351,7 @@ class DynamixelBus(ServoBus):
             raise self._gone(exc) from None
         finally:
             port.is_using = False
-        return got, [i for i in ids if i not in got]
+        return got, [i for i in ids if i not in got], cut
 
     def present(self) -> np.ndarray:
         out = np.full(len(self.channels), np.nan)
@@ -349,15 +361,18 @@ class DynamixelBus(ServoBus):
                 out[j] = int.from_bytes(got[ch.id], "little", signed=True)
         return out
 
-    def poll(self, now: float) -> list[str]:
+    def poll(self, now: float, deadline: float | None = None) -> list[str]:
         """Sync Read Present Position of the answering servos (and, every 2 s, one that
-        stopped answering); returns a message when a servo stops or starts answering."""
+        stopped answering), giving up at ``deadline``; returns a message when a servo
+        stops or starts answering."""
         ids = [i for i in self._ids if self.errors[i].missing_since is None]
         lost = [i for i in self._ids if self.errors[i].missing_since is not None]
         if lost and now - self._last_retry > _RETRY_S:
             self._last_retry = now
             ids.append(lost[int(now) % len(lost)])
-        got, missing = self.sync_read(ids, _PRESENT.address, _PRESENT.size)
+        got, missing, cut = self._sync_read(ids, _PRESENT.address, _PRESENT.size, deadline)
+        if cut:
+            missing = []  # out of time before the replies were due: no verdict
         events = []
         for i in got:
             self._misses[i] = 0
