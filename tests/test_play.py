@@ -339,3 +339,20 @@ def test_servos_sim_serves_a_bus_until_interrupted():
     finally:
         proc.kill()
     assert proc.returncode == 0 and "Traceback" not in err
+
+
+def test_rest_at_end_false_holds_the_pose_on_stop(vb, tmp_path):
+    show = write_show(tmp_path, 3.0, audio=False)
+    player, bus, fr, _ = _player(show, vb, rest_at_end=False)
+    before = vb.count()
+    player.start(at=0.5)
+    time.sleep(0.8)
+    player.stop()
+    assert player.wait(5)
+    bus.close()
+    res = player.result
+    assert res.stopped and not res.rested and res.fault is None
+    _, arrived = vb.goal_frames(IDS, before)
+    k, _, _ = res.log.view()
+    assert np.array_equal(arrived[-1], fr.values[k[-1]])  # holds the last frame sent
+    assert not np.array_equal(arrived[-1], REST)

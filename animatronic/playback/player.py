@@ -176,7 +176,8 @@ class Player:
     ease_min : float
         Shortest ease into the first frame and out to the rest pose (s).
     rest_at_end : bool
-        Ease to the rest pose at the end (the editor may prefer to hold).
+        Ease to the rest pose at the end and on :meth:`stop`; ``False`` holds the last
+        pose instead (the editor pausing). After a fault the servos rest regardless.
     spin_ms : float
         How long before each deadline the thread stops sleeping and spins.
     realtime : bool
@@ -241,7 +242,8 @@ class Player:
 
     def stop(self, *, abort: bool = False) -> None:
         """Ask the show to stop; the servos ease to the rest pose (``abort``: go there at
-        once, no easing). Returns at once; :meth:`wait` for the end."""
+        once, no easing), or hold where they are with ``rest_at_end=False``. Returns at
+        once; :meth:`wait` for the end."""
         if abort:
             self._abort.set()
         self._stop.set()
@@ -282,6 +284,7 @@ class Player:
         # A full garbage collection walks every object of the process (numba alone
         # brings hundreds of thousands) while holding the GIL: tens of ms. Freezing what
         # exists now keeps collections during the show to the objects made since.
+        host_froze = gc.get_freeze_count() > 0  # the host app froze its own objects: leave them
         gc.freeze()
         res = self.result
         try:
@@ -304,7 +307,8 @@ class Player:
             except Exception:  # noqa: BLE001
                 pass
             self._finish()
-            gc.unfreeze()
+            if not host_froze:
+                gc.unfreeze()
             sys.setswitchinterval(old_switch)
             self._phase = "done"
             self.done.set()
@@ -430,8 +434,8 @@ class Player:
                 return False
         return True
 
-    def _rest(self, period: float) -> None:
-        if not self.rest_at_end and not self._stop.is_set():
+    def _rest(self, period: float, *, force: bool = False) -> None:
+        if not (self.rest_at_end or force):
             return
         fr = self.frames
         start = self._last_sent.astype(float) if self._last_sent is not None else self.bus.present()
@@ -454,7 +458,7 @@ class Player:
         try:
             self._abort.clear()
             self._stop.set()
-            self._rest(1.0 / self.frames.rate)
+            self._rest(1.0 / self.frames.rate, force=True)
         except Exception:  # noqa: BLE001 - nothing more can be done for the servos here
             pass
 
