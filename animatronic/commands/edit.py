@@ -1,0 +1,96 @@
+"""``animatronic edit SHOW``: the terminal timeline editor."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from animatronic.commands.common import add_show_argument, positive_float
+
+HELP = "edit a show on a terminal timeline (keys and mouse; ? lists every key)"
+
+DESCRIPTION = """\
+Open SHOW in a full-screen timeline: the audio's waveform on top, one row per track with
+its curve and keyframes, a playhead, an inspector for the selected track, keyframe and
+generator, and a status line.
+
+  space play/pause    ←/→ scrub (shift: 10×)   home/end  start/end   +/- zoom  f fit
+  ↑/↓ select track    ,/. previous/next key    k add key  x delete key  e easing
+  ctrl+←/→ or </> move key in time   shift+↑/↓ (5 %)  ctrl+↑/↓ or ]/[ (1 %) change its value
+  m mute  s solo  a add track  X remove track  g insert gesture  i/o span  G save gesture
+  ctrl+z undo  ctrl+y redo  ctrl+s save  q quit  ? help  ctrl+p every command
+
+Unsaved edits are copied to .SHOW.recovery beside the show a moment after each edit; if
+the editor or the terminal dies, the next 'animatronic edit SHOW' offers to restore them.
+Your own gestures are saved in $ANIMATRONIC_GESTURES or ~/.config/animatronic/gestures.
+
+Audio plays through the sound card, or with --audio null on miniaudio's null device
+(silent, real time: the playhead still follows the audio clock).
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("edit", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_show_argument(p)
+    p.add_argument("--audio", choices=["auto", "null", "none"], default="auto",
+                   help="auto: sound card if any, else the null device; null: silent, real time; none: no audio (default: auto)")
+    p.add_argument("--port", metavar="PORT",
+                   help="also drive servos live on this bus while playing ('sim' for the virtual bus); needs animatronic.playback")
+    p.add_argument("--gestures", metavar="DIR", type=Path, help="folder of your gesture files (default: ~/.config/animatronic/gestures)")
+    p.add_argument("--new", action="store_true", help="create SHOW if it does not exist (with --rig, --duration, --audio-file)")
+    p.add_argument("--rig", default="head", help="with --new: built-in rig name or .rig path (default: head)")
+    p.add_argument("--duration", type=positive_float, metavar="S", help="with --new and no audio: length in seconds (default 30)")
+    p.add_argument("--audio-file", metavar="WAV", type=Path, help="with --new: the show's audio")
+    p.set_defaults(func=run)
+
+
+def _create(path: Path, args: argparse.Namespace) -> None:
+    from animatronic.errors import UserError
+    from animatronic.fileio import check_output_path, file_sha256
+    from animatronic.rig import load_rig
+    from animatronic.show import Show, save_show
+
+    check_output_path(path)
+    load_rig(args.rig, base=path.parent)  # a bad rig name fails before anything is written
+    show = Show(rig=args.rig, title=path.stem)
+    if args.audio_file is not None:
+        audio = args.audio_file if args.audio_file.is_absolute() else Path.cwd() / args.audio_file
+        if not audio.exists():
+            raise UserError("audio file not found", file=args.audio_file)
+        show.audio = os.path.relpath(audio, path.parent.resolve())
+        show.audio_sha256 = file_sha256(audio)
+    else:
+        show.duration = args.duration or 30.0
+    save_show(show, path)
+
+
+def run(args: argparse.Namespace) -> int:
+    from animatronic.errors import UserError
+    from animatronic.pipeline import audio_warnings, show_duration
+    from animatronic.show import load_show
+
+    path = Path(args.show)
+    if not path.exists():
+        if not args.new:
+            raise UserError("show file not found (use --new to start a new show)", file=path)
+        _create(path, args)
+    show, rig = load_show(path)
+    duration = show_duration(show)
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        raise UserError("the editor needs a terminal (stdin and stdout are not a tty)", file=path)
+    servo = None
+    if args.port:
+        try:
+            from animatronic.tui.live import open_live_servos
+        except ImportError:
+            raise UserError("--port needs servo playback (animatronic.playback), which this version does not have yet") from None
+        servo = open_live_servos(show, rig, args.port)
+
+    from animatronic.tui.app import EditorApp
+
+    notes = [str(w) for w in audio_warnings(show)]
+    app = EditorApp(show, rig, duration=duration, audio_backend=args.audio, gesture_folder=args.gestures, servo=servo, notes=notes)
+    app.run()
+    return 0

@@ -1,0 +1,35 @@
+"""The command palette (ctrl+p): every action of the editor, searchable by name."""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import TYPE_CHECKING, cast
+
+from textual.command import DiscoveryHit, Hit, Hits, Provider
+
+if TYPE_CHECKING:
+    from animatronic.tui.app import EditorApp
+
+__all__ = ["EditorCommands"]
+
+
+class EditorCommands(Provider):
+    """Offers every key binding's action, and one command per gesture."""
+
+    def _commands(self) -> list[tuple[str, str, str]]:
+        app = cast("EditorApp", self.app)
+        out = [(desc, action, keys) for keys, action, desc in app.action_table()]
+        for g in app.gestures:
+            out.append((f"Insert gesture: {g.name}", f"insert_named_gesture({g.name!r})", g.description))
+        return out
+
+    async def discover(self) -> Hits:
+        for name, action, help_text in self._commands():
+            yield DiscoveryHit(name, partial(self.app.run_action, action), help=help_text)
+
+    async def search(self, query: str) -> Hits:
+        matcher = self.matcher(query)
+        for name, action, help_text in self._commands():
+            score = matcher.match(name)
+            if score > 0:
+                yield Hit(score, matcher.highlight(name), partial(self.app.run_action, action), help=help_text)

@@ -1,0 +1,547 @@
+"""Show edits with many levels of undo/redo, independent of any widget.
+
+Every change to a show goes through :class:`ShowEditor`. An edit never mutates a track in
+place: it copies the tracks it changes (copy-on-write) and installs a new track list, so
+the lists recorded in the history stay exactly as they were. Undo puts back the list from
+before the edit, redo the one after it: both restore the show exactly, and tracks that an
+edit did not touch are shared between the states (a 1-hour show costs one track copy per
+edit, not a copy of the whole show).
+
+Times are rounded to 1 ms and values to 1e-4 so that a saved show stays readable.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from animatronic.curves import sample_keys
+from animatronic.rig import Rig
+from animatronic.show.model import EASINGS, Generator, Key, Show, Track
+
+if TYPE_CHECKING:
+    from animatronic.tui.gestures import Gesture
+
+__all__ = [
+    "EditError",
+    "Edit",
+    "ShowEditor",
+    "Transaction",
+    "round_t",
+    "round_v",
+    "value_range",
+    "display_range",
+    "clone_track",
+    "MIN_KEY_GAP",
+    "span_base",
+]
+
+#: Keys are kept at least this far apart (s): the saved time resolution.
+MIN_KEY_GAP = 0.001
+
+
+class EditError(ValueError):
+    """An edit that cannot be made (bad name, no key selected, ...); the show is unchanged."""
+
+
+def round_t(t: float) -> float:
+    """A time rounded to 1 ms, never negative."""
+    return max(0.0, round(float(t), 3))
+
+
+def round_v(v: float) -> float:
+    """A value rounded to 1e-4 (``-0.0`` becomes ``0.0``)."""
+    return round(float(v), 4) + 0.0
+
+
+def value_range(track: Track, rig: Rig) -> tuple[float, float]:
+    """Allowed keyframe values of a track, as the show loader checks them.
+
+    A control's range, a raw string's travel in mm; on a generated track the keys are an
+    offset layer on the generator, so they may go as far below zero as above.
+    """
+    if track.control is not None:
+        c = rig.controls[track.control]
+        lo, hi = c.lo, c.hi
+    else:
+        lo, hi = 0.0, rig.strings[track.string].travel_mm  # type: ignore[index]
+    if track.generator is not None:
+        return -(hi - lo), hi - lo
+    return lo, hi
+
+
+def display_range(track: Track, rig: Rig) -> tuple[float, float]:
+    """The range a track's *output* lives in (control range or string travel)."""
+    if track.control is not None:
+        c = rig.controls[track.control]
+        return c.lo, c.hi
+    return 0.0, rig.strings[track.string].travel_mm  # type: ignore[index]
+
+
+def clone_track(track: Track) -> Track:
+    """A deep copy of a track (keys and generator parameters are new objects)."""
+    import copy
+
+    return replace(
+        track,
+        keys=[Key(k.t, k.v, k.ease) for k in track.keys],
+        generator=None if track.generator is None else Generator(track.generator.kind, copy.deepcopy(track.generator.params)),
+    )
+
+
+@dataclass
+class Edit:
+    """One step of the history: the track lists before and after, and a label for the UI."""
+
+    label: str
+    before: list[Track]
+    after: list[Track]
+    serial: int
+    coalesce: Any = None
+
+
+class Transaction:
+    """Changes collected for one edit.
+
+    :meth:`track` hands out a private copy of a track the first time it is asked for, so
+    the caller may change it freely; the copies replace the originals when the
+    transaction commits.
+    """
+
+    def __init__(self, tracks: Sequence[Track]) -> None:
+        self.tracks: list[Track] = list(tracks)
+        self._fresh: set[int] = set()
+
+    def track(self, index: int) -> Track:
+        tr = self.tracks[index]
+        if id(tr) not in self._fresh:
+            tr = clone_track(tr)
+            self.tracks[index] = tr
+            self._fresh.add(id(tr))
+        return tr
+
+    def add(self, track: Track, index: int | None = None) -> int:
+        i = len(self.tracks) if index is None else index
+        self.tracks.insert(i, track)
+        self._fresh.add(id(track))
+        return i
+
+    def remove(self, index: int) -> Track:
+        return self.tracks.pop(index)
+
+
+class ShowEditor:
+    """Edits a show and keeps its undo/redo history.
+
+    Parameters
+    ----------
+    show : Show
+        Edited in place: ``show.tracks`` is replaced by every edit, undo and redo.
+    rig : Rig
+    limit : int
+        Most undo steps kept.
+
+    Attributes
+    ----------
+    version : int
+        Grows by one with every change (edit, undo, redo); views use it to know when to redraw.
+    """
+
+    def __init__(self, show: Show, rig: Rig, *, limit: int = 1000) -> None:
+        self.show = show
+        self.rig = rig
+        self.limit = limit
+        self._undo: list[Edit] = []
+        self._redo: list[Edit] = []
+        self._serials = itertools.count(1)
+        self._saved_serial = 0
+        self.version = 0
+
+    # -- history ----------------------------------------------------------------------
+
+    @property
+    def serial(self) -> int:
+        """Identity of the current state: the serial of the last edit applied (0 = as loaded)."""
+        return self._undo[-1].serial if self._undo else 0
+
+    @property
+    def dirty(self) -> bool:
+        """True when the show differs from what was last loaded or saved."""
+        return self.serial != self._saved_serial
+
+    def mark_saved(self) -> None:
+        self._saved_serial = self.serial
+
+    def mark_dirty(self) -> None:
+        """Call when the show on disk no longer matches (e.g. after restoring a recovery file)."""
+        self._saved_serial = -1
+
+    @property
+    def can_undo(self) -> bool:
+        return bool(self._undo)
+
+    @property
+    def can_redo(self) -> bool:
+        return bool(self._redo)
+
+    @property
+    def undo_label(self) -> str | None:
+        return self._undo[-1].label if self._undo else None
+
+    @property
+    def redo_label(self) -> str | None:
+        return self._redo[-1].label if self._redo else None
+
+    def undo(self) -> str:
+        """Undo the last edit; returns its label."""
+        if not self._undo:
+            raise EditError("nothing to undo")
+        e = self._undo.pop()
+        self.show.tracks = e.before
+        self._redo.append(e)
+        self.version += 1
+        return e.label
+
+    def redo(self) -> str:
+        """Redo the last undone edit; returns its label."""
+        if not self._redo:
+            raise EditError("nothing to redo")
+        e = self._redo.pop()
+        self.show.tracks = e.after
+        self._undo.append(e)
+        self.version += 1
+        return e.label
+
+    @contextmanager
+    def transaction(self, label: str, *, coalesce: Any = None) -> Iterator[Transaction]:
+        """Collect changes as one undoable edit.
+
+        Nothing changes if the block raises, or if it leaves the tracks as they were.
+        Consecutive edits with the same non-None ``coalesce`` tag (a mouse drag) merge into
+        one history step.
+        """
+        before = self.show.tracks
+        tx = Transaction(before)
+        yield tx
+        after = tx.tracks
+        if after == before:
+            return
+        self.show.tracks = after
+        self.version += 1
+        self._redo.clear()
+        last = self._undo[-1] if self._undo else None
+        if coalesce is not None and last is not None and last.coalesce == coalesce and last.serial != self._saved_serial:
+            last.after = after
+            if last.after == last.before:  # dragged back to where it started
+                self._undo.pop()
+            return
+        self._undo.append(Edit(label, before, after, next(self._serials), coalesce))
+        del self._undo[: -self.limit]
+
+    def end_coalescing(self) -> None:
+        """Stop merging into the last edit (the drag ended)."""
+        if self._undo:
+            self._undo[-1].coalesce = None
+
+    # -- helpers ------------------------------------------------------------------------
+
+    def _track_index(self, ti: int) -> int:
+        if not 0 <= ti < len(self.show.tracks):
+            raise EditError("no track selected")
+        return ti
+
+    def _key_index(self, tr: Track, ki: int | None) -> int:
+        if ki is None or not 0 <= ki < len(tr.keys):
+            raise EditError(f"no keyframe selected on track {tr.name!r}")
+        return ki
+
+    def key_value_at(self, ti: int, t: float) -> float:
+        """Value of a track's keyframe layer at time ``t`` (0 with no keys)."""
+        tr = self.show.tracks[self._track_index(ti)]
+        tk, vk, ek = tr.key_arrays()
+        return float(sample_keys(tk, vk, ek, np.array([t]))[0])
+
+    def _clamp_v(self, tr: Track, v: float) -> float:
+        lo, hi = value_range(tr, self.rig)
+        return round_v(min(max(v, lo), hi))
+
+    # -- keyframes ------------------------------------------------------------------------
+
+    def add_key(self, ti: int, t: float, v: float | None = None, ease: str | None = None) -> int:
+        """Add a keyframe at ``t`` (rounded to 1 ms); returns its index.
+
+        Without ``v`` the key takes the curve's current value there, so adding it changes
+        nothing until it is moved. A key already at that time gets the new value instead.
+        The new key's easing is the easing of the segment it splits.
+        """
+        ti = self._track_index(ti)
+        t = round_t(t)
+        tr0 = self.show.tracks[ti]
+        if v is None:
+            v = self.key_value_at(ti, t)
+        times = [k.t for k in tr0.keys]
+        i = int(np.searchsorted(times, t - MIN_KEY_GAP / 2))
+        if ease is None:
+            ease = tr0.keys[i - 1].ease if i > 0 else (tr0.keys[0].ease if tr0.keys else "smooth")
+        if ease not in EASINGS:
+            raise EditError(f"unknown easing {ease!r}; expected one of {', '.join(EASINGS)}")
+        with self.transaction(f"add key at {t:.3f} s on {tr0.name!r}") as tx:
+            tr = tx.track(ti)
+            vv = self._clamp_v(tr, v)
+            if i < len(tr.keys) and abs(tr.keys[i].t - t) < MIN_KEY_GAP / 2:
+                tr.keys[i].v = vv
+            else:
+                tr.keys.insert(i, Key(t, vv, ease))  # type: ignore[arg-type]
+        return i
+
+    def delete_key(self, ti: int, ki: int | None) -> Key:
+        """Delete a keyframe; returns it."""
+        ti = self._track_index(ti)
+        tr0 = self.show.tracks[ti]
+        ki = self._key_index(tr0, ki)
+        with self.transaction(f"delete key at {tr0.keys[ki].t:.3f} s on {tr0.name!r}") as tx:
+            return tx.track(ti).keys.pop(ki)
+
+    def move_key(
+        self, ti: int, ki: int | None, *, t: float | None = None, v: float | None = None, coalesce: Any = None
+    ) -> int:
+        """Set a key's time and/or value.
+
+        The time is kept between its neighbours (keys never swap order) and the value within
+        the track's range. Returns the key's index (unchanged).
+        """
+        ti = self._track_index(ti)
+        tr0 = self.show.tracks[ti]
+        ki = self._key_index(tr0, ki)
+        with self.transaction(f"move key on {tr0.name!r}", coalesce=coalesce) as tx:
+            tr = tx.track(ti)
+            k = tr.keys[ki]
+            if t is not None:
+                lo = tr.keys[ki - 1].t + MIN_KEY_GAP if ki > 0 else 0.0
+                hi = tr.keys[ki + 1].t - MIN_KEY_GAP if ki + 1 < len(tr.keys) else float("inf")
+                k.t = round_t(min(max(t, lo), hi))
+            if v is not None:
+                k.v = self._clamp_v(tr, v)
+        return ki
+
+    def nudge_key(self, ti: int, ki: int | None, *, dt: float = 0.0, dv: float = 0.0) -> int:
+        """Move a key by ``dt`` seconds and ``dv`` units."""
+        ti = self._track_index(ti)
+        tr = self.show.tracks[ti]
+        ki = self._key_index(tr, ki)
+        k = tr.keys[ki]
+        return self.move_key(ti, ki, t=k.t + dt if dt else None, v=k.v + dv if dv else None)
+
+    def set_ease(self, ti: int, ki: int | None, ease: str) -> None:
+        if ease not in EASINGS:
+            raise EditError(f"unknown easing {ease!r}; expected one of {', '.join(EASINGS)}")
+        ti = self._track_index(ti)
+        tr0 = self.show.tracks[ti]
+        ki = self._key_index(tr0, ki)
+        with self.transaction(f"easing {ease} on {tr0.name!r}") as tx:
+            tx.track(ti).keys[ki].ease = ease  # type: ignore[assignment]
+
+    def cycle_ease(self, ti: int, ki: int | None) -> str:
+        """Give a key the next easing in :data:`EASINGS`; returns it."""
+        ti = self._track_index(ti)
+        tr = self.show.tracks[ti]
+        ki = self._key_index(tr, ki)
+        ease = EASINGS[(EASINGS.index(tr.keys[ki].ease) + 1) % len(EASINGS)]
+        self.set_ease(ti, ki, ease)
+        return ease
+
+    # -- tracks ---------------------------------------------------------------------------
+
+    def set_mute(self, ti: int, mute: bool) -> None:
+        ti = self._track_index(ti)
+        name = self.show.tracks[ti].name
+        with self.transaction(f"{'mute' if mute else 'unmute'} {name!r}") as tx:
+            tx.track(ti).mute = bool(mute)
+
+    def toggle_mute(self, ti: int) -> bool:
+        ti = self._track_index(ti)
+        m = not self.show.tracks[ti].mute
+        self.set_mute(ti, m)
+        return m
+
+    def set_gain(self, ti: int, gain: float) -> None:
+        ti = self._track_index(ti)
+        if not np.isfinite(gain):
+            raise EditError(f"gain must be a number, got {gain!r}")
+        with self.transaction(f"gain of {self.show.tracks[ti].name!r}") as tx:
+            tx.track(ti).gain = round_v(gain)
+
+    def rename_track(self, ti: int, name: str) -> None:
+        ti = self._track_index(ti)
+        name = name.strip()
+        self._check_name(name, ignore=ti)
+        with self.transaction(f"rename {self.show.tracks[ti].name!r} to {name!r}") as tx:
+            tx.track(ti).name = name
+
+    def _check_name(self, name: str, ignore: int | None = None) -> None:
+        if not name:
+            raise EditError("track name is empty")
+        for i, tr in enumerate(self.show.tracks):
+            if i != ignore and tr.name == name:
+                raise EditError(f"there is already a track named {name!r}")
+
+    def unique_name(self, base: str) -> str:
+        names = {t.name for t in self.show.tracks}
+        if base not in names:
+            return base
+        return next(f"{base} {i}" for i in itertools.count(2) if f"{base} {i}" not in names)
+
+    def add_track(
+        self, name: str, *, control: str | None = None, string: str | None = None, index: int | None = None
+    ) -> int:
+        """Add an empty keyframe track on a control or a raw string; returns its index."""
+        name = name.strip()
+        self._check_name(name)
+        if (control is None) == (string is None):
+            raise EditError("a track drives exactly one control or one string")
+        if control is not None and control not in self.rig.controls:
+            raise EditError(f"rig {self.rig.name!r} has no control {control!r} (controls: {', '.join(self.rig.controls)})")
+        if string is not None and string not in self.rig.strings:
+            raise EditError(f"rig {self.rig.name!r} has no string {string!r} (strings: {', '.join(self.rig.strings)})")
+        with self.transaction(f"add track {name!r}") as tx:
+            return tx.add(Track(name=name, control=control, string=string), index)
+
+    def remove_track(self, ti: int) -> Track:
+        ti = self._track_index(ti)
+        tr = self.show.tracks[ti]
+        with self.transaction(f"remove track {tr.name!r}") as tx:
+            tx.remove(ti)
+        return tr
+
+    def move_track(self, ti: int, to: int) -> int:
+        ti = self._track_index(ti)
+        to = min(max(to, 0), len(self.show.tracks) - 1)
+        if to == ti:
+            return ti
+        with self.transaction(f"move track {self.show.tracks[ti].name!r}") as tx:
+            tx.tracks.insert(to, tx.tracks.pop(ti))
+        return to
+
+    # -- generators -----------------------------------------------------------------------
+
+    def set_generator_param(self, ti: int, name: str, value: Any) -> None:
+        """Set one parameter of a generated track (``None`` removes it, back to the default)."""
+        ti = self._track_index(ti)
+        tr0 = self.show.tracks[ti]
+        if tr0.generator is None:
+            raise EditError(f"track {tr0.name!r} has no generator")
+        if value is not None and not _plain(value):
+            raise EditError(f"parameter {name!r}: numbers, text, true/false, arrays and tables only")
+        with self.transaction(f"{tr0.generator.kind}.{name} on {tr0.name!r}") as tx:
+            params = tx.track(ti).generator.params  # type: ignore[union-attr]
+            if value is None:
+                params.pop(name, None)
+            else:
+                params[name] = value
+
+    # -- keys in a span; gestures --------------------------------------------------------------
+
+    def replace_span(self, ti: int, t0: float, t1: float, keys: Sequence[Key], *, label: str | None = None) -> None:
+        """Replace the keys of a track in ``[t0, t1]`` by ``keys`` (absolute times)."""
+        ti = self._track_index(ti)
+        with self.transaction(label or f"keys {t0:.3f}–{t1:.3f} s on {self.show.tracks[ti].name!r}") as tx:
+            _replace_span(tx.track(ti), t0, t1, keys, self)
+
+    def insert_gesture(self, gesture: Gesture, t0: float, *, prefer: int | None = None) -> list[int]:
+        """Insert a gesture at ``t0`` as keyframes on the controls (or strings) it moves.
+
+        Each part goes on a keyframe track (no generator) driving its target — the track
+        ``prefer`` if it drives it, else the first one — or on a new track. Keys already in
+        the gesture's span are replaced. The gesture's values are offsets from the straight
+        line joining the old curve's values at the span's start and end, so the motion
+        before and after joins smoothly. One undo step.
+
+        Returns
+        -------
+        list of int
+            Indices of the tracks that received keys.
+        """
+        t0 = round_t(t0)
+        t1 = t0 + gesture.duration
+        missing = [tg for tg in gesture.parts if not self._target_exists(tg)]
+        if missing:
+            raise EditError(f"gesture {gesture.name!r} moves {', '.join(missing)}, which rig {self.rig.name!r} does not have")
+        touched: list[int] = []
+        with self.transaction(f"gesture {gesture.name!r} at {t0:.3f} s") as tx:
+            for target, gkeys in gesture.parts.items():
+                idx = _find_target_track(tx.tracks, target, prefer)
+                if idx is None:
+                    control, string = _split_target(target)
+                    name = self.unique_name(f"{target.replace('string ', '')} gestures")
+                    idx = tx.add(Track(name=name, control=control, string=string))
+                tr = tx.track(idx)
+                tk, vk, ek = tr.key_arrays()
+                gt = np.array([t0 + k.t for k in gkeys])
+                base = span_base(tk, vk, ek, t0, t1, gt)
+                new = [Key(round_t(t), self._clamp_v(tr, b + k.v), k.ease) for t, b, k in zip(gt, base, gkeys)]
+                _replace_span(tr, t0, t1, new, self)
+                touched.append(idx)
+        return touched
+
+    def _target_exists(self, target: str) -> bool:
+        control, string = _split_target(target)
+        return control in self.rig.controls if control is not None else string in self.rig.strings
+
+    # -- whole show -------------------------------------------------------------------------
+
+    def replace_tracks(self, tracks: Sequence[Track], label: str) -> None:
+        """Install another track list (e.g. from a recovery file) as one undoable edit."""
+        with self.transaction(label) as tx:
+            tx.tracks[:] = [clone_track(t) for t in tracks]
+
+
+def _replace_span(tr: Track, t0: float, t1: float, keys: Sequence[Key], ed: ShowEditor) -> None:
+    kept = [k for k in tr.keys if not (t0 - 1e-9 <= k.t <= t1 + 1e-9)]
+    merged = sorted([*kept, *(Key(round_t(k.t), ed._clamp_v(tr, k.v), k.ease) for k in keys)], key=lambda k: k.t)
+    # Keys closer than the saved resolution: the later one wins.
+    out: list[Key] = []
+    for k in merged:
+        if out and k.t - out[-1].t < MIN_KEY_GAP - 1e-9:
+            out[-1] = k
+        else:
+            out.append(k)
+    tr.keys = out
+
+
+def span_base(tk: np.ndarray, vk: np.ndarray, ek: np.ndarray, t0: float, t1: float, t: np.ndarray) -> np.ndarray:
+    """The straight line from a curve's value at ``t0`` to its value at ``t1``, at times ``t``."""
+    b0, b1 = sample_keys(tk, vk, ek, np.array([t0, t1]))
+    if t1 <= t0:
+        return np.full(len(t), b0)
+    return b0 + (b1 - b0) * (np.asarray(t) - t0) / (t1 - t0)
+
+
+def _split_target(target: str) -> tuple[str | None, str | None]:
+    if target.startswith("string "):
+        return None, target[len("string "):]
+    return target, None
+
+
+def _find_target_track(tracks: Sequence[Track], target: str, prefer: int | None) -> int | None:
+    ok = [i for i, t in enumerate(tracks) if t.target == target and t.generator is None]
+    if prefer is not None and prefer in ok:
+        return prefer
+    unmuted = [i for i in ok if not tracks[i].mute]
+    return (unmuted or ok or [None])[0]
+
+
+def _plain(v: Any) -> bool:
+    if isinstance(v, (bool, int, str)):
+        return True
+    if isinstance(v, float):
+        return bool(np.isfinite(v))
+    if isinstance(v, list):
+        return all(_plain(x) for x in v)
+    if isinstance(v, dict):
+        return all(isinstance(k, str) and _plain(x) for k, x in v.items())
+    return False

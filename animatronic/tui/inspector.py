@@ -1,0 +1,219 @@
+"""The inspector: the selected track, keyframe and generator, with fields to edit them.
+
+The inspector only shows and collects text; it posts :class:`Inspector.Changed` and the
+app turns that into a show edit (so every change goes through the undo history).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from typing import Any
+
+from textual.app import ComposeResult
+from textual.containers import Vertical, VerticalScroll
+from textual.message import Message
+from textual.widgets import Input, Label, Select, Static
+
+from animatronic.rig import Rig
+from animatronic.show.model import EASINGS, Track
+from animatronic.tui.edits import value_range
+
+__all__ = ["Inspector", "format_value", "parse_value"]
+
+
+def format_value(v: Any) -> str:
+    """A parameter value as TOML inline text (what the user edits)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, list):
+        return "[" + ", ".join(format_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{json.dumps(k)} = {format_value(x)}" for k, x in v.items()) + " }" if v else "{}"
+    return str(v)
+
+
+def parse_value(text: str) -> Any:
+    """Parse a TOML inline value; a bare word that is not TOML is taken as a string."""
+    text = text.strip()
+    if not text:
+        raise ValueError("empty value")
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        if all(c.isalnum() or c in "_-." for c in text):
+            return text
+        raise ValueError(f"not a value: {text!r} (numbers, \"text\", true/false, [arrays], {{tables}})") from None
+
+
+class Inspector(VerticalScroll):
+    """Fields of the selection. Submitting a field (enter) posts :class:`Changed`."""
+
+    DEFAULT_CSS = """
+    Inspector {
+        width: 36;
+        background: $panel;
+        padding: 0 1;
+        border-left: vkey $primary-background;
+    }
+    Inspector .section { margin-top: 1; text-style: bold; color: $accent; }
+    Inspector Label { color: $text-muted; margin-top: 0; }
+    Inspector Input { border: none; height: 1; padding: 0 1; background: $boost; }
+    Inspector Input:focus { background: $primary 40%; }
+    Inspector Select { height: 3; }
+    Inspector .info { color: $text-muted; }
+    """
+
+    class Changed(Message):
+        """``field`` is ``track.name``, ``track.gain``, ``key.t``, ``key.v``, ``key.ease``,
+        ``gen.<param>`` or ``gen+`` (a new ``name = value``)."""
+
+        def __init__(self, field: str, value: str) -> None:
+            super().__init__()
+            self.field = field
+            self.value = value
+
+    def __init__(self, rig: Rig, *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self.rig = rig
+        self._gen_sig: tuple | None = None
+        self._track: Track | None = None
+        self._key: int | None = None
+        self._updating = False
+
+    def compose(self) -> ComposeResult:
+        yield Static("Track", classes="section", id="track-title")
+        yield Static("", classes="info", id="track-info")
+        yield Label("name")
+        yield Input(id="track-name")
+        yield Label("gain")
+        yield Input(id="track-gain")
+        yield Static("Keyframe", classes="section", id="key-title")
+        yield Static("", classes="info", id="key-info")
+        yield Label("time (s)")
+        yield Input(id="key-t")
+        yield Label("value")
+        yield Input(id="key-v")
+        yield Label("easing to the next key")
+        yield Select([(e, e) for e in EASINGS], allow_blank=True, id="key-ease")
+        yield Static("", classes="section", id="gen-title")
+        yield Vertical(id="gen-params")
+
+    # -- showing the selection ---------------------------------------------------------------
+
+    def _set(self, wid: str, value: str) -> None:
+        w = self.query_one(f"#{wid}", Input)
+        if not w.has_focus and w.value != value:
+            w.value = value
+
+    def show_selection(self, track: Track | None, key: int | None, *, solo: bool = False, generated_note: str = "") -> None:
+        """Show a track (or nothing) and one of its keys (or none)."""
+        self._track, self._key = track, key
+        self._updating = True
+        try:
+            self._show(track, key, solo, generated_note)
+        finally:
+            self._updating = False
+
+    def _show(self, tr: Track | None, key: int | None, solo: bool, note: str) -> None:
+        info = self.query_one("#track-info", Static)
+        if tr is None:
+            self.query_one("#track-title", Static).update("Track: none")
+            info.update("add a track with a")
+            for wid in ("track-name", "track-gain", "key-t", "key-v"):
+                self._set(wid, "")
+            self._show_generator(None, note)
+            return
+        lo, hi = value_range(tr, self.rig)
+        what = f"control {tr.control}" if tr.control else f"string {tr.string} (mm)"
+        flags = [f for f, on in (("muted", tr.mute), ("solo", solo)) if on]
+        self.query_one("#track-title", Static).update(f"Track: {tr.name}")
+        info.update(f"drives {what}\nkeys {lo:g}..{hi:g} · {len(tr.keys)} keys" + (f"\n{', '.join(flags)}" if flags else ""))
+        self._set("track-name", tr.name)
+        self._set("track-gain", f"{tr.gain:g}")
+        ease = self.query_one("#key-ease", Select)
+        if key is not None and 0 <= key < len(tr.keys):
+            k = tr.keys[key]
+            self.query_one("#key-title", Static).update(f"Keyframe {key + 1}/{len(tr.keys)}")
+            self.query_one("#key-info", Static).update("")
+            self._set("key-t", f"{k.t:.3f}")
+            self._set("key-v", f"{k.v:.4f}".rstrip("0").rstrip("."))
+            if ease.value != k.ease:
+                ease.value = k.ease
+            ease.disabled = False
+        else:
+            self.query_one("#key-title", Static).update("Keyframe: none")
+            self.query_one("#key-info", Static).update("k adds one at the playhead")
+            self._set("key-t", "")
+            self._set("key-v", "")
+            ease.clear()
+            ease.disabled = True
+        self._show_generator(tr, note)
+
+    def _show_generator(self, tr: Track | None, note: str) -> None:
+        title = self.query_one("#gen-title", Static)
+        box = self.query_one("#gen-params", Vertical)
+        g = None if tr is None else tr.generator
+        sig = None if g is None else (tr.name, g.kind, tuple(g.params))  # type: ignore[union-attr]
+        if g is None:
+            title.update("")
+            if self._gen_sig is not None:
+                box.remove_children()
+            self._gen_sig = None
+            return
+        title.update(f"Generator: {g.kind}" + (f"\n{note}" if note else ""))
+        if sig != self._gen_sig:
+            self._gen_sig = sig
+            box.remove_children()
+            rows = []
+            for name, v in g.params.items():
+                rows += [Label(name), Input(format_value(v), id=f"gen-{_safe_id(name)}", name=name)]
+            rows += [Label("add a parameter"), Input(placeholder="name = value", id="gen-new", name="+")]
+            box.mount_all(rows)
+        else:
+            for name, v in g.params.items():
+                try:
+                    self._set(f"gen-{_safe_id(name)}", format_value(v))
+                except Exception:  # noqa: BLE001 - the row is being rebuilt
+                    pass
+
+    # -- collecting edits -------------------------------------------------------------------------
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        event.stop()
+        wid = event.input.id or ""
+        if wid.startswith("gen-"):
+            field = "gen+" if event.input.name == "+" else f"gen.{event.input.name}"
+        else:
+            field = wid.replace("-", ".", 1)
+        self.post_message(self.Changed(field, event.value))
+        if field == "gen+":
+            event.input.value = ""
+
+    def on_select_changed(self, event: Select.Changed) -> None:
+        event.stop()
+        if self._updating or event.value is Select.BLANK:
+            return
+        tr, key = self._track, self._key
+        if tr is not None and key is not None and 0 <= key < len(tr.keys) and tr.keys[key].ease == event.value:
+            return
+        self.post_message(self.Changed("key.ease", str(event.value)))
+
+
+def _safe_id(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "_-" else f"_{ord(c):x}" for c in name)
+
+
+def parse_number(text: str, what: str) -> float:
+    try:
+        v = float(text.strip())
+    except ValueError:
+        raise ValueError(f"{what}: expected a number, got {text!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{what}: expected a finite number")
+    return v

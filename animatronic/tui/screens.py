@@ -1,0 +1,231 @@
+"""The editor's modal screens: help, quit guard, recovery, add track, gestures."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical
+from textual.screen import ModalScreen
+from textual.widgets import Button, DataTable, Input, Label, OptionList, Select, Static
+from textual.widgets.option_list import Option
+
+from animatronic.rig import Rig
+from animatronic.tui.gestures import Gesture, parts_summary
+
+__all__ = ["HelpScreen", "QuitScreen", "RecoveryScreen", "AddTrackScreen", "GestureScreen", "NameScreen"]
+
+_DIALOG_CSS = """
+{name} {{ align: center middle; }}
+{name} > Vertical {{
+    width: auto; max-width: 90%; height: auto; max-height: 90%;
+    padding: 1 2; border: thick $primary; background: $surface;
+}}
+{name} .title {{ text-style: bold; margin-bottom: 1; }}
+{name} Horizontal {{ height: auto; margin-top: 1; }}
+{name} Button {{ margin-right: 1; }}
+"""
+
+
+class HelpScreen(ModalScreen[None]):
+    """Every key binding, and what the mouse does."""
+
+    DEFAULT_CSS = _DIALOG_CSS.format(name="HelpScreen") + """
+    HelpScreen DataTable { height: auto; max-height: 40; width: auto; }
+    """
+    BINDINGS = [Binding("escape,q,question_mark,f1", "dismiss", "Close")]
+
+    def __init__(self, rows: Sequence[tuple[str, str]]) -> None:
+        super().__init__()
+        self.rows = list(rows)
+
+    def compose(self) -> ComposeResult:
+        with Vertical():
+            yield Static("Keys of the timeline editor  (escape closes; ctrl+p searches every command)", classes="title")
+            table = DataTable(show_cursor=False, zebra_stripes=True)
+            table.add_columns("key", "action")
+            for k, d in self.rows:
+                table.add_row(k, d)
+            yield table
+            yield Static(
+                "Mouse: click the ruler to seek (drag to scrub); click a track to select it; "
+                "drag a keyframe ◆ to move it in time and value; the wheel scrolls the tracks.",
+                classes="info",
+            )
+
+    async def action_dismiss(self, result: None = None) -> None:
+        self.dismiss(None)
+
+
+class QuitScreen(ModalScreen[str]):
+    """Unsaved changes: save, discard or cancel. Dismisses with ``"save"``, ``"discard"``, ``"cancel"``."""
+
+    DEFAULT_CSS = _DIALOG_CSS.format(name="QuitScreen")
+    BINDINGS = [
+        Binding("s", "choose('save')", "Save"),
+        Binding("d", "choose('discard')", "Discard"),
+        Binding("escape,c", "choose('cancel')", "Cancel"),
+    ]
+
+    def __init__(self, name: str, edits: int) -> None:
+        super().__init__()
+        self.show_name = name
+        self.edits = edits
+
+    def compose(self) -> ComposeResult:
+        with Vertical():
+            yield Static(f"{self.show_name} has unsaved changes ({self.edits} edits).", classes="title")
+            yield Label("Save them before quitting?")
+            with Horizontal():
+                yield Button("Save and quit [s]", id="save", variant="primary")
+                yield Button("Quit without saving [d]", id="discard", variant="error")
+                yield Button("Cancel [esc]", id="cancel")
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        self.dismiss(event.button.id or "cancel")
+
+    def action_choose(self, what: str) -> None:
+        self.dismiss(what)
+
+
+class RecoveryScreen(ModalScreen[str]):
+    """A recovery file was found. Dismisses with ``"restore"``, ``"discard"`` or ``"keep"``."""
+
+    DEFAULT_CSS = _DIALOG_CSS.format(name="RecoveryScreen")
+    BINDINGS = [
+        Binding("r", "choose('restore')", "Restore"),
+        Binding("d", "choose('discard')", "Discard"),
+        Binding("escape,k", "choose('keep')", "Keep for later"),
+    ]
+
+    def __init__(self, show_name: str, when: str, note: str) -> None:
+        super().__init__()
+        self.show_name, self.when, self.note = show_name, when, note
+
+    def compose(self) -> ComposeResult:
+        with Vertical():
+            yield Static(f"Unsaved edits of {self.show_name} were recovered (from {self.when}).", classes="title")
+            yield Label(self.note)
+            with Horizontal():
+                yield Button("Restore them [r]", id="restore", variant="primary")
+                yield Button("Discard them [d]", id="discard", variant="error")
+                yield Button("Not now [esc]", id="keep")
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        self.dismiss(event.button.id or "keep")
+
+    def action_choose(self, what: str) -> None:
+        self.dismiss(what)
+
+
+class AddTrackScreen(ModalScreen[tuple[str, str, str] | None]):
+    """Name and target of a new track. Dismisses with ``(name, "control"|"string", target)``."""
+
+    DEFAULT_CSS = _DIALOG_CSS.format(name="AddTrackScreen") + """
+    AddTrackScreen Input, AddTrackScreen Select { width: 48; }
+    """
+    BINDINGS = [Binding("escape", "cancel", "Cancel")]
+
+    def __init__(self, rig: Rig, unique: Callable[[str], str]) -> None:
+        super().__init__()
+        self.rig = rig
+        self.unique = unique
+        first = next(iter(rig.controls), None)
+        self._auto = unique(first if first is not None else f"string {next(iter(rig.strings))}")
+
+    def compose(self) -> ComposeResult:
+        opts = [(f"control {c.name} ({c.lo:g}..{c.hi:g}) {c.description}"[:60], f"control:{c.name}") for c in self.rig.controls.values()]
+        opts += [(f"string {s.id} (0..{s.travel_mm:g} mm) {s.description}"[:60], f"string:{s.id}") for s in self.rig.strings.values()]
+        with Vertical():
+            yield Static("Add a track", classes="title")
+            yield Label("drives")
+            yield Select(opts, value=opts[0][1], allow_blank=False, id="target")
+            yield Label("name")
+            yield Input(self._auto, id="name")
+            with Horizontal():
+                yield Button("Add [enter]", id="add", variant="primary")
+                yield Button("Cancel [esc]", id="cancel")
+
+    def on_select_changed(self, event: Select.Changed) -> None:
+        # Follow the target with the name until the user types one of their own.
+        name = self.query_one("#name", Input)
+        if name.value == self._auto:
+            kind, _, target = str(event.value).partition(":")
+            self._auto = self.unique(target if kind == "control" else f"string {target}")
+            name.value = self._auto
+
+    def on_mount(self) -> None:
+        self.query_one("#name", Input).focus()
+
+    def _result(self) -> tuple[str, str, str] | None:
+        kind, _, target = str(self.query_one("#target", Select).value).partition(":")
+        return self.query_one("#name", Input).value.strip(), kind, target
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        self.dismiss(self._result())
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        self.dismiss(self._result() if event.button.id == "add" else None)
+
+    def action_cancel(self) -> None:
+        self.dismiss(None)
+
+
+class GestureScreen(ModalScreen[Gesture | None]):
+    """Pick a gesture to insert at the playhead."""
+
+    DEFAULT_CSS = _DIALOG_CSS.format(name="GestureScreen") + """
+    GestureScreen OptionList { width: 64; height: auto; max-height: 20; }
+    """
+    BINDINGS = [Binding("escape", "cancel", "Cancel")]
+
+    def __init__(self, gestures: Sequence[Gesture], at: str) -> None:
+        super().__init__()
+        self.gestures = list(gestures)
+        self.at = at
+
+    def compose(self) -> ComposeResult:
+        with Vertical():
+            yield Static(f"Insert a gesture at {self.at}", classes="title")
+            opts = [
+                Option(f"{g.name:<12} {parts_summary(g):<22} {'' if g.builtin else '(yours) '}{g.description}"[:62], id=str(i))
+                for i, g in enumerate(self.gestures)
+            ]
+            yield OptionList(*opts, id="gestures")
+            yield Static("enter inserts · escape cancels · save your own with G over an i…o span", classes="info")
+
+    def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
+        self.dismiss(self.gestures[int(event.option.id or 0)])
+
+    def action_cancel(self) -> None:
+        self.dismiss(None)
+
+
+class NameScreen(ModalScreen[str | None]):
+    """Ask for a name (e.g. of a gesture to save)."""
+
+    DEFAULT_CSS = _DIALOG_CSS.format(name="NameScreen") + """
+    NameScreen Input { width: 48; }
+    """
+    BINDINGS = [Binding("escape", "cancel", "Cancel")]
+
+    def __init__(self, title: str, note: str = "", value: str = "") -> None:
+        super().__init__()
+        self.title_text, self.note, self.value = title, note, value
+
+    def compose(self) -> ComposeResult:
+        with Vertical():
+            yield Static(self.title_text, classes="title")
+            if self.note:
+                yield Label(self.note)
+            yield Input(self.value, id="name")
+
+    def on_mount(self) -> None:
+        self.query_one("#name", Input).focus()
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        self.dismiss(event.value.strip() or None)
+
+    def action_cancel(self) -> None:
+        self.dismiss(None)
