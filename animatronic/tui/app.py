@@ -401,7 +401,7 @@ class EditorApp(App[None]):
             self._update_status()
 
     def _seek(self, t: float) -> None:
-        t = min(max(t, 0.0), self.duration)
+        t = round(min(max(t, 0.0), self.duration), 3)  # the 1 ms grid keys are saved on
         self.transport.seek(t)
         self.timeline.set_playhead(t)
         if self.servo is not None and not self.transport.playing:

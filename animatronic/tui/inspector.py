@@ -172,22 +172,23 @@ class Inspector(VerticalScroll):
             box.remove_children()
             rows = []
             for name, v in g.params.items():
-                rows += [Label(name), Input(format_value(v), id=f"gen-{_safe_id(name)}", name=name)]
-            rows += [Label("add a parameter"), Input(placeholder="name = value", id="gen-new", name="+")]
+                rows += [Label(name), Input(format_value(v), name=name, classes="gen")]
+            rows += [Label("add a parameter"), Input(placeholder="name = value", name="+", classes="gen")]
             box.mount_all(rows)
         else:
-            for name, v in g.params.items():
-                try:
-                    self._set(f"gen-{_safe_id(name)}", format_value(v))
-                except Exception:  # noqa: BLE001 - the row is being rebuilt
-                    pass
+            for w in box.query("Input.gen"):
+                assert isinstance(w, Input)
+                if w.name in g.params and not w.has_focus:
+                    text = format_value(g.params[w.name])
+                    if w.value != text:
+                        w.value = text
 
     # -- collecting edits -------------------------------------------------------------------------
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.stop()
         wid = event.input.id or ""
-        if wid.startswith("gen-"):
+        if event.input.has_class("gen"):
             field = "gen+" if event.input.name == "+" else f"gen.{event.input.name}"
         else:
             field = wid.replace("-", ".", 1)
@@ -203,10 +204,6 @@ class Inspector(VerticalScroll):
         if tr is not None and key is not None and 0 <= key < len(tr.keys) and tr.keys[key].ease == event.value:
             return
         self.post_message(self.Changed("key.ease", str(event.value)))
-
-
-def _safe_id(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "_-" else f"_{ord(c):x}" for c in name)
 
 
 def parse_number(text: str, what: str) -> float:

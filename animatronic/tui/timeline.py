@@ -17,7 +17,7 @@ import numpy as np
 from rich.segment import Segment
 from rich.style import Style
 from textual import events
-from textual.geometry import Size
+from textual.geometry import Region, Size
 from textual.message import Message
 from textual.scroll_view import ScrollView
 from textual.strip import Strip
@@ -186,10 +186,20 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
         t = min(max(t, 0.0), self.duration)
         if t == self.playhead:
             return
+        old_cell, x_before = self.cell_of(self.playhead), self.scroll_x
         self.playhead = t
         if follow:
             self.follow_playhead()
-        self.refresh()
+        if self.scroll_x != x_before:
+            self.refresh()
+            return
+        # Only the ruler and the two playhead columns change: repaint just those.
+        h = self.size.height
+        regions = [Region(0, 0, self.size.width, 1)]
+        for c in {old_cell, self.cell_of(t)}:
+            if 0 <= c < self.view_width:
+                regions.append(Region(GUTTER + c, 0, 1, h))
+        self.refresh(*regions)
 
     def follow_playhead(self) -> None:
         """Scroll so the playhead is visible (a page at a time, as players do)."""
