@@ -10,6 +10,7 @@ command palette list the same actions as the keys.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -164,15 +165,17 @@ class EditorApp(App[None]):
         yield Static("", id="status")
         yield Footer()
 
+    # The main screen's widgets, kept so that they are found while a dialog is on top.
     @property
     def timeline(self) -> Timeline:
-        return self.query_one(Timeline)
+        return self._widgets[Timeline]  # type: ignore[return-value]
 
     @property
     def inspector(self) -> Inspector:
-        return self.query_one(Inspector)
+        return self._widgets[Inspector]  # type: ignore[return-value]
 
     def on_mount(self) -> None:
+        self._widgets = {Timeline: self.query_one(Timeline), Inspector: self.query_one(Inspector), Static: self.query_one("#status", Static)}
         tl = self.timeline
         tl.has_audio = self.show.audio is not None
         if tl.has_audio:
@@ -185,6 +188,10 @@ class EditorApp(App[None]):
             self.notify(n, severity="warning")
         self._load_gestures()
         self._after_change()
+        # A long show is ~10^5 keyframe objects that live as long as the editor: moving
+        # them out of the garbage collector's generations keeps its passes (which would
+        # cost a few ms per repaint) short.
+        gc.freeze()
         self.set_interval(1.0 / self.tick_hz, self._tick)
         self.call_after_refresh(self._check_recovery)
 
@@ -378,7 +385,7 @@ class EditorApp(App[None]):
             b = "…" if tl.mark_out is None else f"{tl.mark_out:.3f}"
             parts.append(f"span {a}–{b}")
         parts.append(self.transport.description)
-        self.query_one("#status", Static).update(" │ ".join(parts))
+        self._widgets[Static].update(" │ ".join(parts))
 
     # -- the clock ---------------------------------------------------------------------------------
 
@@ -506,7 +513,8 @@ class EditorApp(App[None]):
     def action_inspect(self) -> None:
         tl = self.timeline
         target = "#key-v" if tl.key_index is not None else "#track-gain"
-        self.inspector.query_one(target, Input).focus()
+        if self.screen is self.screen_stack[0]:
+            self.inspector.query_one(target, Input).focus()
 
     def action_focus_timeline(self) -> None:
         self.timeline.focus()

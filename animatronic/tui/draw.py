@@ -42,15 +42,17 @@ def span_envelope(
     lo = np.minimum(s_edges[:-1], s_edges[1:])
     hi = np.maximum(s_edges[:-1], s_edges[1:])
     if len(pt):
-        a = int(np.searchsorted(pt, edges[0], side="left"))
-        b = int(np.searchsorted(pt, edges[-1], side="right"))
+        # Span j holds the points idx[j] .. idx[j+1]: one lookup per edge, not per point.
+        idx = np.searchsorted(pt, edges, side="left")
+        a, b = int(idx[0]), int(idx[-1])
         if b > a:
-            pt, pv = pt[a:b], pv[a:b]
-            j = np.clip(np.searchsorted(edges, pt, side="right") - 1, 0, len(lo) - 1)
-            starts = np.flatnonzero(np.concatenate(([True], j[1:] != j[:-1])))
-            jj = j[starts]
-            lo[jj] = np.minimum(lo[jj], np.minimum.reduceat(pv, starts))
-            hi[jj] = np.maximum(hi[jj], np.maximum.reduceat(pv, starts))
+            full = idx[1:] > idx[:-1]
+            # Empty spans start where the next one does, so reduceat over the starts of the
+            # non-empty spans covers each of them exactly.
+            starts = idx[:-1][full] - a
+            sub = pv[a:b]
+            lo[full] = np.minimum(lo[full], np.minimum.reduceat(sub, starts))
+            hi[full] = np.maximum(hi[full], np.maximum.reduceat(sub, starts))
     return lo, hi
 
 
@@ -125,12 +127,12 @@ def braille_rows(lo: np.ndarray, hi: np.ndarray, vmin: float, vmax: float, lines
     return [row.tobytes().decode("utf-32-le") for row in chars]
 
 
-def dot_line(v: float, vmin: float, vmax: float, lines: int) -> int:
-    """The text line (0 = top) where value ``v`` is drawn in a row of ``lines`` lines."""
+def dot_lines(v: np.ndarray, vmin: float, vmax: float, lines: int) -> np.ndarray:
+    """The text line (0 = top) where each value is drawn in a row of ``lines`` lines."""
     dots = 4 * lines
     span = vmax - vmin if vmax > vmin else 1.0
-    d = int(round((1.0 - (min(max(v, vmin), vmax) - vmin) / span) * (dots - 1)))
-    return min(max(d // 4, 0), lines - 1)
+    d = np.rint((1.0 - (np.clip(v, vmin, vmax) - vmin) / span) * (dots - 1)).astype(int)
+    return np.clip(d // 4, 0, lines - 1)
 
 
 _STEPS = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10, 15, 30, 60, 120, 300, 600, 900, 1800, 3600, 7200]

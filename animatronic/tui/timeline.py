@@ -8,6 +8,7 @@ moving the playhead reuses the cached strips and only restyles one cell per line
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ from textual.strip import Strip
 
 from animatronic.render import track_values
 from animatronic.show.model import Track
-from animatronic.tui.draw import braille_rows, dot_line, format_time, grid_envelope, key_envelope, ruler_text
+from animatronic.tui.draw import braille_rows, dot_lines, format_time, grid_envelope, key_envelope, ruler_text
 from animatronic.tui.edits import ShowEditor, display_range
 from animatronic.tui.waveform import Envelope
 
@@ -46,7 +47,6 @@ _S_MARKED = Style(color="#ffffff", bgcolor="#3a3a6a")
 _S_WAVE = Style(color="#87afaf", bgcolor="#101820")
 _S_PLAYHEAD = Style(bgcolor="#d70000", color="#ffffff")
 _S_PLAYHEAD_RULER = Style(color="#ff5f5f", bgcolor="#262626", bold=True)
-_S_KEY = Style(color="#ffff00", bold=True)
 _S_KEY_SEL = Style(color="#000000", bgcolor="#ffff00", bold=True)
 
 
@@ -273,7 +273,7 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
         ti, li = divmod(line, ROW_H)
         tracks = self.editor.show.tracks
         if ti >= len(tracks):
-            return Strip.blank(width, Style(bgcolor=_BG))
+            return Strip.blank(width, _style(None, _BG))
         return self._with_playhead(self._track_rows(ti, tracks[ti], width)[li])
 
     def _with_playhead(self, strip: Strip, *, ruler: bool = False) -> Strip:
@@ -311,7 +311,7 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
             segs += [Segment(text[:lo], _S_RULER), Segment(text[lo:hi], _S_MARKED), Segment(text[hi:], _S_RULER)]
         else:
             segs.append(Segment(text, _S_RULER))
-        strip = Strip(segs).adjust_cell_length(width, Style(bgcolor=_BG))
+        strip = Strip(segs).adjust_cell_length(width, _style(None, _BG))
         self._fixed["ruler"] = (key, [strip])
         return strip
 
@@ -330,7 +330,7 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
             lo, hi = env.columns(self.x0 / self.cps, dt, 2 * w)
             rows = braille_rows(lo, hi, -env.peak, env.peak, AUDIO_H)
         strips = [
-            Strip([Segment(labels[i], _S_DIM), Segment("│", _S_DIM), Segment(rows[i], _S_WAVE)]).adjust_cell_length(width, Style(bgcolor=_BG))
+            Strip([Segment(labels[i], _S_DIM), Segment("│", _S_DIM), Segment(rows[i], _S_WAVE)]).adjust_cell_length(width, _style(None, _BG))
             for i in range(AUDIO_H)
         ]
         self._fixed["audio"] = (key, strips)
@@ -352,9 +352,9 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
             ends = np.concatenate((starts[1:], [w]))
             for s, e in zip(starts, ends):
                 c = int(codes[s])
-                style = Style(bgcolor=m.colors[c % len(m.colors)]) if c >= 0 else Style(bgcolor=_BG)
+                style = _style(None, m.colors[c % len(m.colors)]) if c >= 0 else _style(None, _BG)
                 segs.append(Segment("▁" * (e - s) if c >= 0 else " " * (e - s), style))
-        strip = Strip(segs).adjust_cell_length(width, Style(bgcolor=_BG))
+        strip = Strip(segs).adjust_cell_length(width, _style(None, _BG))
         self._fixed["mouth"] = (key, [strip])
         return strip
 
@@ -395,22 +395,25 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
 
         color = "#6c6c6c" if muted else _PALETTE[ti % len(_PALETTE)]
         bg = _BG_SEL if selected else _BG
-        s_curve = Style(color=color, bgcolor=bg)
-        s_key = _S_KEY + Style(bgcolor=bg) if not muted else Style(color="#a8a8a8", bgcolor=bg)
+        s_curve = _style(color, bg)
+        s_key = _style("#ffff00", bg, bold=True) if not muted else _style("#a8a8a8", bg)
 
-        # Keyframe markers: visible keys, one per cell (the selected one wins its cell).
+        # Keyframe markers, one per cell. When there are more visible keys than half the
+        # cells, markers would hide the curve: only the selected key is marked then.
         marks: list[dict[int, Style]] = [{} for _ in range(ROW_H)]
         if len(tk):
             a = int(np.searchsorted(tk, self.x0 / self.cps - 1e-9))
             b = int(np.searchsorted(tk, (self.x0 + w) / self.cps, side="right"))
-            cells = np.floor(tk[a:b] * self.cps + 1e-9).astype(int) - self.x0
-            for j, c in zip(range(a, b), cells):
-                if 0 <= c < w:
-                    ln = dot_line(float(kv[j]), vmin, vmax, ROW_H)
-                    if selected and j == self.key_index:
-                        marks[ln][int(c)] = _S_KEY_SEL
-                    elif c not in marks[ln]:
-                        marks[ln][int(c)] = s_key
+            if b - a <= w // 2:
+                idx = np.arange(a, b)
+            else:
+                idx = np.array([self.key_index] if selected and self.key_index is not None and a <= self.key_index < b else [], int)
+            if len(idx):
+                cells = np.floor(tk[idx] * self.cps + 1e-9).astype(int) - self.x0
+                lines = dot_lines(kv[idx], vmin, vmax, ROW_H)
+                for j, c, ln in zip(idx.tolist(), cells.tolist(), lines.tolist()):
+                    if 0 <= c < w and (c not in marks[ln] or (selected and j == self.key_index)):
+                        marks[ln][c] = _S_KEY_SEL if selected and j == self.key_index else s_key
 
         g_style = _S_GUTTER_SEL if selected else _S_GUTTER
         flags = []
@@ -445,7 +448,7 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
                 pos = c + 1
             if pos < len(row):
                 segs.append(Segment(row[pos:], s_curve))
-            strips.append(Strip(segs).adjust_cell_length(width, Style(bgcolor=bg)))
+            strips.append(Strip(segs).adjust_cell_length(width, _style(None, bg)))
         return strips
 
     # -- mouse ---------------------------------------------------------------------------------------
@@ -523,6 +526,12 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
             self._scrub = False
             self._drag = None
             event.stop()
+
+
+@functools.lru_cache(maxsize=256)
+def _style(color: str | None, bgcolor: str, *, bold: bool = False) -> Style:
+    # Parsing colours is the slowest part of making a Style: make each one once.
+    return Style(color=color, bgcolor=bgcolor, bold=bold or None)
 
 
 def _fit(text: str, n: int) -> str:

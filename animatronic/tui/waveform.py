@@ -67,10 +67,11 @@ class Envelope:
         if valid.any():
             s = np.clip(start[valid], 0, nb - 1)
             e = np.clip(stop[valid], 1, nb)
-            # reduceat over [s_i, s_{i+1}); columns are contiguous so only the last needs e.
-            idx = np.concatenate([s, [e[-1]]]) if e[-1] < nb else s
-            rlo = np.minimum.reduceat(lo_a, idx)[: len(s)]
-            rhi = np.maximum.reduceat(hi_a, idx)[: len(s)]
+            # reduceat over [s_i, s_{i+1}) of the visible slice only; the columns are
+            # contiguous, so the slice's end closes the last one.
+            a, b = int(s[0]), int(e[-1])
+            rlo = np.minimum.reduceat(lo_a[a:b], s - a)
+            rhi = np.maximum.reduceat(hi_a[a:b], s - a)
             # Columns narrower than a bin repeat the bin they are in.
             same = e - s <= 1
             rlo[same] = lo_a[s[same]]
