@@ -14,7 +14,9 @@ editor runs headless at 200×50 and we time:
 * *playhead updates per second* while playing through the null audio device (its clock
   runs at the real audio rate), counted as distinct playhead positions painted.
 
-Target: full repaint ≤ 10 ms, ≥ 30 playhead updates/s. Figures are medians over repeats.
+Target: full repaint ≤ 10 ms, ≥ 30 playhead updates/s. Figures are medians over repeats;
+the CPU time of a repaint is printed too, because on a shared machine the wall time also
+counts the time other processes held the cores.
 """
 
 from __future__ import annotations
@@ -77,11 +79,16 @@ def full_repaint(tl: Timeline) -> float:
     tl._rows.clear()
     tl._fixed.clear()
     tl._styles_cache.clear()
-    t0 = time.perf_counter()
+    c0, t0 = time.thread_time(), time.perf_counter()
     lines = tl.render_lines(Region(0, 0, tl.size.width, tl.size.height))
-    dt = time.perf_counter() - t0
+    dt, dc = time.perf_counter() - t0, time.thread_time() - c0
     assert len(lines) == tl.size.height
+    CPU.append(dc)
     return dt
+
+
+#: CPU time of each full repaint (not inflated when other processes hold the cores).
+CPU: list[float] = []
 
 
 def playhead_repaint(tl: Timeline, t: float) -> float:
@@ -119,8 +126,9 @@ async def bench_show(path: Path, repeat: int, play_seconds: float) -> dict:
                 tl.update_size()
             tl.scroll_to(x=max(t * tl.cps, 0), animate=False, immediate=True)
             await pilot.pause()
+            CPU.clear()
             times = [full_repaint(tl) for _ in range(repeat)]
-            res[name] = (statistics.median(times), max(times))
+            res[name] = (statistics.median(times), min(times), statistics.median(CPU))
         out["full"] = res
         tl.cps = 20.0
         tl.update_size()
@@ -128,14 +136,15 @@ async def bench_show(path: Path, repeat: int, play_seconds: float) -> dict:
         await pilot.pause()
         base = dur / 2 + 1.0
         out["playhead"] = statistics.median(playhead_repaint(tl, base + 0.01 * i) for i in range(repeat))
-        edit = []
+        edit, edit_cpu = [], []
         for i in range(repeat):
             tl.set_playhead(base + 0.037 * i + 0.0005, follow=False)
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             app.action_add_key()
             full_repaint(tl)
             edit.append(time.perf_counter() - t0)
-        out["edit"] = statistics.median(edit)
+            edit_cpu.append(time.thread_time() - c0)
+        out["edit"] = (statistics.median(edit), statistics.median(edit_cpu))
 
         # Playback through the null device: count distinct playhead positions painted.
         painted: list[float] = []
@@ -175,11 +184,11 @@ async def main() -> None:
             r = await bench_show(path, args.repeat, args.play_seconds)
             keys = 8 * len(np.arange(0.0, seconds, 0.3))
             print(f"\n{seconds:g} s show, 8 tracks, {keys} keys (made in {made:.1f} s, editor open + waveform {r['open_s']:.2f} s)")
-            print("  full repaint of the timeline at 200×50 (median / max of %d):" % args.repeat)
-            for name, (med, mx) in r["full"].items():
-                print(f"    {name:<11} {med * 1e3:6.2f} ms / {mx * 1e3:6.2f} ms   {'ok' if med <= 0.010 else 'OVER 10 ms'}")
+            print(f"  full repaint of the timeline at 200×50, {args.repeat} times: wall median / wall min / CPU median")
+            for name, (med, mn, cpu) in r["full"].items():
+                print(f"    {name:<11} {med * 1e3:6.2f} / {mn * 1e3:6.2f} / {cpu * 1e3:6.2f} ms   {'ok' if med <= 0.010 else 'over 10 ms (wall median)'}")
             print(f"  playhead repaint (ruler + 2 columns): {r['playhead'] * 1e3:.2f} ms")
-            print(f"  add a keyframe + full repaint:        {r['edit'] * 1e3:.2f} ms")
+            print(f"  add a keyframe + full repaint:        {r['edit'][0] * 1e3:.2f} ms (CPU {r['edit'][1] * 1e3:.2f} ms)")
             print(f"  playback {r['wall']:.2f} s ({r['transport']}): audio clock advanced {r['audio_advance']:.3f} s;")
             print(f"    {r['updates_per_s']:.1f} playhead updates painted per second ({r['ticks_per_s']:.1f} ticks/s)"
                   f"   {'ok' if r['updates_per_s'] >= 30 else 'BELOW 30/s'}")

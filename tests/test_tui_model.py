@@ -14,7 +14,7 @@ from animatronic.curves import sample_keys
 from animatronic.errors import UserError
 from animatronic.show import Key, load_show, save_show
 from animatronic.show.model import Generator, Track
-from animatronic.tui.draw import braille_rows, format_time, key_envelope, ruler_text, span_envelope
+from animatronic.tui.draw import KeyCurve, braille_rows, format_time, key_envelope, ruler_text, span_envelope
 from animatronic.tui.edits import EditError, ShowEditor, round_t, round_v
 from animatronic.tui.gestures import (
     builtin_gestures, capture_gesture, gesture_library, load_gesture, load_user_gestures, save_gesture,
@@ -368,10 +368,25 @@ def test_key_envelope_is_exact_when_zoomed_out() -> None:
     v[12345] = 0.25
     e = np.zeros(len(t), np.int8) + 1  # linear
     edges = np.linspace(0, 3600, 201)  # 18 s per column: keys are much denser than columns
-    lo, hi = key_envelope(t, v, e, edges)
+    lo, hi = key_envelope(KeyCurve(t, v, e), edges)
     assert np.all(hi == 1.0) and np.all(lo == 0.0)
     lo, hi = span_envelope(np.array([0.0, 1.0, 2.0]), np.array([0.0, 0.0, 0.0]), np.array([0.5, 1.5]), np.array([2.0, -1.0]))
     assert list(lo) == [0.0, -1.0] and list(hi) == [2.0, 0.0]
+
+
+def test_key_curve_samples_like_the_renderer() -> None:
+    rng = np.random.default_rng(3)
+    tk = np.cumsum(rng.uniform(0.05, 1.0, 200))
+    vk = rng.uniform(-1, 1, 200)
+    ek = rng.integers(0, 5, 200).astype(np.int8)
+    t = np.sort(rng.uniform(-1, tk[-1] + 1, 5000))
+    assert np.allclose(KeyCurve(tk, vk, ek).at(t), sample_keys(tk, vk, ek, t), rtol=0, atol=1e-12)
+    # The envelope over spans holds every sample in them.
+    edges = np.linspace(0, tk[-1], 101)
+    lo, hi = key_envelope(KeyCurve(tk, vk, ek), edges)
+    fine = np.linspace(0, tk[-1], 100 * 50 + 1)
+    vals = sample_keys(tk, vk, ek, fine)[:-1].reshape(100, 50)
+    assert np.all(vals.min(axis=1) >= lo - 1e-12) and np.all(vals.max(axis=1) <= hi + 1e-12)
 
 
 def test_braille_rows_draw_a_line_and_a_fill() -> None:

@@ -31,7 +31,7 @@ from animatronic.tui.draw import format_time
 from animatronic.tui.edits import EditError, ShowEditor, display_range, value_range
 from animatronic.tui.gestures import Gesture, capture_gesture, gesture_library, save_gesture
 from animatronic.tui.inspector import Inspector, parse_number, parse_value
-from animatronic.tui.recovery import discard_recovery, read_recovery, write_recovery
+from animatronic.tui.recovery import TrackTexts, discard_recovery, read_recovery, write_recovery
 from animatronic.tui.screens import AddTrackScreen, GestureScreen, HelpScreen, NameScreen, QuitScreen, RecoveryScreen
 from animatronic.tui.timeline import Timeline
 from animatronic.tui.transport import ClockTransport, Transport, open_transport
@@ -139,6 +139,7 @@ class EditorApp(App[None]):
         self.transport: Transport = ClockTransport(duration)
         self.gestures: list[Gesture] = []
         self._recovery_lock = threading.Lock()
+        self._texts = TrackTexts()
         self._recovery_timer: Any = None
         self._recovery_serial = -1
         self._seen_version = -1
@@ -192,6 +193,7 @@ class EditorApp(App[None]):
         # them out of the garbage collector's generations keeps its passes (which would
         # cost a few ms per repaint) short.
         gc.freeze()
+        self._warm_recovery(list(self.show.tracks))
         self.set_interval(1.0 / self.tick_hz, self._tick)
         self.call_after_refresh(self._check_recovery)
 
@@ -290,7 +292,7 @@ class EditorApp(App[None]):
             self._recovery_serial = version
             try:
                 if dirty:
-                    write_recovery(snap, self.path)
+                    write_recovery(snap, self.path, texts=self._texts)
                 else:
                     discard_recovery(self.path)
             except OSError as exc:
@@ -304,9 +306,17 @@ class EditorApp(App[None]):
         with self._recovery_lock:
             self._recovery_serial = self.editor.version
             if self.editor.dirty:
-                write_recovery(self.show, self.path)
+                write_recovery(self.show, self.path, texts=self._texts)
             else:
                 discard_recovery(self.path)
+
+    @work(thread=True, group="recovery")
+    def _warm_recovery(self, tracks: list) -> None:
+        # Serialise every track once while the user looks at the show, so that the
+        # recovery file written after the first edit only has to serialise that edit.
+        with self._recovery_lock:
+            for tr in tracks:
+                self._texts.text(tr)
 
     def _check_recovery(self) -> None:
         rec = read_recovery(self.path, self.editor.rig)

@@ -13,9 +13,9 @@ import math
 
 import numpy as np
 
-from animatronic.curves import sample_keys
+from animatronic.curves import segment_coefficients
 
-__all__ = ["span_envelope", "key_envelope", "grid_envelope", "braille_rows", "ruler_step", "format_time", "ruler_text"]
+__all__ = ["KeyCurve", "span_envelope", "key_envelope", "grid_envelope", "braille_rows", "ruler_step", "format_time", "ruler_text"]
 
 # Dot bit of braille cell (row 0..3, column 0..1): U+2800 + sum of bits.
 _BITS = np.array([[0x01, 0x08], [0x02, 0x10], [0x04, 0x20], [0x40, 0x80]], dtype=np.uint32)
@@ -56,30 +56,57 @@ def span_envelope(
     return lo, hi
 
 
-def key_envelope(
-    tk: np.ndarray, vk: np.ndarray, ek: np.ndarray, edges: np.ndarray, *, gain: float = 1.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """Envelope of a keyframe curve over spans ``edges`` (only the visible keys are used).
+class KeyCurve:
+    """A keyframe curve prepared once (per edit) for sampling anywhere, fast.
+
+    :func:`animatronic.curves.sample_keys` works out every segment's cubic on each call;
+    a view samples a few hundred points of a curve that may have 10^4 keys, so the
+    coefficients are kept here and only the segments under the points are evaluated.
+    """
+
+    def __init__(self, tk: np.ndarray, vk: np.ndarray, ek: np.ndarray) -> None:
+        self.t = np.asarray(tk, float)
+        self.v = np.asarray(vk, float)
+        n = len(self.t)
+        if n == 0:
+            self.c = np.zeros((4, 1))
+            self.t0 = np.zeros(1)
+            self.inv = np.zeros(1)
+            return
+        self.c = segment_coefficients(self.t, self.v, np.asarray(ek))
+        self.t0 = np.concatenate(([0.0], self.t))
+        self.inv = np.zeros(n + 1)
+        if n > 1:
+            self.inv[1:n] = 1.0 / np.diff(self.t)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        """The curve at times ``t`` (same values as ``sample_keys``)."""
+        idx = np.searchsorted(self.t, t, side="right")
+        u = (t - self.t0[idx]) * self.inv[idx]
+        c = self.c[:, idx]
+        return ((c[3] * u + c[2]) * u + c[1]) * u + c[0]
+
+
+def key_envelope(curve: KeyCurve, edges: np.ndarray, *, gain: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Envelope of a keyframe curve over spans ``edges``.
 
     Parameters
     ----------
-    tk, vk, ek : np.ndarray, shape=(n_keys,)
-        Key times, values, easing codes.
+    curve : KeyCurve
     edges : np.ndarray, shape=(n + 1,)
 
     Returns
     -------
     lo, hi : np.ndarray, shape=(n,)
     """
-    if len(tk) == 0:
+    if len(curve) == 0:
         z = np.zeros(len(edges) - 1)
         return z, z.copy()
-    # Keys two beyond the view on each side give the same smooth tangents inside it.
-    a = max(int(np.searchsorted(tk, edges[0], side="right")) - 3, 0)
-    b = min(int(np.searchsorted(tk, edges[-1], side="left")) + 3, len(tk))
-    tk, vk, ek = tk[a:b], vk[a:b], ek[a:b]
-    s = sample_keys(tk, vk, ek, edges) * gain
-    return span_envelope(edges, s, tk, vk * gain)
+    s = curve.at(edges) * gain
+    return span_envelope(edges, s, curve.t, curve.v * gain)
 
 
 def grid_envelope(t0: float, rate: float, values: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

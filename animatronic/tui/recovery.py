@@ -9,16 +9,16 @@ the last session ended without either, and the editor offers to restore it.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
 
 from animatronic.errors import UserError
 from animatronic.fileio import atomic_write_text
 from animatronic.rig import Rig
-from animatronic.show import Show, dumps_show, loads_show
+from animatronic.show import Show, Track, dumps_show, loads_show
 
-__all__ = ["recovery_path", "write_recovery", "read_recovery", "discard_recovery", "Recovery"]
+__all__ = ["recovery_path", "write_recovery", "read_recovery", "discard_recovery", "Recovery", "TrackTexts"]
 
 _HEADER = "# animatronic editor recovery file: unsaved edits of {name} (based on sha256 {sha})\n"
 
@@ -34,10 +34,42 @@ def _sha(path: Path) -> str:
         return "-"
 
 
-def write_recovery(show: Show, show_path: Path) -> Path:
+class TrackTexts:
+    """The show-file text of each track, kept per track object.
+
+    Edits replace the tracks they change (never mutate them), so a track object's text
+    never goes stale: after an edit only the edited track is written out again. On a
+    1-hour show that is the difference between ~0.5 s and a few ms of work per save of
+    the recovery file, work that would otherwise compete with the playhead.
+    """
+
+    def __init__(self) -> None:
+        self._texts: dict[int, tuple[Track, str]] = {}
+
+    def text(self, track: Track) -> str:
+        hit = self._texts.get(id(track))
+        if hit is not None and hit[0] is track:
+            return hit[1]
+        one = dumps_show(Show(tracks=[track]))
+        text = one[one.index("[[tracks]]") :]
+        self._texts[id(track)] = (track, text)
+        return text
+
+    def dumps(self, show: Show) -> str:
+        """Same content as :func:`dumps_show` (tracks last, each from the cache)."""
+        head = dumps_show(replace(show, tracks=[]))
+        texts = [self.text(t) for t in show.tracks]
+        live = {id(t) for t in show.tracks}
+        if len(self._texts) > 2 * len(live) + 16:
+            self._texts = {k: v for k, v in self._texts.items() if k in live}
+        return head + "".join("\n" + t for t in texts)
+
+
+def write_recovery(show: Show, show_path: Path, *, texts: TrackTexts | None = None) -> Path:
     """Write the show's current state to its recovery file (atomically)."""
     p = recovery_path(show_path)
-    atomic_write_text(p, _HEADER.format(name=show_path.name, sha=_sha(show_path)) + dumps_show(show))
+    body = texts.dumps(show) if texts is not None else dumps_show(show)
+    atomic_write_text(p, _HEADER.format(name=show_path.name, sha=_sha(show_path)) + body)
     return p
 
 

@@ -25,7 +25,7 @@ from textual.strip import Strip
 
 from animatronic.render import track_values
 from animatronic.show.model import Track
-from animatronic.tui.draw import braille_rows, dot_lines, format_time, grid_envelope, key_envelope, ruler_text
+from animatronic.tui.draw import KeyCurve, braille_rows, dot_lines, format_time, grid_envelope, key_envelope, ruler_text
 from animatronic.tui.edits import ShowEditor, display_range
 from animatronic.tui.waveform import Envelope
 
@@ -119,7 +119,7 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
         #: Generated output per track name: (the Track it was made for, values on the show's grid).
         self.generated: dict[str, tuple[Track, np.ndarray]] = {}
         self.generated_error: dict[str, str] = {}
-        self._arrays: dict[int, tuple[Track, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+        self._arrays: dict[int, tuple[Track, tuple[KeyCurve, np.ndarray]]] = {}
         self._rows: dict[int, tuple[tuple, Any]] = {}
         self._full: dict[int, tuple[Track, np.ndarray, np.ndarray]] = {}
         self._fixed: dict[str, tuple[tuple, list[Strip]]] = {}
@@ -127,6 +127,7 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
         self._drag_serial = 0
         self._scrub = False
         self.paints = 0  # lines painted, for the benchmark
+        self._width: int | None = None
         self.on_paint: Callable[[float], None] | None = None
 
     # -- geometry ---------------------------------------------------------------------------
@@ -139,7 +140,8 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
     @property
     def view_width(self) -> int:
         """Cells of the time area."""
-        return max(self.scrollable_content_region.width - GUTTER, 1)
+        width = self._width if self._width is not None else self.scrollable_content_region.width
+        return max(width - GUTTER, 1)
 
     @property
     def x0(self) -> int:
@@ -225,15 +227,21 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
 
     # -- data per track -------------------------------------------------------------------------
 
-    def _keys_of(self, tr: Track) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _curve_of(self, tr: Track) -> tuple[KeyCurve, np.ndarray]:
+        """The track's keyframe curve and easing codes, prepared once per track object."""
         hit = self._arrays.get(id(tr))
         if hit is not None and hit[0] is tr:
             return hit[1]
-        arr = tr.key_arrays()
+        tk, vk, ek = tr.key_arrays()
+        arr = (KeyCurve(tk, vk, ek), ek)
         if len(self._arrays) > 4 * len(self.editor.show.tracks) + 16:
             self._arrays.clear()
         self._arrays[id(tr)] = (tr, arr)
         return arr
+
+    def _keys_of(self, tr: Track) -> tuple[np.ndarray, np.ndarray]:
+        curve, _ = self._curve_of(tr)
+        return curve.t, curve.v
 
     def _full_values(self, tr: Track, gen: np.ndarray, rate: float) -> np.ndarray:
         """A generated track's output (generator + keys, × gain) on the show's grid, cached."""
@@ -255,9 +263,17 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
 
     # -- painting ---------------------------------------------------------------------------------
 
+    def render_lines(self, crop: Region) -> list[Strip]:
+        # Geometry is asked for by every line; work it out once per paint.
+        self._width = self.scrollable_content_region.width
+        try:
+            return super().render_lines(crop)
+        finally:
+            self._width = None
+
     def render_line(self, y: int) -> Strip:
         self.paints += 1
-        width = self.scrollable_content_region.width
+        width = self._width if self._width is not None else self.scrollable_content_region.width
         top = self.top
         if y == 0:
             strip = self._ruler(width)
@@ -376,7 +392,8 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
         rig = self.editor.rig
         vmin, vmax = display_range(tr, rig)
         edges = (self.x0 + np.arange(2 * w + 1) / 2.0) / self.cps
-        tk, vk, ek = self._keys_of(tr)
+        curve, _ = self._curve_of(tr)
+        tk, vk = curve.t, curve.v
         gen = self._generated_for(tr)
         rate = self.editor.show.rate
         if tr.generator is not None and gen is not None:
@@ -387,7 +404,7 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
             lo = hi = np.full(2 * w, np.nan)
             kv = vk * tr.gain
         else:
-            lo, hi = key_envelope(tk, vk, ek, edges, gain=tr.gain)
+            lo, hi = key_envelope(curve, edges, gain=tr.gain)
             kv = vk * tr.gain
         past = edges[1:] > self.duration + 1e-9
         lo, hi = np.where(past, np.nan, lo), np.where(past, np.nan, hi)
@@ -467,7 +484,7 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
         return "other", None, cell
 
     def _nearest_key(self, ti: int, cell: int) -> int | None:
-        tk, _, _ = self._keys_of(self.editor.show.tracks[ti])
+        tk, _ = self._keys_of(self.editor.show.tracks[ti])
         if not len(tk) or cell < 0:
             return None
         t = self.time_at(cell) + 0.5 / self.cps
