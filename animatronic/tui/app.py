@@ -26,6 +26,7 @@ from textual.widgets import Footer, Header, Input, Static
 from animatronic.errors import UserError
 from animatronic.rig import Rig
 from animatronic.show import Show, save_show
+from animatronic.tui import audio_link
 from animatronic.tui.commands import EditorCommands
 from animatronic.tui.draw import format_time
 from animatronic.tui.edits import EditError, ShowEditor, display_range, value_range
@@ -140,6 +141,8 @@ class EditorApp(App[None]):
         self.gestures: list[Gesture] = []
         self._recovery_lock = threading.Lock()
         self._texts = TrackTexts()
+        self._analysis_lock = threading.Lock()
+        self._busy = ""
         self._recovery_timer: Any = None
         self._recovery_serial = -1
         self._seen_version = -1
@@ -182,6 +185,8 @@ class EditorApp(App[None]):
         if tl.has_audio:
             tl.audio_note = "reading…"
             self._read_waveform()
+            if audio_link.available():
+                self._analyse()
         tl.update_size()
         tl.focus()
         self.transport, note = open_transport(self.show.audio_path(), self.duration, backend=self.audio_backend)
@@ -224,6 +229,42 @@ class EditorApp(App[None]):
         if error:
             self.notify(error, severity="warning")
 
+    def _progress(self, what: str) -> Callable[[float, float], None]:
+        """A progress callback for a worker thread: shows ``what NN %`` in the status."""
+        last = [-1]
+
+        def cb(done: float, total: float) -> None:
+            pct = int(100 * done / total) if total else 100
+            if pct != last[0]:
+                last[0] = pct
+                self.call_from_thread(self._set_busy, f"{what} {pct} %" if pct < 100 else "")
+
+        return cb
+
+    def _set_busy(self, text: str) -> None:
+        self._busy = text
+        self._update_status()
+
+    @work(thread=True, group="analysis")
+    def _analyse(self) -> None:
+        with self._analysis_lock:
+            try:
+                band = audio_link.mouth_band(self.show, progress=self._progress("analysing audio"))
+            except UserError as exc:
+                self.call_from_thread(self.notify, f"mouth classes: {exc}", severity="warning")
+                band = None
+            except Exception as exc:  # noqa: BLE001 - the band is an aid; never take the editor down
+                self.call_from_thread(self.notify, f"mouth classes: {type(exc).__name__}: {exc}", severity="warning")
+                band = None
+        self.call_from_thread(self._set_mouth, band)
+
+    def _set_mouth(self, band: Any) -> None:
+        self._busy = ""
+        tl = self.timeline
+        tl.mouth = band
+        tl.invalidate()
+        self._update_status()
+
     def _regenerate_if_needed(self) -> None:
         tl = self.timeline
         stale = []
@@ -240,13 +281,13 @@ class EditorApp(App[None]):
 
     @work(thread=True, exclusive=True, group="generate")
     def _regenerate(self, tracks: list) -> None:
-        from animatronic.pipeline import generated_values
         from animatronic.render import frame_times
 
         t = frame_times(self.duration, self.show.rate)
         sub = dataclasses.replace(self.show, tracks=[dataclasses.replace(tr, mute=False) for tr in tracks])
         try:
-            values = generated_values(sub, self.editor.rig, t)
+            with self._analysis_lock:  # one analysis of the audio at a time
+                values = audio_link.generate(sub, self.editor.rig, t, progress=self._progress("generating"))
             error = None
         except UserError as exc:
             values, error = {}, exc.message
@@ -394,6 +435,8 @@ class EditorApp(App[None]):
             a = "…" if tl.mark_in is None else f"{tl.mark_in:.3f}"
             b = "…" if tl.mark_out is None else f"{tl.mark_out:.3f}"
             parts.append(f"span {a}–{b}")
+        if self._busy:
+            parts.append(self._busy)
         parts.append(self.transport.description)
         self._widgets[Static].update(" │ ".join(parts))
 

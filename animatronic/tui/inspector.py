@@ -18,6 +18,7 @@ from textual.widgets import Input, Label, Select, Static
 
 from animatronic.rig import Rig
 from animatronic.show.model import EASINGS, Track
+from animatronic.tui.audio_link import generator_params
 from animatronic.tui.edits import value_range
 
 __all__ = ["Inspector", "format_value", "parse_value"]
@@ -171,15 +172,24 @@ class Inspector(VerticalScroll):
             self._gen_sig = sig
             box.remove_children()
             rows = []
+            known = generator_params(g.kind)
+            # Every parameter of the generator: set ones show their value, the others
+            # their default (an empty field means "the default").
+            for p in known:
+                value = format_value(g.params[p.name]) if p.name in g.params else ""
+                field = Input(value, placeholder=f"{format_value(p.default)} (default)", name=p.name, classes="gen")
+                field.tooltip = p.help or None
+                rows += [Label(p.name), field]
             for name, v in g.params.items():
-                rows += [Label(name), Input(format_value(v), name=name, classes="gen")]
+                if name not in {p.name for p in known}:
+                    rows += [Label(name), Input(format_value(v), name=name, classes="gen")]
             rows += [Label("add a parameter"), Input(placeholder="name = value", name="+", classes="gen")]
             box.mount_all(rows)
         else:
             for w in box.query("Input.gen"):
                 assert isinstance(w, Input)
-                if w.name in g.params and not w.has_focus:
-                    text = format_value(g.params[w.name])
+                if w.name != "+" and not w.has_focus:
+                    text = format_value(g.params[w.name]) if w.name in g.params else ""
                     if w.value != text:
                         w.value = text
 
