@@ -5,6 +5,7 @@ the quit guard and the recovery file work."""
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import functools
 import textwrap
 import time
@@ -15,6 +16,7 @@ import pytest
 import soundfile as sf
 
 from animatronic.show import load_show
+from animatronic.tui import audio_link
 from animatronic.tui.app import EditorApp
 from animatronic.tui.inspector import Inspector
 from animatronic.tui.recovery import recovery_path
@@ -335,7 +337,7 @@ async def test_inspector_edits_key_and_track(show_path: Path) -> None:
 
 
 @aio
-async def test_inspector_edits_generator_parameters(tmp_path: Path, show_path: Path) -> None:
+async def test_inspector_edits_generator_parameters(show_path: Path) -> None:
     text = show_path.read_text() + textwrap.dedent(
         """
         [[tracks]]
@@ -344,40 +346,51 @@ async def test_inspector_edits_generator_parameters(tmp_path: Path, show_path: P
         keys = []
         [tracks.generator]
         kind = "jaw"
-        gain = 1.0
+        attack_ms = 15.0
         """
     )
     show_path.write_text(text)
     app = make_app(show_path)
     async with app.run_test(size=SIZE) as pilot:
         await settle(pilot)
+        tl = app.timeline
+        first = tl.generated.get("auto jaw")
         await pilot.press("down", "down")
         from textual.widgets import Input
 
         await pilot.pause()
-        field = next(w for w in app.query(Input) if w.name == "gain")
-        assert field.value == "1.0"
+        field = next(w for w in app.query(Input) if w.name == "attack_ms")
+        assert field.value == "15.0"
         field.focus()
-        field.value = "1.5"
+        field.value = "300.0"
         await pilot.press("enter")
-        assert app.show.tracks[2].generator.params == {"gain": 1.5}
+        assert app.show.tracks[2].generator.params == {"attack_ms": 300.0}
         new = next(w for w in app.query(Input) if w.name == "+")
         new.focus()
-        new.value = "attack_ms = 25"
+        new.value = "release_ms = 400"
         await pilot.press("enter")
         await pilot.pause()
-        assert app.show.tracks[2].generator.params == {"gain": 1.5, "attack_ms": 25}
+        assert app.show.tracks[2].generator.params == {"attack_ms": 300.0, "release_ms": 400}
         await settle(pilot)
-        tl = app.timeline
-        try:
-            import animatronic.audio.generators  # noqa: F401
-        except ImportError:
+        await pilot.pause(0.2)
+        await settle(pilot)
+        if not audio_link.available():
             # Without the audio package the track says why it cannot be drawn.
             assert "cannot run yet" in tl.generated_error["auto jaw"]
         else:
-            assert tl.generated["auto jaw"][0].generator.params == {"gain": 1.5, "attack_ms": 25}
+            made_for, values = tl.generated["auto jaw"]
+            assert made_for.generator.params == {"attack_ms": 300.0, "release_ms": 400}
+            # Regenerated: slower attack/release, so a different, smoother curve …
+            assert first is not None and not np.allclose(first[1], values)
+            assert np.abs(np.diff(values)).max() < np.abs(np.diff(first[1])).max()
+            # … and the very values the renderer uses.
+            from animatronic.pipeline import render_show
+
+            frames = render_show(dataclasses.replace(app.show, tracks=[app.show.tracks[2]]), app.editor.rig).frames
+            assert np.allclose(frames.controls["jaw"], np.clip(values, 0, 1))
+            assert tl.mouth is not None and len(tl.mouth.codes) > 0
         await pilot.press("ctrl+z", "ctrl+z")
-        assert app.show.tracks[2].generator.params == {"gain": 1.0}
+        assert app.show.tracks[2].generator.params == {"attack_ms": 15.0}
 
 
 @aio

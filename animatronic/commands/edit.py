@@ -80,17 +80,17 @@ def run(args: argparse.Namespace) -> int:
     duration = show_duration(show)
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise UserError("the editor needs a terminal (stdin and stdout are not a tty)", file=path)
-    servo = None
+    from animatronic.tui import live
+
+    bus = None
     if args.port:
-        try:
-            from animatronic.tui.live import open_live_servos
-        except ImportError:
-            raise UserError("--port needs servo playback (animatronic.playback), which this version does not have yet") from None
-        servo = open_live_servos(show, rig, args.port)
+        if not live.available():
+            raise UserError("--port needs servo playback (animatronic.playback), which this version does not have yet")
+        bus = live.open_live_servos(show, rig, args.port)
 
     from animatronic.tui.app import EditorApp
 
     notes = [str(w) for w in audio_warnings(show)]
-    app = EditorApp(show, rig, duration=duration, audio_backend=args.audio, gesture_folder=args.gestures, servo=servo, notes=notes)
+    app = EditorApp(show, rig, duration=duration, audio_backend=args.audio, gesture_folder=args.gestures, bus=bus, notes=notes)
     app.run()
     return 0
