@@ -26,7 +26,7 @@ from textual.widgets import Footer, Header, Input, Static
 from animatronic.errors import UserError
 from animatronic.rig import Rig
 from animatronic.show import Show, save_show
-from animatronic.tui import audio_link
+from animatronic.tui import audio_link, live
 from animatronic.tui.commands import EditorCommands
 from animatronic.tui.draw import format_time
 from animatronic.tui.edits import EditError, ShowEditor, display_range, value_range
@@ -61,8 +61,9 @@ class EditorApp(App[None]):
         Where user gestures are read and saved (default: :func:`~.gestures.gesture_dir`).
     recovery_delay : float
         Seconds after an edit before the recovery file is written.
-    servo : object, optional
-        A live servo output with ``send(t)`` and ``close()`` (``animatronic.playback``).
+    bus : ServoBus, optional
+        An opened servo bus (``--port``): playing drives the servos live through
+        ``animatronic.playback`` in step with the sound.
     """
 
     TITLE = "animatronic edit"
@@ -123,7 +124,7 @@ class EditorApp(App[None]):
         audio_backend: str = "auto",
         gesture_folder: Path | None = None,
         recovery_delay: float = 0.5,
-        servo: Any = None,
+        bus: Any = None,
         tick_hz: float = 60.0,
         notes: list[str] | None = None,
     ) -> None:
@@ -135,7 +136,7 @@ class EditorApp(App[None]):
         self.audio_backend = audio_backend
         self.gesture_folder = gesture_folder
         self.recovery_delay = recovery_delay
-        self.servo = servo
+        self.bus = bus
         self.tick_hz = tick_hz
         self.transport: Transport = ClockTransport(duration)
         self.gestures: list[Gesture] = []
@@ -189,7 +190,7 @@ class EditorApp(App[None]):
                 self._analyse()
         tl.update_size()
         tl.focus()
-        self.transport, note = open_transport(self.show.audio_path(), self.duration, backend=self.audio_backend)
+        self.transport, note = self._open_transport()
         for n in ([note] if note else []) + self._notes:
             self.notify(n, severity="warning")
         self._load_gestures()
@@ -202,10 +203,38 @@ class EditorApp(App[None]):
         self.set_interval(1.0 / self.tick_hz, self._tick)
         self.call_after_refresh(self._check_recovery)
 
+    def _open_transport(self) -> tuple[Transport, str | None]:
+        """Play through ``animatronic.playback`` when it is there (it shares the audio clock
+        with ``animatronic play`` and drives live servos), else through our own miniaudio
+        transport."""
+        if live.available():
+            device = {"auto": "default", "null": "null", "none": None}[self.audio_backend]
+            try:
+                tr = live.PlaybackTransport(self.show, self.duration, device=device, bus=self.bus,
+                                            frames=self._bus_frames, lead=self.show.bus.lead_ms / 1000.0)
+            except (UserError, OSError, RuntimeError) as exc:
+                return ClockTransport(self.duration, description="audio unavailable: clock"), f"cannot play the audio: {exc}"
+            return tr, "; ".join(tr.warnings) or None
+        return open_transport(self.show.audio_path(), self.duration, backend=self.audio_backend)
+
+    def playback_show(self) -> Show:
+        """The show as it should sound and move now: solo mutes the other tracks."""
+        solo = self.timeline.solo
+        if not solo:
+            return self.show
+        tracks = [dataclasses.replace(t, mute=t.mute or t.name not in solo) for t in self.show.tracks]
+        return dataclasses.replace(self.show, tracks=tracks)
+
+    def _bus_frames(self) -> Any:
+        from animatronic.pipeline import render_show
+        from animatronic.playback.player import bus_frames
+
+        show = self.playback_show()
+        frames = render_show(show, self.editor.rig).frames
+        return bus_frames(show, self.editor.rig, frames, self.bus.units)
+
     def on_unmount(self) -> None:
         self.transport.close()
-        if self.servo is not None:
-            self.servo.close()
 
     # -- workers: waveform, generated tracks, recovery --------------------------------------------
 
@@ -453,8 +482,6 @@ class EditorApp(App[None]):
         if pos != tl.playhead:
             tl.set_playhead(pos)
             self.playhead_updates += 1
-            if self.servo is not None:
-                self.servo.send(pos)
         # The status line shows milliseconds; ten updates a second are plenty.
         if abs(pos - self._status_t) >= 0.1 or not playing:
             self._status_t = pos
@@ -464,8 +491,6 @@ class EditorApp(App[None]):
         t = round(min(max(t, 0.0), self.duration), 3)  # the 1 ms grid keys are saved on
         self.transport.seek(t)
         self.timeline.set_playhead(t)
-        if self.servo is not None and not self.transport.playing:
-            self.servo.send(t)
         self._update_status()
 
     # -- edits --------------------------------------------------------------------------------------
