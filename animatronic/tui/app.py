@@ -138,7 +138,9 @@ class EditorApp(App[None]):
         self.recovery_delay = recovery_delay
         self.bus = bus
         self.tick_hz = tick_hz
-        self.transport: Transport = ClockTransport(duration)
+        # Opened before Textual starts drawing: audio back-ends may silence stderr (where
+        # Textual writes the screen) for a moment while they probe the devices.
+        self.transport, self._transport_note = self._open_transport()
         self.gestures: list[Gesture] = []
         self._recovery_lock = threading.Lock()
         self._texts = TrackTexts()
@@ -190,7 +192,7 @@ class EditorApp(App[None]):
                 self._analyse()
         tl.update_size()
         tl.focus()
-        self.transport, note = self._open_transport()
+        note = self._transport_note
         for n in ([note] if note else []) + self._notes:
             self.notify(n, severity="warning")
         self._load_gestures()
