@@ -500,6 +500,21 @@ async def test_help_lists_every_binding(show_path: Path) -> None:
 
 
 @aio
+async def test_playback_goes_on_under_a_dialog(show_path: Path) -> None:
+    app = make_app(show_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(pilot)
+        await pilot.press("space", "question_mark")
+        assert isinstance(app.screen, HelpScreen)
+        p0 = app.timeline.playhead
+        await pilot.pause(0.3)
+        # The playhead (on the screen below) keeps following the audio.
+        assert app.timeline.playhead > p0 or app.timeline.playhead == 4.0
+        await pilot.press("escape")
+        assert not isinstance(app.screen, HelpScreen)
+
+
+@aio
 async def test_command_palette_runs_actions(show_path: Path) -> None:
     app = make_app(show_path)
     async with app.run_test(size=SIZE) as pilot:

@@ -64,6 +64,8 @@ class EditorApp(App[None]):
     bus : ServoBus, optional
         An opened servo bus (``--port``): playing drives the servos live through
         ``animatronic.playback`` in step with the sound.
+    analyse_audio : bool
+        Work out the mouth classes under the waveform (needs ``animatronic.audio``).
     """
 
     TITLE = "animatronic edit"
@@ -127,6 +129,7 @@ class EditorApp(App[None]):
         bus: Any = None,
         tick_hz: float = 60.0,
         notes: list[str] | None = None,
+        analyse_audio: bool = True,
     ) -> None:
         super().__init__()
         if show.path is None:
@@ -138,6 +141,7 @@ class EditorApp(App[None]):
         self.recovery_delay = recovery_delay
         self.bus = bus
         self.tick_hz = tick_hz
+        self.analyse_audio = analyse_audio
         # Opened before Textual starts drawing: audio back-ends may silence stderr (where
         # Textual writes the screen) for a moment while they probe the devices.
         self.transport, self._transport_note = self._open_transport()
@@ -188,7 +192,7 @@ class EditorApp(App[None]):
         if tl.has_audio:
             tl.audio_note = "reading…"
             self._read_waveform()
-            if audio_link.available():
+            if audio_link.available() and self.analyse_audio:
                 self._analyse()
         tl.update_size()
         tl.focus()
@@ -774,7 +778,7 @@ class EditorApp(App[None]):
                     discard_recovery(self.path)
                 self.exit()
 
-        self.push_screen(QuitScreen(self.path.name, len(self.editor._undo)), done)
+        self.push_screen(QuitScreen(self.path.name), done)
 
     # -- messages from the widgets ---------------------------------------------------------------------
 

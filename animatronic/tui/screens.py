@@ -19,7 +19,7 @@ __all__ = ["HelpScreen", "QuitScreen", "RecoveryScreen", "AddTrackScreen", "Gest
 _DIALOG_CSS = """
 {name} {{ align: center middle; }}
 {name} > Vertical {{
-    width: auto; max-width: 90%; height: auto; max-height: 90%;
+    width: 76; max-width: 95%; height: auto; max-height: 90%;
     padding: 1 2; border: thick $primary; background: $surface;
 }}
 {name} .title {{ text-style: bold; margin-bottom: 1; }}
@@ -32,6 +32,7 @@ class HelpScreen(ModalScreen[None]):
     """Every key binding, and what the mouse does."""
 
     DEFAULT_CSS = _DIALOG_CSS.format(name="HelpScreen") + """
+    HelpScreen > Vertical { width: 90; }
     HelpScreen DataTable { height: auto; max-height: 40; width: auto; }
     """
     BINDINGS = [Binding("escape,q,question_mark,f1", "dismiss", "Close")]
@@ -68,14 +69,13 @@ class QuitScreen(ModalScreen[str]):
         Binding("escape,c", "choose('cancel')", "Cancel"),
     ]
 
-    def __init__(self, name: str, edits: int) -> None:
+    def __init__(self, name: str) -> None:
         super().__init__()
         self.show_name = name
-        self.edits = edits
 
     def compose(self) -> ComposeResult:
         with Vertical():
-            yield Static(f"{self.show_name} has unsaved changes ({self.edits} edits).", classes="title")
+            yield Static(f"{self.show_name} has unsaved changes.", classes="title")
             yield Label("Save them before quitting?")
             with Horizontal():
                 yield Button("Save and quit [s]", id="save", variant="primary")
@@ -176,7 +176,7 @@ class GestureScreen(ModalScreen[Gesture | None]):
     """Pick a gesture to insert at the playhead."""
 
     DEFAULT_CSS = _DIALOG_CSS.format(name="GestureScreen") + """
-    GestureScreen OptionList { width: 64; height: auto; max-height: 20; }
+    GestureScreen OptionList { width: 68; height: auto; max-height: 20; }
     """
     BINDINGS = [Binding("escape", "cancel", "Cancel")]
 

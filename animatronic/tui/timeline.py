@@ -368,8 +368,12 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
             ends = np.concatenate((starts[1:], [w]))
             for s, e in zip(starts, ends):
                 c = int(codes[s])
-                style = _style(None, m.colors[c % len(m.colors)]) if c >= 0 else _style(None, _BG)
-                segs.append(Segment("▁" * (e - s) if c >= 0 else " " * (e - s), style))
+                if c <= 0:  # rest (or past the end): no band
+                    segs.append(Segment(" " * (e - s), _style(None, _BG)))
+                    continue
+                # Each run of a class starts with the class's initial: readable without colour.
+                text = (m.names[c][0] + " " * (e - s - 1)) if c < len(m.names) else " " * (e - s)
+                segs.append(Segment(text, _style("#000000", m.colors[c % len(m.colors)])))
         strip = Strip(segs).adjust_cell_length(width, _style(None, _BG))
         self._fixed["mouth"] = (key, [strip])
         return strip

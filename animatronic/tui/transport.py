@@ -270,7 +270,7 @@ def open_transport(audio: Path | None, duration: float, *, backend: str = "auto"
     if audio is None:
         return ClockTransport(duration), None
     if backend == "none":
-        return ClockTransport(duration, description="audio off: clock"), None
+        return ClockTransport(duration, description="no audio: clock"), None
     try:
         return AudioTransport(audio, duration=duration, backend=backend), None
     except Exception as exc:  # noqa: BLE001 - any audio trouble: play silently by the clock
