@@ -183,7 +183,7 @@ async def main() -> None:
             made = time.perf_counter() - t0
             r = await bench_show(path, args.repeat, args.play_seconds)
             keys = 8 * len(np.arange(0.0, seconds, 0.3))
-            print(f"\n{seconds:g} s show, 8 tracks, {keys} keys (made in {made:.1f} s, editor open + waveform {r['open_s']:.2f} s)")
+            print(f"\n{seconds:g} s show, 8 tracks, {keys} keys (made in {made:.1f} s, editor open until waveform and mouth classes are in {r['open_s']:.2f} s)")
             print(f"  full repaint of the timeline at 200×50, {args.repeat} times: wall median / wall min / CPU median")
             for name, (med, mn, cpu) in r["full"].items():
                 print(f"    {name:<11} {med * 1e3:6.2f} / {mn * 1e3:6.2f} / {cpu * 1e3:6.2f} ms   {'ok' if med <= 0.010 else 'over 10 ms (wall median)'}")
