@@ -59,64 +59,59 @@ class HelpScreen(ModalScreen[None]):
         self.dismiss(None)
 
 
-class QuitScreen(ModalScreen[str]):
-    """Unsaved changes: save, discard or cancel. Dismisses with ``"save"``, ``"discard"``, ``"cancel"``."""
+class _ChoiceScreen(ModalScreen[str]):
+    """A question with a few answers, each a button and a key; dismisses with the answer's id."""
 
-    DEFAULT_CSS = _DIALOG_CSS.format(name="QuitScreen")
-    BINDINGS = [
-        Binding("s", "choose('save')", "Save"),
-        Binding("d", "choose('discard')", "Discard"),
-        Binding("escape,c", "choose('cancel')", "Cancel"),
-    ]
+    #: ``(keys, id, button label, variant)``; the last one is also the escape answer.
+    CHOICES: tuple[tuple[str, str, str, str], ...] = ()
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, title: str, note: str) -> None:
         super().__init__()
-        self.show_name = name
+        self.title_text, self.note = title, note
+        for keys, cid, label, _ in self.CHOICES:
+            self._bindings.bind(keys, f"choose({cid!r})", label)
 
     def compose(self) -> ComposeResult:
         with Vertical():
-            yield Static(f"{self.show_name} has unsaved changes.", classes="title")
-            yield Label("Save them before quitting?")
-            with Horizontal():
-                yield Button("Save and quit [s]", id="save", variant="primary")
-                yield Button("Quit without saving [d]", id="discard", variant="error")
-                yield Button("Cancel [esc]", id="cancel")
-
-    def on_button_pressed(self, event: Button.Pressed) -> None:
-        self.dismiss(event.button.id or "cancel")
-
-    def action_choose(self, what: str) -> None:
-        self.dismiss(what)
-
-
-class RecoveryScreen(ModalScreen[str]):
-    """A recovery file was found. Dismisses with ``"restore"``, ``"discard"`` or ``"keep"``."""
-
-    DEFAULT_CSS = _DIALOG_CSS.format(name="RecoveryScreen")
-    BINDINGS = [
-        Binding("r", "choose('restore')", "Restore"),
-        Binding("d", "choose('discard')", "Discard"),
-        Binding("escape,k", "choose('keep')", "Keep for later"),
-    ]
-
-    def __init__(self, show_name: str, when: str, note: str) -> None:
-        super().__init__()
-        self.show_name, self.when, self.note = show_name, when, note
-
-    def compose(self) -> ComposeResult:
-        with Vertical():
-            yield Static(f"Unsaved edits of {self.show_name} were recovered (from {self.when}).", classes="title")
+            yield Static(self.title_text, classes="title")
             yield Label(self.note)
             with Horizontal():
-                yield Button("Restore them [r]", id="restore", variant="primary")
-                yield Button("Discard them [d]", id="discard", variant="error")
-                yield Button("Not now [esc]", id="keep")
+                for keys, cid, label, variant in self.CHOICES:
+                    yield Button(f"{label} [{keys.split(',')[-1]}]", id=cid, variant=variant)  # type: ignore[arg-type]
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
-        self.dismiss(event.button.id or "keep")
+        self.dismiss(event.button.id or self.CHOICES[-1][1])
 
     def action_choose(self, what: str) -> None:
         self.dismiss(what)
+
+
+class QuitScreen(_ChoiceScreen):
+    """Unsaved changes: dismisses with ``"save"``, ``"discard"`` or ``"cancel"``."""
+
+    DEFAULT_CSS = _DIALOG_CSS.format(name="QuitScreen")
+    CHOICES = (
+        ("s", "save", "Save and quit", "primary"),
+        ("d", "discard", "Quit without saving", "error"),
+        ("c,escape", "cancel", "Cancel", "default"),
+    )
+
+    def __init__(self, name: str) -> None:
+        super().__init__(f"{name} has unsaved changes.", "Save them before quitting?")
+
+
+class RecoveryScreen(_ChoiceScreen):
+    """A recovery file was found: dismisses with ``"restore"``, ``"discard"`` or ``"keep"``."""
+
+    DEFAULT_CSS = _DIALOG_CSS.format(name="RecoveryScreen")
+    CHOICES = (
+        ("r", "restore", "Restore them", "primary"),
+        ("d", "discard", "Discard them", "error"),
+        ("k,escape", "keep", "Not now", "default"),
+    )
+
+    def __init__(self, show_name: str, when: str, note: str) -> None:
+        super().__init__(f"Unsaved edits of {show_name} were recovered (from {when}).", note)
 
 
 class AddTrackScreen(ModalScreen[tuple[str, str, str] | None]):
