@@ -20,7 +20,7 @@ from animatronic.errors import EXIT_USAGE, UserError
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS: list[str] = ["info", "check", "render"]
+COMMANDS: list[str] = ["info", "check", "render", "simulate", "analyse", "regions"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,320 @@
+"""Video in and out: open with clear errors, stream frames, write atomically, mux audio.
+
+Frames are streamed: a reader thread decodes and converts the next frames to grey while
+the caller computes optical flow on the current pair (OpenCV releases the GIL in both), and
+a small bounded queue keeps memory flat whatever the length or size of the video.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import shutil
+import subprocess
+import tempfile
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from animatronic.errors import UserError
+
+__all__ = [
+    "VideoInfo",
+    "open_video",
+    "iter_frames",
+    "read_frame",
+    "video_writer",
+    "fourcc_for",
+    "find_ffmpeg",
+    "mux_audio",
+]
+
+# OpenCV's own log lines ("[ WARN:0@...] global cap_ffmpeg...") would clutter our one-line
+# errors; we report problems ourselves.
+try:  # pragma: no branch
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+except AttributeError:  # pragma: no cover - older builds
+    pass
+
+#: Container suffix → FourCC that the OpenCV wheel can write (checked: avc1/H264 cannot).
+FOURCC: dict[str, str] = {".mp4": "mp4v", ".m4v": "mp4v", ".mov": "mp4v", ".avi": "MJPG", ".mkv": "FFV1"}
+
+_QUEUE_FRAMES = 4  # frames decoded ahead: enough to overlap decoding with flow, small in memory
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What a video holds, from its header.
+
+    Attributes
+    ----------
+    path : Path
+    width, height : int
+        Frame size in pixels.
+    fps : float
+        Frames per second (the header's, or the one the user gave).
+    frame_count : int
+        Frames according to the header; containers can be approximate, so readers count.
+    """
+
+    path: Path
+    width: int
+    height: int
+    fps: float
+    frame_count: int
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first frame to the last one, ``(frame_count - 1) / fps``."""
+        return max(self.frame_count - 1, 0) / self.fps
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return (self.width, self.height)
+
+
+def _capture(path: Path) -> cv2.VideoCapture:
+    if not path.exists():
+        raise UserError("video file not found", file=path)
+    if path.is_dir():
+        raise UserError("is a folder, expected a video file", file=path)
+    if not os.access(path, os.R_OK):
+        raise UserError("cannot read the video file (permission denied)", file=path)
+    cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+    if not cap.isOpened():
+        raise UserError("cannot open as a video (not a video file, or a codec OpenCV cannot decode)", file=path)
+    return cap
+
+
+def open_video(path: str | os.PathLike[str], *, fps: float | None = None) -> VideoInfo:
+    """Open a video, read its header and check that it has at least one frame.
+
+    Parameters
+    ----------
+    path : path-like
+    fps : float, optional
+        Frame rate to use instead of the header's (for files with a missing or wrong one).
+
+    Raises
+    ------
+    UserError
+        Missing, unreadable or empty video, or one without a frame rate.
+    """
+    p = Path(path)
+    cap = _capture(p)
+    try:
+        ok, frame = cap.read()
+        if not ok or frame is None:
+            raise UserError("the video has no frames that can be decoded", file=p)
+        height, width = frame.shape[:2]
+        rate = float(fps) if fps else float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        if not (rate > 0 and np.isfinite(rate)):
+            raise UserError("the video does not say its frame rate; give it with --fps", file=p)
+        count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+    finally:
+        cap.release()
+    return VideoInfo(path=p, width=int(width), height=int(height), fps=rate, frame_count=max(count, 1))
+
+
+def read_frame(info: VideoInfo, index: int) -> np.ndarray:
+    """Frame ``index`` (0-based) in colour (BGR), found by decoding from the start.
+
+    Decoding from the start is slow for late frames but exact; seeking is not exact in
+    every container.
+    """
+    cap = _capture(info.path)
+    try:
+        for i in range(index + 1):
+            ok = cap.grab() if i < index else True
+            if not ok:
+                raise UserError(f"the video has only {i} frames; there is no frame {index}", file=info.path)
+        ok, frame = cap.read()
+        if not ok or frame is None:
+            raise UserError(f"the video has only {index} frames; there is no frame {index}", file=info.path)
+        return frame
+    finally:
+        cap.release()
+
+
+def iter_frames(
+    info: VideoInfo, *, first: int = 0, last: int | None = None, grey: bool = True, scale: float = 1.0
+) -> Iterator[tuple[int, np.ndarray]]:
+    """Stream frames ``first .. last`` (inclusive) as ``(index, image)``.
+
+    Decoding runs on a background thread a few frames ahead of the caller; only those few
+    frames are held in memory.
+
+    Parameters
+    ----------
+    info : VideoInfo
+    first, last : int
+        Frame indices; ``last=None`` reads to the end.
+    grey : bool
+        Convert to 8-bit grey (what optical flow needs); else BGR colour.
+    scale : float
+        Resize by this factor (``cv2.INTER_AREA``) before handing the frame over.
+
+    Yields
+    ------
+    index : int
+    image : np.ndarray, shape=(h, w) uint8, or (h, w, 3) when ``grey=False``
+    """
+    q: queue.Queue = queue.Queue(maxsize=_QUEUE_FRAMES)
+    stop = threading.Event()
+    done = object()
+
+    def put(item) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def reader() -> None:
+        cap = cv2.VideoCapture(str(info.path), cv2.CAP_FFMPEG)
+        try:
+            i = 0
+            while i < first:
+                if not cap.grab():
+                    put(done)
+                    return
+                i += 1
+            while last is None or i <= last:
+                ok, frame = cap.read()
+                if not ok or frame is None:
+                    break
+                if grey:
+                    frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+                if scale != 1.0:
+                    frame = cv2.resize(frame, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+                if not put((i, frame)):
+                    return
+                i += 1
+            put(done)
+        except BaseException as exc:  # handed to the consumer, which re-raises it
+            put(exc)
+        finally:
+            cap.release()
+
+    thread = threading.Thread(target=reader, name="video-reader", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item = q.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+
+
+def fourcc_for(path: str | os.PathLike[str]) -> str:
+    """FourCC for a container suffix, or :class:`UserError` for one we cannot write."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in FOURCC:
+        raise UserError(
+            f"cannot write {suffix or 'files without a suffix'!r} videos; use one of {', '.join(FOURCC)}", file=path
+        )
+    return FOURCC[suffix]
+
+
+class _Writer:
+    def __init__(self, writer: cv2.VideoWriter, size: tuple[int, int]) -> None:
+        self._w = writer
+        self._size = size
+        self.frames = 0
+
+    def write(self, frame: np.ndarray) -> None:
+        """Append one BGR frame of the writer's size."""
+        if (frame.shape[1], frame.shape[0]) != self._size:
+            raise ValueError(f"frame of size {frame.shape[1]}x{frame.shape[0]}, writer expects {self._size}")
+        self._w.write(frame)
+        self.frames += 1
+
+
+@contextmanager
+def temp_beside(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """A temporary path beside ``path`` with the same suffix; it replaces ``path`` on success.
+
+    On an exception the temporary file is removed and ``path`` is left as it was.
+    """
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp" + target.suffix, dir=folder)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        if target.exists():
+            os.chmod(tmp_path, target.stat().st_mode & 0o7777)
+        os.replace(tmp_path, target)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+
+
+@contextmanager
+def video_writer(path: str | os.PathLike[str], *, fps: float, size: tuple[int, int]) -> Iterator[_Writer]:
+    """Write a video atomically: frames go to a temporary file that replaces ``path`` at the end.
+
+    The codec follows the suffix (see :data:`FOURCC`).
+    """
+    fourcc = fourcc_for(path)
+    with temp_beside(path) as tmp:
+        w = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), float(fps), size)
+        if not w.isOpened():
+            raise UserError(f"OpenCV cannot write a {fourcc} video here", file=path)
+        try:
+            writer = _Writer(w, size)
+            yield writer
+        finally:
+            w.release()
+
+
+def find_ffmpeg() -> str | None:
+    """An ffmpeg program: the one on PATH, else the one bundled by ``imageio-ffmpeg``, else None.
+
+    The OpenCV wheel has FFmpeg only as a library, which cannot mux audio.
+    """
+    exe = shutil.which("ffmpeg")
+    if exe:
+        return exe
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return None
+    try:
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+    except Exception:  # noqa: BLE001 - any failure just means "no ffmpeg"
+        return None
+    return exe if exe and Path(exe).exists() else None
+
+
+def mux_audio(video: Path, audio: Path, out: Path, *, duration: float, ffmpeg: str) -> None:
+    """Copy ``video``'s picture and ``audio`` (re-encoded to AAC, cut at ``duration``) into ``out``.
+
+    Raises
+    ------
+    UserError
+        ffmpeg failed (its last line of output is quoted).
+    """
+    cmd = [
+        ffmpeg, "-nostdin", "-hide_banner", "-loglevel", "error", "-y",
+        "-i", str(video), "-i", str(audio),
+        "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", "aac", "-b:a", "128k",
+        "-t", f"{duration:.6f}", str(out),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
+        raise UserError(f"ffmpeg could not add the audio: {last}", file=audio)

@@ -1,0 +1,139 @@
+"""``animatronic analyse VIDEO --regions R.toml -o OUTDIR``: optical-flow tables and lag."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from animatronic.commands.common import nonneg_float, positive_float
+from animatronic.errors import UserError
+
+HELP = "measure region motion in a video by optical flow: correlation tables, lag against a show"
+
+DESCRIPTION = """\
+Dense optical flow between every pair of frames (OpenCV DIS by default, Farneback with
+--method farneback); for each region of the regions file, the median flow in its box,
+minus the camera's motion (the median flow over the [background] box, or over the frame
+outside the regions; --keep-camera-motion leaves it in). Frames are streamed: any length
+and size of video, 1080p included, in bounded memory.
+
+Prints the correlation table between regions over the analysed span, and one per
+--window, in the layout of the paper's tables 2 and 3, for --component (default vy: the
+strings pull vertically; vx, or magnitude for speed). With --show, it also measures for
+each region that names a string how long its motion trails the commanded pull: the peak
+of the cross-correlation of the two velocities, refined to a fraction of a frame
+(positive: motion after the command; the video's first frame is show time --show-offset).
+
+Writes into OUTDIR (created if needed):
+  correlation.csv   the table for --component; header row and first column are region names
+  report.json       regions, correlation per component (vy, vx, magnitude), windows,
+                    frames, fps and, with --show, lag_ms per region
+  signals.csv       per frame pair: every region's vx, vy (px/s), the camera's, the pulls
+  correlation.png   heat-map with values (one panel per window)
+  signals.png       region motion over time, commanded pulls beside it
+"""
+
+
+def _window(text: str) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected START:END in seconds such as 2.0:3.5, got {text!r}") from None
+    if not (0 <= a < b) or b == float("inf"):
+        raise argparse.ArgumentTypeError(f"window {text!r}: need 0 <= START < END")
+    return a, b
+
+
+def _scale(text: str) -> float:
+    v = positive_float(text)
+    if v > 1:
+        raise argparse.ArgumentTypeError(f"--scale shrinks frames: expected 0 < F <= 1, got {text!r}")
+    return v
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from animatronic.analysis.regions import COMPONENTS
+
+    p = sub.add_parser("analyse", aliases=["analyze"], help=HELP, description=DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("video", metavar="VIDEO", help="the video (anything OpenCV's FFmpeg reads: mp4, avi, mkv, mov)")
+    p.add_argument("--regions", required=True, metavar="R.toml", help="regions file ([regions.NAME] box = [x, y, w, h])")
+    p.add_argument("--show", metavar="SHOW", help="the show the robot played, for the lag of each region's string")
+    p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the report files")
+    p.add_argument("--method", choices=["dis", "farneback"], default="dis", help="optical flow (default: dis)")
+    p.add_argument("--preset", choices=["ultrafast", "fast", "medium"], default="fast",
+                   help="DIS preset, speed against accuracy (default: fast)")
+    p.add_argument("--component", choices=list(COMPONENTS), default="vy",
+                   help="component printed and written to correlation.csv (default: vy)")
+    p.add_argument("--window", type=_window, action="append", default=[], metavar="START:END",
+                   help="also a table over this span in seconds (repeat for several)")
+    p.add_argument("--start", type=nonneg_float, metavar="S", help="analyse from this time (seconds)")
+    p.add_argument("--end", type=nonneg_float, metavar="S", help="analyse up to this time (seconds)")
+    p.add_argument("--show-offset", type=float, default=0.0, metavar="S",
+                   help="show time at the video's first frame (default: 0)")
+    p.add_argument("--max-lag-ms", type=positive_float, default=1000.0, metavar="MS",
+                   help="largest lag searched either way (default: 1000)")
+    p.add_argument("--fps", type=positive_float, help="frame rate, if the video's header lacks it or is wrong")
+    p.add_argument("--scale", type=_scale, default=1.0, metavar="F",
+                   help="compute flow on frames shrunk by F (0 < F <= 1), faster for big videos")
+    p.add_argument("--keep-camera-motion", action="store_true", help="do not subtract the background's motion")
+    p.add_argument("--no-plots", action="store_true", help="skip correlation.png and signals.png")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no printed report")
+    p.set_defaults(func=run)
+
+
+def _outdir(text: str) -> Path:
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise UserError("output path exists and is not a folder", file=out)
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise UserError(f"folder {str(parent)!r} does not exist", file=out)
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from animatronic.analysis.analyse import analyse
+    from animatronic.analysis.progress import progress_bar
+    from animatronic.analysis.regions import load_regions
+    from animatronic.analysis.report import format_report, write_outputs
+    from animatronic.analysis.video import open_video
+
+    out = _outdir(args.output)
+    info = open_video(args.video, fps=args.fps)
+    regions, note = load_regions(args.regions).fit_to(info.width, info.height)
+    for ws, we in args.window:
+        if args.start is not None and we < args.start or args.end is not None and ws > args.end:
+            raise UserError(f"--window {ws:g}:{we:g} is outside the analysed span")
+
+    frames = duration = None
+    if args.show:
+        from animatronic.commands.common import print_warnings
+        from animatronic.pipeline import render_show
+        from animatronic.show import load_show
+
+        show, rig = load_show(args.show)
+        result = render_show(show, rig)
+        print_warnings(w for w in result.warnings if w.kind == "hash")
+        frames, duration = result.frames, result.duration
+
+    first = 0 if args.start is None else int(args.start * info.fps)
+    last = info.frame_count - 1 if args.end is None else min(int(args.end * info.fps), info.frame_count - 1)
+    with progress_bar(f"optical flow ({args.method})", total=max(last - first + 1, 1), quiet=args.quiet) as advance:
+        a = analyse(
+            info, regions, method=args.method, preset=args.preset, start=args.start, end=args.end,
+            windows=args.window, frames=frames, show_duration=duration, show_name=args.show or "<show>",
+            show_offset=args.show_offset, component=args.component, max_lag_ms=args.max_lag_ms,
+            scale=args.scale, remove_camera=not args.keep_camera_motion, on_frame=lambda i: advance(1),
+        )
+    if note:
+        a.notes.append(note)
+    if args.scale != 1.0:
+        a.notes.append(f"flow computed on frames scaled by {args.scale:g}")
+    out.mkdir(exist_ok=True)
+    written = write_outputs(a, out, component=args.component, show=args.show, plots=not args.no_plots)
+    if not args.quiet:
+        print(format_report(a, component=args.component))
+        print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
+    return 0

@@ -1,0 +1,114 @@
+"""``animatronic simulate SHOW -o preview.mp4``: a synthetic video of the head moving."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from animatronic.commands.common import add_show_argument, nonneg_float, positive_float, print_warnings
+from animatronic.errors import UserError
+
+HELP = "render a synthetic front view of the head moving as the show commands"
+
+DESCRIPTION = """\
+Draw the head from the front — a stack of 50 slices as a layered outline, with eyes,
+brows, nose and mouth — moving as SHOW commands: the mouth opens with string e, the
+forehead comes down with a+b, nods (b−a), tilts (d−c) and turns (f+i−g−h). A fine speckle
+on the slices and a textured backdrop give optical flow something to hold, so the video
+is both a preview without a robot and a test video with a known answer for 'analyse'.
+
+Beside the video it writes OUT.regions.toml (or --regions-out) with the six face regions
+of the paper's Fig. 16 (F, LE, RE, N, M, C), the strings that drive them, and a
+background box. Left and right are the robot's: LE is on the right of the picture.
+
+--delay-ms makes the motion trail the show (frame k shows the pose at k/fps − delay),
+as a slow servo or a stretchy string would; 'analyse --show' should measure it back.
+--audio muxes the show's audio in, which needs an ffmpeg program (the one on PATH, or
+the one the imageio-ffmpeg package bundles); without one the video is written silent.
+
+Containers: .mp4 (MPEG-4 part 2, 'mp4v'), .avi (MJPG), .mkv (FFV1, lossless).
+"""
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 640x480, got {text!r}") from None
+    if w < 64 or h < 64 or w > 7680 or h > 4320:
+        raise argparse.ArgumentTypeError(f"frame size {text!r} is outside 64x64 .. 7680x4320")
+    if w % 2 or h % 2:
+        raise argparse.ArgumentTypeError(f"frame size {text!r}: width and height must be even (video codecs need it)")
+    return w, h
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_show_argument(p)
+    p.add_argument("-o", "--output", required=True, metavar="OUT.mp4", help="video file to write (.mp4, .avi, .mkv)")
+    p.add_argument("--fps", type=positive_float, default=30.0, help="frames per second (default: 30)")
+    p.add_argument("--size", type=_size, default=(640, 480), metavar="WxH", help="frame size (default: 640x480)")
+    p.add_argument("--delay-ms", type=float, default=0.0, metavar="MS",
+                   help="motion trails the show by this many milliseconds (default: 0)")
+    p.add_argument("--gain", type=positive_float, default=1.0,
+                   help="exaggerate the motion (default: 1, true scale for a 150 mm head)")
+    p.add_argument("--shake", type=nonneg_float, default=0.0, metavar="PX",
+                   help="camera shake: jitter the whole picture by this many pixels (standard deviation)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the textures and the shake (default: 0)")
+    p.add_argument("--audio", action="store_true", help="mux the show's audio into the video (needs ffmpeg)")
+    p.add_argument("--regions-out", metavar="R.toml", help="where to write the regions (default: OUT.regions.toml)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from animatronic.analysis.regions import dumps_regions
+    from animatronic.analysis.video import find_ffmpeg, fourcc_for
+    from animatronic.analysis.progress import progress_bar
+    from animatronic.fileio import atomic_write_text, check_output_path
+    from animatronic.pipeline import render_show
+    from animatronic.show import load_show
+    from animatronic.simulate import HeadView, simulate_video
+
+    show, rig = load_show(args.show)
+    protect = tuple(p for p in (Path(args.show), show.audio_path()) if p is not None)
+    out = check_output_path(args.output, protect=protect)
+    fourcc_for(out)
+    regions_path = Path(args.regions_out) if args.regions_out else out.with_name(out.stem + ".regions.toml")
+    check_output_path(regions_path, protect=protect + (out,))
+
+    audio = ffmpeg = None
+    if args.audio:
+        audio = show.audio_path()
+        if audio is None:
+            raise UserError("--audio: the show has no audio file", file=args.show)
+        if not audio.exists():
+            raise UserError(f"--audio: audio file {str(audio)!r} not found", file=args.show, where="audio.path")
+        ffmpeg = find_ffmpeg()
+        if ffmpeg is None:
+            print("warning: --audio: no ffmpeg program found (install the imageio-ffmpeg package or "
+                  "Debian's ffmpeg); writing the video without sound", file=sys.stderr)
+
+    result = render_show(show, rig)
+    print_warnings(result.warnings)
+    n = int(result.duration * args.fps + 1e-9) + 1
+    with progress_bar(f"simulate {out.name}", total=n, quiet=args.quiet) as advance:
+        res = simulate_video(
+            result.frames, out, duration=result.duration, fps=args.fps, size=args.size, delay_ms=args.delay_ms,
+            gain=args.gain, shake_px=args.shake, seed=args.seed, audio=audio if ffmpeg else None, ffmpeg=ffmpeg,
+            on_frame=lambda k, total: advance(1),
+        )
+    view = HeadView(*args.size)
+    header = (
+        f"Face regions of {out.name}, rendered by 'animatronic simulate' from {Path(args.show).name}\n"
+        f"({args.size[0]}x{args.size[1]}, {args.fps:g} fps, delay {args.delay_ms:g} ms). The paper's Fig. 16:\n"
+        "F forehead, LE / RE the robot's left / right eye (LE is on the picture's right),\n"
+        "N nose, M mouth (below the lips), C cheek. box = [x, y, width, height] in pixels."
+    )
+    atomic_write_text(regions_path, dumps_regions(view.regions(), header=header))
+    if not args.quiet:
+        sound = ", with audio" if res.audio else ""
+        print(f"wrote {out}: {res.frames} frames, {res.size[0]}x{res.size[1]} at {res.fps:g} fps "
+              f"({result.duration:.2f} s{sound}); regions in {regions_path}", file=sys.stderr)
+    return 0
