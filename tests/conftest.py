@@ -50,3 +50,32 @@ def simple_show(write_show) -> Path:
         ]
         """
     )
+
+
+@pytest.fixture
+def motion_show(write_show):
+    """Write a head show with seeded random keyframes on every gesture (talking jaw, nods,
+    tilts, brow, turns) and return its path: ``motion_show(duration=6.0, seed=1, audio=None)``.
+    """
+    import numpy as np
+
+    def make(duration: float = 6.0, seed: int = 1, audio: str | None = None, name: str = "motion.show") -> Path:
+        rng = np.random.default_rng(seed)
+
+        def keys(n: int, lo: float, hi: float) -> str:
+            t = np.sort(rng.uniform(0, duration, n))
+            t[0], t[-1] = 0.0, duration
+            v = rng.uniform(lo, hi, n)
+            return "[" + ", ".join(f'[{a:.3f}, {b:.3f}, "smooth"]' for a, b in zip(t, v)) + "]"
+
+        per_s = max(int(duration), 1)
+        tracks = [("jaw", 5 * per_s, 0.0, 1.0), ("nod", per_s, -0.6, 0.6), ("tilt", per_s, -0.6, 0.6),
+                  ("brow", per_s, 0.0, 1.0), ("turn", per_s, -0.5, 0.5)]
+        text = f'format = "animatronic-show/1"\nrig = "head"\nrate = 100\nduration = {duration}\n'
+        if audio:
+            text += f'\n[audio]\npath = "{audio}"\n'
+        for ctrl, n, lo, hi in tracks:
+            text += f'\n[[tracks]]\nname = "{ctrl}"\ncontrol = "{ctrl}"\nkeys = {keys(max(n, 2), lo, hi)}\n'
+        return write_show(text, name)
+
+    return make

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from animatronic.analysis.correlate import LagEstimate, correlation_matrix, estimate_lag, frame_velocity
-from animatronic.analysis.flow import MotionSignals, measure_motion
+from animatronic.analysis.flow import DEFAULT_PRESET, MotionSignals, measure_motion
 from animatronic.analysis.regions import COMPONENTS, Regions
 from animatronic.analysis.video import VideoInfo
 from animatronic.errors import UserError
@@ -62,7 +62,7 @@ class Analysis:
     lags: list[RegionLag] = field(default_factory=list)
     pulls: dict[str, np.ndarray] = field(default_factory=dict)
     method: str = "dis"
-    preset: str = "fast"
+    preset: str = DEFAULT_PRESET
     camera_removed: bool = True
     notes: list[str] = field(default_factory=list)
 
@@ -115,7 +115,7 @@ def analyse(
     regions: Regions,
     *,
     method: str = "dis",
-    preset: str = "fast",
+    preset: str = DEFAULT_PRESET,
     start: float | None = None,
     end: float | None = None,
     windows: Sequence[tuple[float, float]] = (),

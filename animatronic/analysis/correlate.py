@@ -65,8 +65,7 @@ class LagEstimate:
     Attributes
     ----------
     lag_ms : float
-        Positive: the motion comes after the command. Sub-frame, from a parabola through
-        the correlation peak and its two neighbours.
+        Positive: the motion comes after the command; to a fraction of a frame.
     r : float
         Correlation at the peak (negative when the region moves against the pull's sign).
     lags_ms : np.ndarray, shape=(2K+1,)
@@ -90,13 +89,60 @@ def _pearson(a: np.ndarray, b: np.ndarray) -> float:
     return float((a * b).sum() / den) if den > 0 else float("nan")
 
 
+def _shifted(x: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """``x(k + delta)`` for every ``delta`` by band-limited (Fourier) interpolation.
+
+    Returns
+    -------
+    np.ndarray, shape=(len(delta), len(x))
+        Mean-padded to twice the length first, so the wrap-around only touches the ends.
+    """
+    n = len(x)
+    size = 1 << int(np.ceil(np.log2(2 * n)))
+    pad = np.full(size, x.mean())
+    pad[:n] = x
+    spec = np.fft.rfft(pad)
+    f = np.fft.rfftfreq(size)
+    return np.fft.irfft(spec[None, :] * np.exp(2j * np.pi * f[None, :] * delta[:, None]), n=size)[:, :n]
+
+
+def _refine(c: np.ndarray, o: np.ndarray, lag: int, sign: float) -> tuple[float, float]:
+    """Sub-frame peak of ``corr(c[k], o[k + L])`` near the whole-frame peak ``lag``.
+
+    The observed signal is shifted by fractions of a frame with band-limited interpolation
+    and correlated on a 1/20-frame grid; a parabola through the best three points gives the
+    last digits. (A parabola through whole-frame values alone is biased by up to a third of
+    a frame when the peak is sharp, as velocity peaks of quick mouth motion are.)
+    """
+    m = len(c)
+    deltas = np.linspace(-1.0, 1.0, 41)
+    shifted = _shifted(o, deltas)  # shifted[j][k] = o(k + delta_j)
+    edge = min(8, m // 8)  # the interpolation's wrap-around reaches the ends only
+    lo, hi = max(0, -lag) + edge, min(m, m - lag) - edge
+    if hi - lo < 8:
+        return float(lag), float("nan")
+    a = c[lo:hi] - c[lo:hi].mean()
+    b = shifted[:, lo + lag:hi + lag]
+    b = b - b.mean(axis=1, keepdims=True)
+    den = np.sqrt((a * a).sum() * (b * b).sum(axis=1))
+    r = np.where(den > 0, (b @ a) / np.where(den > 0, den, 1.0), np.nan)
+    j = int(np.nanargmax(sign * r))
+    frac = deltas[j]
+    if 0 < j < len(deltas) - 1:
+        y0, y1, y2 = sign * r[j - 1], sign * r[j], sign * r[j + 1]
+        den2 = y0 - 2 * y1 + y2
+        if den2 < 0:
+            frac += float(np.clip(0.5 * (y0 - y2) / den2, -0.5, 0.5)) * (deltas[1] - deltas[0])
+    return lag + frac, float(r[j])
+
+
 def estimate_lag(command: np.ndarray, motion: np.ndarray, *, fps: float, max_lag_ms: float = 1000.0) -> LagEstimate | None:
     """Lag of ``motion`` behind ``command`` by normalised cross-correlation.
 
     For every whole-frame lag L in ±``max_lag_ms``, the Pearson correlation of
     ``command[k]`` with ``motion[k + L]`` over the rows where both exist; the peak of
-    ``|r|`` is refined to a fraction of a frame by fitting a parabola through it and its
-    neighbours.
+    ``|r|`` is refined to a fraction of a frame by band-limited interpolation of the
+    observed signal (see :func:`_refine`).
 
     Parameters
     ----------
@@ -125,16 +171,12 @@ def estimate_lag(command: np.ndarray, motion: np.ndarray, *, fps: float, max_lag
     mag = np.where(np.isfinite(curve), np.abs(curve), -1.0)
     i = int(np.argmax(mag))
     sign = 1.0 if curve[i] >= 0 else -1.0
-    frac = 0.0
-    if 0 < i < len(lags) - 1 and np.isfinite(curve[i - 1]) and np.isfinite(curve[i + 1]):
-        y0, y1, y2 = sign * curve[i - 1], sign * curve[i], sign * curve[i + 1]
-        den = y0 - 2 * y1 + y2
-        if den < 0:
-            frac = float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
-    lag_frames = lags[i] + frac
+    lag_frames, r_peak = float(lags[i]), float(curve[i])
+    if 0 < i < len(lags) - 1:
+        lag_frames, r_peak = _refine(c, o, int(lags[i]), sign)
     return LagEstimate(
         lag_ms=1000.0 * lag_frames / fps,
-        r=float(curve[i]),
+        r=r_peak,
         lags_ms=1000.0 * lags / fps,
         curve=curve,
         at_limit=bool(i in (0, len(lags) - 1)) and k_max > 0,

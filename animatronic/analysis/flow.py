@@ -22,16 +22,25 @@ from animatronic.analysis.regions import Box, Regions
 from animatronic.analysis.video import VideoInfo, iter_frames
 from animatronic.errors import UserError
 
-__all__ = ["METHODS", "PRESETS", "MotionSignals", "make_flow", "RegionReducer", "measure_motion"]
+__all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "MotionSignals", "make_flow", "RegionReducer", "measure_motion"]
 
 METHODS: tuple[str, ...] = ("dis", "farneback")
 Method = Literal["dis", "farneback"]
-#: DIS presets (speed against accuracy); "fast" is ≈ 5 ms per 640×480 pair on our machines.
-PRESETS: dict[str, int] = {
-    "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
-    "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
-    "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+#: DIS settings by name: OpenCV's three presets, and ours, "fine" (the default). OpenCV's
+#: "fast" stops at a quarter of the resolution, which leaves ≈ 0.12 px of error per frame in
+#: a 44 px box; "fine" goes down to half resolution with sparser patches and no variational
+#: refinement: about the same time (≈ 5 ms per 640×480 pair here) and ≈ 0.045 px of error,
+#: which keeps the correlation tables within ±0.03 even under camera shake (tests).
+PRESETS: dict[str, tuple[int, dict[str, int]]] = {
+    "fine": (cv2.DISOPTICAL_FLOW_PRESET_FAST, {
+        "FinestScale": 1, "PatchSize": 8, "PatchStride": 6, "GradientDescentIterations": 12,
+        "VariationalRefinementIterations": 0,
+    }),
+    "ultrafast": (cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST, {}),
+    "fast": (cv2.DISOPTICAL_FLOW_PRESET_FAST, {}),
+    "medium": (cv2.DISOPTICAL_FLOW_PRESET_MEDIUM, {}),
 }
+DEFAULT_PRESET = "fine"
 
 #: Background pixels sampled per frame for the camera's motion (a sparse grid is enough
 #: for a median and keeps its cost far below the flow's).
@@ -40,17 +49,26 @@ _BACKGROUND_SAMPLES = 20_000
 FlowFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def make_flow(method: str = "dis", *, preset: str = "fast") -> FlowFn:
+def make_dis(preset: str = DEFAULT_PRESET) -> cv2.DISOpticalFlow:
+    """An OpenCV DIS optical-flow object with the settings of :data:`PRESETS` ``[preset]``."""
+    base, settings = PRESETS[preset]
+    dis = cv2.DISOpticalFlow_create(base)
+    for name, value in settings.items():
+        getattr(dis, "set" + name)(value)
+    return dis
+
+
+def make_flow(method: str = "dis", *, preset: str = DEFAULT_PRESET) -> FlowFn:
     """A function ``flow(prev, next) -> (h, w, 2) float32`` of pixel displacements.
 
     Parameters
     ----------
     method : {"dis", "farneback"}
-    preset : {"ultrafast", "fast", "medium"}
-        DIS preset (ignored by Farneback).
+    preset : {"fine", "ultrafast", "fast", "medium"}
+        DIS settings (ignored by Farneback).
     """
     if method == "dis":
-        dis = cv2.DISOpticalFlow_create(PRESETS[preset])
+        dis = make_dis(preset)
         return lambda a, b: dis.calc(a, b, None)
     if method == "farneback":
         # OpenCV's documented example parameters: 3 pyramid levels, 15 px window.
@@ -171,7 +189,7 @@ def measure_motion(
     regions: Regions,
     *,
     method: str = "dis",
-    preset: str = "fast",
+    preset: str = DEFAULT_PRESET,
     first: int = 0,
     last: int | None = None,
     scale: float = 1.0,

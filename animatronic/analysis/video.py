@@ -34,8 +34,10 @@ __all__ = [
     "mux_audio",
 ]
 
-# OpenCV's own log lines ("[ WARN:0@...] global cap_ffmpeg...") would clutter our one-line
-# errors; we report problems ourselves.
+# OpenCV's and FFmpeg's own log lines ("[ WARN:0@...] global cap_ffmpeg...", "moov atom not
+# found") would clutter our one-line errors; we report problems ourselves. FFmpeg's level is
+# read when the first capture opens, so setting it here (after importing cv2) is in time.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 try:  # pragma: no branch
     cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
 except AttributeError:  # pragma: no cover - older builds
@@ -85,6 +87,8 @@ def _capture(path: Path) -> cv2.VideoCapture:
         raise UserError("is a folder, expected a video file", file=path)
     if not os.access(path, os.R_OK):
         raise UserError("cannot read the video file (permission denied)", file=path)
+    if path.stat().st_size == 0:
+        raise UserError("the video file is empty (0 bytes)", file=path)
     cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
     if not cap.isOpened():
         raise UserError("cannot open as a video (not a video file, or a codec OpenCV cannot decode)", file=path)
