@@ -189,14 +189,14 @@ class HeadView:
         k = self.px_per_mm
         head = (1.0 - _smooth(0.70, 0.92, s)) * m  # the neck's bottom slices stay put
         zero = np.zeros_like(s)
-        pivot_x, pivot_y = self.cx, self.y_of(0.92)
-        radius = 0.5 * self.head_h
+        pivot_x, pivot_y = self.cx, self.y_of(0.88)
+        radius = self.half_w  # an ear string pulls its side of the head down by the pull
         jaw = 0.15 * _smooth(0.40, _MOUTH_S, s) + 0.85 * _smooth(_MOUTH_S, _MOUTH_S + 0.045, s)
         jaw = jaw * (1.0 - _smooth(0.80, 0.92, s)) * np.exp(-((u / 0.9) ** 2)) * m
         self._basis: dict[str, tuple[np.ndarray, np.ndarray]] = {
             "brow": (zero, k * (1.0 - _smooth(0.02, 0.40, s)) * m),
             "nod": (zero, k * 0.8 * head * np.clip(1.0 - s, 0, 1)),
-            "squash": (zero, k * 0.4 * head),
+            "squash": (zero, k * 0.2 * head),
             "tilt": (k / radius * (yy - pivot_y) * head, -k / radius * (xx - pivot_x) * head),
             "turn": (k * 1.2 * np.sqrt(np.clip(1 - u * u, 0, 1)) * head, zero),
             "jaw": (zero, k * 1.6 * jaw),
@@ -339,10 +339,10 @@ def simulate_video(
     """
     from animatronic.analysis.video import mux_audio, temp_beside, video_writer
 
-    missing = [s for s in frames.strings if s not in HEAD_STRINGS]
-    if missing:
+    if sorted(frames.strings) != list(HEAD_STRINGS):
         raise UserError(
-            f"simulate draws the head rig (strings a–i); this show's rig has strings {', '.join(missing)} it cannot draw"
+            "simulate draws the head rig (strings a–i, as in the paper); this show's rig has strings "
+            f"{', '.join(frames.strings)}"
         )
     view = HeadView(size[0], size[1], gain=gain, seed=seed)
     n = int(np.floor(duration * fps + 1e-9)) + 1

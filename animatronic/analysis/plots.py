@@ -43,8 +43,7 @@ def plot_correlation(a: Analysis, path: Path, *, component: str = "vy") -> Path:
     side = max(3.2, cell * len(names) + 1.2)
     fig, axes = plt.subplots(nrow, ncol, figsize=(side * ncol + 1.0, side * nrow + 0.5), squeeze=False,
                              layout="constrained")
-    cmap = plt.get_cmap("RdBu_r").copy()
-    cmap.set_bad("#bbbbbb")
+    cmap = plt.get_cmap("RdBu_r").with_extremes(bad="#bbbbbb")
     im = None
     for ax, (title, m) in zip(axes.flat, panels):
         im = ax.imshow(np.ma.masked_invalid(m), vmin=-1, vmax=1, cmap=cmap)
