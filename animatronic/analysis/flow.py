@@ -22,7 +22,7 @@ from animatronic.analysis.regions import Box, Regions
 from animatronic.analysis.video import VideoInfo, iter_frames
 from animatronic.errors import UserError
 
-__all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "MotionSignals", "make_flow", "RegionReducer", "measure_motion"]
+__all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "median_xy", "MotionSignals", "make_flow", "RegionReducer", "measure_motion"]
 
 METHODS: tuple[str, ...] = ("dis", "farneback")
 Method = Literal["dis", "farneback"]
@@ -42,9 +42,10 @@ PRESETS: dict[str, tuple[int, dict[str, int]]] = {
 }
 DEFAULT_PRESET = "fine"
 
-#: Background pixels sampled per frame for the camera's motion (a sparse grid is enough
-#: for a median and keeps its cost far below the flow's).
-_BACKGROUND_SAMPLES = 20_000
+#: Background pixels sampled per frame for the camera's motion: a sparse grid is enough
+#: for a median (its standard error is ~2 % of the spread) and costs ~0.05 ms, not ~0.8 ms
+#: for 20 000 samples.
+_BACKGROUND_SAMPLES = 4_000
 
 FlowFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -74,6 +75,17 @@ def make_flow(method: str = "dis", *, preset: str = DEFAULT_PRESET) -> FlowFn:
         # OpenCV's documented example parameters: 3 pyramid levels, 15 px window.
         return lambda a, b: cv2.calcOpticalFlowFarneback(a, b, None, 0.5, 3, 15, 3, 5, 1.2, 0)
     raise ValueError(f"unknown optical-flow method {method!r}; expected one of {', '.join(METHODS)}")
+
+
+def median_xy(v: np.ndarray) -> np.ndarray:
+    """Median of each column of ``v`` (shape (n, 2)) by partial sort.
+
+    For an even count it takes the upper of the two middle values, not their mean: 5× faster
+    than :func:`numpy.median` here, and the same to a fraction of the flow's own error.
+    """
+    a = np.ascontiguousarray(v.T)
+    k = a.shape[1] // 2
+    return np.partition(a, k, axis=1)[:, k]
 
 
 class RegionReducer:
@@ -126,10 +138,10 @@ class RegionReducer:
         """
         out = np.empty((len(self._slices), 2))
         for i, (sy, sx) in enumerate(self._slices):
-            out[i] = np.median(flow[sy, sx].reshape(-1, 2), axis=0)
+            out[i] = median_xy(flow[sy, sx].reshape(-1, 2))
         cam = np.zeros(2)
         if self._bg is not None:
-            cam = np.median(flow.reshape(-1, 2)[self._bg], axis=0)
+            cam = median_xy(flow.reshape(-1, 2)[self._bg]).astype(float)
             out -= cam
         return out, cam
 

@@ -41,8 +41,10 @@ def plot_correlation(a: Analysis, path: Path, *, component: str = "vy") -> Path:
     nrow = (len(panels) + ncol - 1) // ncol
     cell = 0.55 + 0.05 * max(len(n) for n in names)
     side = max(3.2, cell * len(names) + 1.2)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(side * ncol + 1.0, side * nrow + 0.5), squeeze=False,
-                             layout="constrained")
+    fw, fh = side * ncol + 1.0, side * nrow + 0.8
+    fig, axes = plt.subplots(nrow, ncol, figsize=(fw, fh), squeeze=False)
+    # Fixed margins (inches): matplotlib's automatic layouts cost more than the drawing here.
+    fig.subplots_adjust(left=0.6 / fw, right=1 - 1.1 / fw, bottom=0.45 / fh, top=1 - 0.8 / fh, wspace=0.3, hspace=0.35)
     cmap = plt.get_cmap("RdBu_r").with_extremes(bad="#bbbbbb")
     im = None
     for ax, (title, m) in zip(axes.flat, panels):
@@ -60,7 +62,8 @@ def plot_correlation(a: Analysis, path: Path, *, component: str = "vy") -> Path:
         ax.axis("off")
     fig.suptitle(f"{a.video.path.name}: correlation of {component}", fontsize=11)
     if im is not None:
-        fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8, aspect=30)
+        cax = fig.add_axes((1 - 0.9 / fw, 0.15, 0.12 / fw, 0.7))
+        fig.colorbar(im, cax=cax)
     try:
         return _save(fig, path)
     finally:
@@ -95,7 +98,7 @@ def plot_signals(a: Analysis, path: Path, *, component: str = "vy") -> Path:
     axes[-1, 0].set_xlabel("time (s)")
     fig.suptitle(f"{a.video.path.name}: {_UNITS.get(component, component)} per region"
                  + (", commanded pulls in orange" if a.pulls else ""), fontsize=10)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.92, top=1 - 0.55 / (1.5 * n + 0.9), bottom=0.5 / (1.5 * n + 0.9), hspace=0.45)
     try:
         return _save(fig, path)
     finally:

@@ -1,0 +1,183 @@
+"""How fast ``analyse`` runs, against a bare OpenCV DIS loop on the same frames, in one run.
+
+Makes synthetic head videos with ``animatronic simulate`` (a seeded keyframe show), then
+times, alternating and repeated:
+
+  bare      decode → grey → DIS flow, nothing else (the same DIS settings as analyse)
+  analyse   the library call: streamed decode on a reader thread, DIS, per-region medians,
+            camera removal, correlation tables, lag against the show
+  cli       the whole command, ``animatronic analyse VIDEO --regions R --show S -o DIR``
+            (with the plots), as a user runs it: Python start-up and imports included
+
+and prints medians, analyse/bare frames-per-second ratios (target ≥ 0.8), the paper's
+1577 frames at 640x480 end to end (target < 15 s on 2 cores), the peak memory of a 1080p
+analysis (streaming: it must not grow with the video's length), and the machine's load.
+
+    .venv/bin/python bench/video.py [--repeat 3] [--frames 1577] [--keep DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from animatronic.analysis.analyse import analyse  # noqa: E402
+from animatronic.analysis.flow import DEFAULT_PRESET, make_dis  # noqa: E402
+from animatronic.analysis.regions import load_regions  # noqa: E402
+from animatronic.analysis.video import open_video  # noqa: E402
+from animatronic.pipeline import render_show  # noqa: E402
+from animatronic.show import load_show  # noqa: E402
+
+FPS = 30.0
+
+
+def write_show(path: Path, duration: float, seed: int = 1) -> None:
+    rng = np.random.default_rng(seed)
+
+    def keys(n: int, lo: float, hi: float) -> str:
+        t = np.sort(rng.uniform(0, duration, n))
+        t[0], t[-1] = 0.0, duration
+        return "[" + ", ".join(f'[{a:.3f}, {b:.3f}, "smooth"]' for a, b in zip(t, rng.uniform(lo, hi, n))) + "]"
+
+    n = int(duration)
+    text = f'format = "animatronic-show/1"\nrig = "head"\nduration = {duration:.4f}\n'
+    for ctrl, k, lo, hi in (("jaw", 5 * n, 0, 1), ("nod", n, -0.6, 0.6), ("tilt", n, -0.6, 0.6),
+                            ("brow", n, 0, 1), ("turn", n, -0.5, 0.5)):
+        text += f'[[tracks]]\nname = "{ctrl}"\ncontrol = "{ctrl}"\nkeys = {keys(max(k, 2), lo, hi)}\n'
+    path.write_text(text)
+
+
+def cli(*args: str, **kw) -> subprocess.CompletedProcess:
+    exe = ROOT / ".venv" / "bin" / "animatronic"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "animatronic"]
+    return subprocess.run([*cmd, *args], check=True, capture_output=True, text=True, **kw)
+
+
+def make_video(folder: Path, size: tuple[int, int], frames: int) -> tuple[Path, Path, Path]:
+    name = f"head_{size[0]}x{size[1]}_{frames}"
+    show, video = folder / f"{name}.show", folder / f"{name}.mp4"
+    regions = folder / f"{name}.regions.toml"
+    if not video.exists():
+        write_show(show, (frames - 1) / FPS)
+        cli("simulate", str(show), "-o", str(video), "--size", f"{size[0]}x{size[1]}", "--fps", f"{FPS:g}",
+            "--delay-ms", "100", "-q")
+    return show, video, regions
+
+
+def bare_loop(video: Path) -> tuple[float, int]:
+    """Decode, grey, DIS: the least any optical-flow analysis must do."""
+    dis = make_dis(DEFAULT_PRESET)
+    t0 = time.perf_counter()
+    cap = cv2.VideoCapture(str(video))
+    ok, frame = cap.read()
+    prev = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    n = 1
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        cur = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        dis.calc(prev, cur, None)
+        prev = cur
+        n += 1
+    cap.release()
+    return time.perf_counter() - t0, n
+
+
+def library(video: Path, regions: Path, show: Path) -> tuple[float, int, float]:
+    s, rig = load_show(show)
+    frames = render_show(s, rig)
+    t0 = time.perf_counter()
+    info = open_video(video)
+    reg, _ = load_regions(regions).fit_to(info.width, info.height)
+    a = analyse(info, reg, frames=frames.frames, show_duration=frames.duration)
+    lag = next(x.estimate.lag_ms for x in a.lags if x.region == "M")
+    return time.perf_counter() - t0, a.signals.frames, lag
+
+
+def whole_command(video: Path, regions: Path, show: Path, out: Path) -> float:
+    t0 = time.perf_counter()
+    cli("analyse", str(video), "--regions", str(regions), "--show", str(show), "-o", str(out), "-q")
+    return time.perf_counter() - t0
+
+
+PEAK_RSS = """
+import resource, sys
+from animatronic.cli import main
+code = main(sys.argv[1:])
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)
+sys.exit(code)
+"""
+
+
+def peak_rss_mb(video: Path, regions: Path, out: Path) -> int:
+    proc = subprocess.run([sys.executable, "-c", PEAK_RSS, "analyse", str(video), "--regions", str(regions),
+                           "-o", str(out), "-q", "--no-plots"], check=True, capture_output=True, text=True)
+    return int(proc.stdout.strip().splitlines()[-1])
+
+
+def load() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--frames", type=int, default=1577, help="frames of the 640x480 video (the paper's 1577)")
+    ap.add_argument("--frames-720", type=int, default=600)
+    ap.add_argument("--frames-1080", type=int, default=300)
+    ap.add_argument("--keep", metavar="DIR", help="keep (and reuse) the videos in this folder")
+    args = ap.parse_args()
+
+    folder = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-video-"))
+    folder.mkdir(parents=True, exist_ok=True)
+    print(f"load before: {load()}")
+    print(f"cores: {os.cpu_count()}, OpenCV {cv2.__version__} threads {cv2.getNumThreads()}, DIS preset {DEFAULT_PRESET!r}")
+    t0 = time.perf_counter()
+    cases = [((640, 480), args.frames), ((1280, 720), args.frames_720)]
+    videos = {size: make_video(folder, size, n) for size, n in cases}
+    print(f"made the videos in {time.perf_counter() - t0:.1f} s ({folder})\n")
+
+    print(f"{'video':<18}{'frames':>7}{'bare fps':>10}{'analyse fps':>13}{'ratio':>7}{'cli s':>8}{'lag M ms':>10}")
+    for size, n in cases:
+        show, video, regions = videos[size]
+        bare, lib, whole, lags = [], [], [], []
+        for _ in range(args.repeat):
+            tb, nb = bare_loop(video)
+            ta, na, lag = library(video, regions, show)
+            bare.append(nb / tb)
+            lib.append(na / ta)
+            lags.append(lag)
+            whole.append(whole_command(video, regions, show, folder / "out"))
+        fb, fa = statistics.median(bare), statistics.median(lib)
+        print(f"{size[0]}x{size[1]:<10}{n:>7}{fb:>10.1f}{fa:>13.1f}{fa / fb:>7.2f}{statistics.median(whole):>8.2f}"
+              f"{statistics.median(lags):>10.1f}")
+        print(f"{'':18}runs: bare {', '.join(f'{x:.0f}' for x in bare)}; analyse {', '.join(f'{x:.0f}' for x in lib)}; "
+              f"cli {', '.join(f'{x:.2f}' for x in whole)} s")
+
+    # Streaming: peak memory must not grow with the video's length.
+    rss = {}
+    for n in (args.frames_1080 // 5, args.frames_1080):
+        show, video, regions = make_video(folder, (1920, 1080), n)
+        rss[n] = peak_rss_mb(video, regions, folder / "o1080")
+    held = args.frames_1080 * 1920 * 1080 * 3 // 2**20
+    print("\n1920x1080 analyse peak RSS: " + ", ".join(f"{n} frames {mb} MB" for n, mb in rss.items())
+          + f" (holding {args.frames_1080} frames would take {held} MB)")
+    print(f"\nload after: {load()}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
