@@ -72,7 +72,12 @@ def format_report(a: Analysis, *, component: str = "vy") -> str:
                 parts.append(f"{lag.region:<8}{lag.string:<8}{lag.component:<11}{'—':>8}{'—':>8}{'—':>7}  "
                              "(no motion or no command to compare)")
                 continue
-            note = "  at the search limit: raise --max-lag-ms" if e.at_limit else ("  weak" if abs(e.r) < 0.3 else "")
+            if e.at_limit:
+                note = "  at the search limit: raise --max-lag-ms"
+            elif abs(e.r) < 0.8:
+                note = "  (|r| < 0.8: other motion mixes in, a rough figure)"
+            else:
+                note = ""
             parts.append(f"{lag.region:<8}{lag.string:<8}{lag.component:<11}{e.lag_ms:>+8.1f}"
                          f"{e.lag_ms * a.video.fps / 1000:>+8.2f}{e.r:>7.2f}{note}")
     return "\n".join(parts)

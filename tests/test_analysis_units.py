@@ -1,0 +1,116 @@
+"""The pieces of the analysis: correlation, medians, regions files, report layout, 1080p."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from animatronic.analysis.correlate import correlation_matrix
+from animatronic.analysis.flow import RegionReducer, median_xy
+from animatronic.analysis.regions import Box, load_regions, loads_regions
+from animatronic.analysis.report import format_table
+from animatronic.cli import main
+from animatronic.simulate import head_regions
+from conftest import SHOWS
+
+
+def test_correlation_matrix_matches_numpy_and_marks_still_regions():
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((200, 3))
+    x[:, 1] = 0.7 * x[:, 0] + 0.3 * x[:, 1]
+    assert np.allclose(correlation_matrix(x), np.corrcoef(x.T))
+    x[:, 2] = 4.0  # a region that never moves
+    c = correlation_matrix(x)
+    assert np.isnan(c[2]).all() and np.isnan(c[:, 2]).all()
+    assert np.isfinite(c[:2, :2]).all()
+    text = format_table(["A", "B", "C"], c)
+    assert text.splitlines()[3].split() == ["C", "—", "—", "—"]
+    assert text.splitlines()[1].split()[:2] == ["A", "1"]
+
+
+def test_median_xy_is_the_median():
+    rng = np.random.default_rng(1)
+    v = rng.standard_normal((1001, 2))
+    assert np.allclose(median_xy(v), np.median(v, axis=0))
+    w = rng.standard_normal((1000, 2))  # even count: the upper middle value
+    assert np.allclose(median_xy(w), np.sort(w, axis=0)[500])
+
+
+def test_reducer_removes_the_camera_motion():
+    flow = np.zeros((120, 160, 2), np.float32)
+    flow[:] = (1.5, -0.5)           # the camera moves everything...
+    flow[20:50, 30:70] += (0.0, 2.0)  # ...and one region moves on top
+    red = RegionReducer([Box(35, 25, 30, 20), Box(100, 70, 30, 30)], (120, 160))
+    regions, cam = red(flow)
+    assert np.allclose(cam, (1.5, -0.5))
+    assert np.allclose(regions, [[0.0, 2.0], [0.0, 0.0]])
+    kept, _ = RegionReducer([Box(35, 25, 30, 20)], (120, 160), remove_camera=False)(flow)
+    assert np.allclose(kept, [[1.5, 1.5]])
+
+
+def test_regions_scale_to_the_video_and_keep_order():
+    r = loads_regions('size = [320, 240]\n[regions.Z]\nbox = [10, 20, 30, 40]\nstring = "e"\n'
+                      '[regions.A]\nbox = [0, 0, 320, 240]\n[background]\nbox = [300, 0, 20, 20]\n')
+    assert r.names == ["Z", "A"]
+    big, note = r.fit_to(640, 480)
+    assert big.regions[0].box == Box(20, 40, 60, 80) and big.regions[1].box == Box(0, 0, 640, 480)
+    assert big.background == Box(600, 0, 40, 40)
+    assert "320x240 scaled to the video's 640x480" in note
+    same, note = r.fit_to(320, 240)
+    assert same is r and note is None
+
+
+def test_shipped_regions_files():
+    head = load_regions(SHOWS / "head.regions.toml")
+    assert head.names == ["F", "LE", "RE", "N", "M", "C"]  # the paper's table 3
+    sim = head_regions(640, 480)
+    assert [r.box for r in head.regions] == [r.box for r in sim.regions]
+    assert head.background == sim.background
+    bunny = load_regions(SHOWS / "bunny.regions.toml")
+    assert bunny.names == ["HD", "BK", "LG", "TL", "FL"]  # the paper's table 2
+    bunny.fit_to(640, 480)
+
+
+def test_1080p_video(tmp_path, write_show):
+    show = write_show('format = "animatronic-show/1"\nrig = "head"\nduration = 0.4\n'
+                      '[[tracks]]\nname = "j"\ncontrol = "jaw"\nkeys = [[0, 0, "smooth"], [0.4, 1, "smooth"]]\n')
+    video = tmp_path / "hd.mp4"
+    assert main(["simulate", str(show), "-o", str(video), "--size", "1920x1080", "-q"]) == 0
+    out = tmp_path / "o"
+    assert main(["analyse", str(video), "--regions", str(SHOWS / "head.regions.toml"), "--show", str(show),
+                 "-o", str(out), "-q", "--no-plots"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["size"] == [1920, 1080] and rep["frames"] == 13
+    # The 640x480 example boxes were scaled onto the 1080p frame; the mouth opened (down +).
+    assert rep["regions"]["M"]["box"][2] == round((290 + 59) * 3) - round(290 * 3)
+    assert "scaled" in rep["notes"][0]
+
+
+PEAK = """
+import resource, sys
+from animatronic.cli import main
+assert main(sys.argv[1:]) == 0
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)
+"""
+
+
+@pytest.mark.slow
+def test_1080p_is_streamed_in_bounded_memory(tmp_path, write_show):
+    """Peak memory of a 1080p analysis does not grow with the length of the video."""
+    peaks = {}
+    for seconds in (1.0, 8.0):
+        show = write_show(f'format = "animatronic-show/1"\nrig = "head"\nduration = {seconds}\n'
+                          '[[tracks]]\nname = "j"\ncontrol = "jaw"\nkeys = [[0, 0, "smooth"], [1, 1, "smooth"]]\n',
+                          f"s{seconds:g}.show")
+        video = tmp_path / f"hd{seconds:g}.mp4"
+        assert main(["simulate", str(show), "-o", str(video), "--size", "1920x1080", "-q"]) == 0
+        proc = subprocess.run([sys.executable, "-c", PEAK, "analyse", str(video), "--regions",
+                               str(video.with_name(video.stem + ".regions.toml")), "-o", str(tmp_path / "o"), "-q",
+                               "--no-plots"], capture_output=True, text=True, check=True)
+        peaks[seconds] = int(proc.stdout.split()[-1])
+    # 241 frames of 1080p colour would be 1.5 GB; the streamed analysis stays put.
+    assert peaks[8.0] - peaks[1.0] < 60, peaks
