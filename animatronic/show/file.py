@@ -130,7 +130,7 @@ def show_from_dict(
         ct = r.table(("channels",), data["channels"])
         for sid, raw in ct.items():
             p: KeyPath = ("channels", sid)
-            r.string(p, sid, choices=rig.strings, what=f"string (rig {rig.name!r} has {', '.join(rig.strings)})")
+            r.string(p, sid, choices=rig.strings, what="string")
             show.channels[sid] = _channel(r, p, sid, raw)
         ids: dict[int, str] = {}
         for sid, ch in show.channels.items():
@@ -349,6 +349,8 @@ def _merge(container: Any, new: Mapping[str, Any]) -> None:
                 if i < len(body):
                     _merge(body[i], x)
                 else:
+                    if i and i == len(body):
+                        body[-1].add(tomlkit.nl())  # a blank line before the new [[table]]
                     tbl = tomlkit.table()
                     _merge(tbl, x)
                     old.append(tbl)
