@@ -150,6 +150,8 @@ def main() -> int:
     videos = {size: make_video(folder, size, n) for size, n in cases}
     print(f"made the videos in {time.perf_counter() - t0:.1f} s ({folder})\n")
 
+    print("ratio: median over runs of analyse fps / bare fps of the same run (runs alternate, so both see")
+    print("the same load); cli s: the whole command with plots, as a user runs it")
     print(f"{'video':<18}{'frames':>7}{'bare fps':>10}{'analyse fps':>13}{'ratio':>7}{'cli s':>8}{'lag M ms':>10}")
     for size, n in cases:
         show, video, regions = videos[size]
@@ -162,7 +164,8 @@ def main() -> int:
             lags.append(lag)
             whole.append(whole_command(video, regions, show, folder / "out"))
         fb, fa = statistics.median(bare), statistics.median(lib)
-        print(f"{size[0]}x{size[1]:<10}{n:>7}{fb:>10.1f}{fa:>13.1f}{fa / fb:>7.2f}{statistics.median(whole):>8.2f}"
+        ratio = statistics.median(a / b for a, b in zip(lib, bare))
+        print(f"{size[0]}x{size[1]:<10}{n:>7}{fb:>10.1f}{fa:>13.1f}{ratio:>7.2f}{statistics.median(whole):>8.2f}"
               f"{statistics.median(lags):>10.1f}")
         print(f"{'':18}runs: bare {', '.join(f'{x:.0f}' for x in bare)}; analyse {', '.join(f'{x:.0f}' for x in lib)}; "
               f"cli {', '.join(f'{x:.2f}' for x in whole)} s")

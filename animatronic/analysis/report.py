@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -132,6 +133,15 @@ def report_dict(a: Analysis, *, component: str = "vy", show: str | None = None) 
     return d
 
 
+_FLAT_LIST = re.compile(r"\[\s+([-+\d.eE,\s]*?|[-+\d.eEnul,\s]*?)\s+\]")
+
+
+def dumps_json(d: dict[str, Any]) -> str:
+    """Indented JSON with every innermost list of numbers on one line (a box, a table row)."""
+    text = json.dumps(d, indent=2)
+    return _FLAT_LIST.sub(lambda m: "[" + " ".join(m.group(1).split()) + "]", text) + "\n"
+
+
 def correlation_csv(names: list[str], table: np.ndarray) -> str:
     """A table as CSV: header row and first column are the region names; empty for "—"."""
     rows = ["," + ",".join(names)]
@@ -169,7 +179,7 @@ def write_outputs(a: Analysis, outdir: Path, *, component: str = "vy", show: str
     atomic_write_bytes(p, signals_csv(a))
     written.append(p)
     p = outdir / "report.json"
-    atomic_write_text(p, json.dumps(report_dict(a, component=component, show=show), indent=2) + "\n")
+    atomic_write_text(p, dumps_json(report_dict(a, component=component, show=show)))
     written.append(p)
     if plots:
         from animatronic.analysis.plots import plot_correlation, plot_signals
