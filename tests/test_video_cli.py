@@ -219,3 +219,19 @@ def test_regions_frame_past_the_end(preview, tmp_path, capsys):
     assert main(["regions", str(video), "--frame", "500", "-o", str(tmp_path / "f.png")]) == 2
     assert "there is no frame 500" in _err(capsys)
     assert not (tmp_path / "f.png").exists()
+
+
+def test_scale_gives_nearly_the_same_answer(preview, tmp_path):
+    show, video, regions = preview
+    reps = {}
+    for scale in ("1", "0.5"):
+        out = tmp_path / f"s{scale}"
+        assert main(["analyse", str(video), "--regions", str(regions), "--show", str(show), "-o", str(out),
+                     "--scale", scale, "-q", "--no-plots"]) == 0
+        reps[scale] = json.loads((out / "report.json").read_text())
+    # Velocities stay in the video's pixels, so the mouth's signal and its lag agree.
+    assert abs(reps["0.5"]["lag_ms"]["M"] - reps["1"]["lag_ms"]["M"]) < 10
+    full, half = (np.array(reps[s]["correlation"]["vy"]) for s in ("1", "0.5"))
+    m = reps["1"]["names"].index("M")
+    assert np.abs(full[m] - half[m]).max() < 0.15
+    assert "flow computed on frames scaled by 0.5" in reps["0.5"]["notes"]
