@@ -64,11 +64,15 @@ def _smooth(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
 
 @dataclass
 class SimulateResult:
+    """What :func:`simulate_video` wrote: frame count, rate, size, seconds, whether it has
+    sound, and the face regions of the drawing."""
+
     frames: int
     fps: float
     size: tuple[int, int]
     duration: float
     audio: bool
+    regions: Regions
 
 
 class HeadView:
@@ -376,4 +380,4 @@ def simulate_video(
         muxed = True
     else:
         write_all(Path(out))
-    return SimulateResult(frames=n, fps=fps, size=size, duration=n / fps, audio=muxed)
+    return SimulateResult(frames=n, fps=fps, size=size, duration=n / fps, audio=muxed, regions=view.regions())

@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.fileio import atomic_write_text, check_output_path
     from animatronic.pipeline import render_show
     from animatronic.show import load_show
-    from animatronic.simulate import HeadView, simulate_video
+    from animatronic.simulate import simulate_video
 
     show, rig = load_show(args.show)
     protect = tuple(p for p in (Path(args.show), show.audio_path()) if p is not None)
@@ -99,14 +99,13 @@ def run(args: argparse.Namespace) -> int:
             gain=args.gain, shake_px=args.shake, seed=args.seed, audio=audio if ffmpeg else None, ffmpeg=ffmpeg,
             on_frame=lambda k, total: advance(1),
         )
-    view = HeadView(*args.size)
     header = (
         f"Face regions of {out.name}, rendered by 'animatronic simulate' from {Path(args.show).name}\n"
         f"({args.size[0]}x{args.size[1]}, {args.fps:g} fps, delay {args.delay_ms:g} ms). The paper's Fig. 16:\n"
         "F forehead, LE / RE the robot's left / right eye (LE is on the picture's right),\n"
         "N nose, M mouth (below the lips), C cheek. box = [x, y, width, height] in pixels."
     )
-    atomic_write_text(regions_path, dumps_regions(view.regions(), header=header))
+    atomic_write_text(regions_path, dumps_regions(res.regions, header=header))
     if not args.quiet:
         sound = ", with audio" if res.audio else ""
         print(f"wrote {out}: {res.frames} frames, {res.size[0]}x{res.size[1]} at {res.fps:g} fps "
