@@ -52,6 +52,12 @@ def simple_show(write_show) -> Path:
     )
 
 
+@pytest.fixture(autouse=True)
+def _animatronic_cache(tmp_path_factory, monkeypatch):
+    """Feature caches of the tests go to a temporary folder, never to ~/.cache."""
+    monkeypatch.setenv("ANIMATRONIC_CACHE", str(tmp_path_factory.mktemp("cache")))
+
+
 @pytest.fixture
 def motion_show(write_show):
     """Write a head show with seeded random keyframes on every gesture (talking jaw, nods,
