@@ -235,3 +235,16 @@ def test_scale_gives_nearly_the_same_answer(preview, tmp_path):
     m = reps["1"]["names"].index("M")
     assert np.abs(full[m] - half[m]).max() < 0.15
     assert "flow computed on frames scaled by 0.5" in reps["0.5"]["notes"]
+
+
+@pytest.mark.parametrize("suffix", [".mkv", ".mp4", ".avi"])
+def test_read_frame_seeks_to_the_exact_frame(preview, tmp_path, suffix):
+    from animatronic.analysis.video import iter_frames, open_video, read_frame
+
+    show, _, _ = preview
+    video = tmp_path / f"v{suffix}"
+    assert main(["simulate", str(show), "-o", str(video), "--size", "320x240", "-q"]) == 0
+    info = open_video(video)
+    frames = [f for _, f in iter_frames(info, grey=False)]
+    for k in (0, 1, 29, 47, 90):
+        assert np.array_equal(read_frame(info, k), frames[k]), k

@@ -126,16 +126,26 @@ def open_video(path: str | os.PathLike[str], *, fps: float | None = None) -> Vid
 
 
 def read_frame(info: VideoInfo, index: int) -> np.ndarray:
-    """Frame ``index`` (0-based) in colour (BGR), found by decoding from the start.
+    """Frame ``index`` (0-based) in colour (BGR).
 
-    Decoding from the start is slow for late frames but exact; seeking is not exact in
-    every container.
+    Seeks (OpenCV's FFmpeg reader goes to the keyframe before and decodes forward to the
+    frame), and falls back to decoding from the start when the container cannot seek.
+
+    Raises
+    ------
+    UserError
+        There is no such frame.
     """
     cap = _capture(info.path)
     try:
-        for i in range(index + 1):
-            ok = cap.grab() if i < index else True
-            if not ok:
+        if index > 0 and cap.set(cv2.CAP_PROP_POS_FRAMES, index) and int(cap.get(cv2.CAP_PROP_POS_FRAMES)) == index:
+            ok, frame = cap.read()
+            if ok and frame is not None:
+                return frame
+        cap.release()
+        cap = _capture(info.path)
+        for i in range(index):
+            if not cap.grab():
                 raise UserError(f"the video has only {i} frames; there is no frame {index}", file=info.path)
         ok, frame = cap.read()
         if not ok or frame is None:

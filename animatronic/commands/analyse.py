@@ -94,7 +94,7 @@ def _outdir(text: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from animatronic.analysis.analyse import analyse
+    from animatronic.analysis.analyse import analyse, frame_span
     from animatronic.analysis.progress import progress_bar
     from animatronic.analysis.regions import load_regions
     from animatronic.analysis.report import format_report, write_outputs
@@ -118,8 +118,8 @@ def run(args: argparse.Namespace) -> int:
         print_warnings(w for w in result.warnings if w.kind == "hash")
         frames, duration = result.frames, result.duration
 
-    first = 0 if args.start is None else int(args.start * info.fps)
-    last = info.frame_count - 1 if args.end is None else min(int(args.end * info.fps), info.frame_count - 1)
+    first, last = frame_span(info, args.start, args.end)
+    last = info.frame_count - 1 if last is None else min(last, info.frame_count - 1)
     with progress_bar(f"optical flow ({args.method})", total=max(last - first + 1, 1), quiet=args.quiet) as advance:
         a = analyse(
             info, regions, method=args.method, preset=args.preset, start=args.start, end=args.end,
