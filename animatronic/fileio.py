@@ -109,3 +109,25 @@ def file_sha256(path: str | os.PathLike[str], *, chunk: int = 1 << 20) -> str:
         while block := fh.read(chunk):
             h.update(block)
     return h.hexdigest()
+
+
+def read_user_text(path: str | os.PathLike[str], *, what: str, encoding: str = "utf-8") -> str:
+    """Read a user's text file (show, rig, regions, labels, ...).
+
+    Raises
+    ------
+    UserError
+        Naming the file: not found, a folder, not text, or unreadable; ``what`` says what
+        kind of file was expected (``"show file"``, ``"rig file"``).
+    """
+    p = Path(path)
+    try:
+        return p.read_text(encoding=encoding)
+    except FileNotFoundError:
+        raise UserError(f"{what} not found", file=p) from None
+    except IsADirectoryError:
+        raise UserError(f"is a folder, expected a {what}", file=p) from None
+    except UnicodeDecodeError:
+        raise UserError(f"not a text file (expected a {what})", file=p) from None
+    except OSError as exc:
+        raise UserError(f"cannot read {what}: {exc.strerror}", file=p) from None

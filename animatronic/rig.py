@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from animatronic.errors import UserError
+from animatronic.fileio import read_user_text
 from animatronic.validate import Reader, parse_toml
 
 __all__ = ["StringSpec", "Control", "Rig", "load_rig", "builtin_rigs", "RIG_FORMAT"]
@@ -159,13 +160,7 @@ def load_rig(spec: str, *, base: Path | None = None) -> Rig:
     path = Path(spec)
     if base is not None and not path.is_absolute():
         path = base / path
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError("rig file not found", file=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"cannot read rig file: {exc}", file=path) from None
-    return parse_rig(text, file=path, source=spec)
+    return parse_rig(read_user_text(path, what="rig file"), file=path, source=spec)
 
 
 _STRING_KEYS = ["description", "travel_mm", "stiffness_n_per_mm", "max_force_n", "max_speed_mm_s", "preload_n"]

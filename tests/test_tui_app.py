@@ -18,7 +18,6 @@ import soundfile as sf
 from animatronic.show import load_show
 from animatronic.tui import audio_link
 from animatronic.tui.app import EditorApp
-from animatronic.tui.inspector import Inspector
 from animatronic.tui.recovery import recovery_path
 from animatronic.tui.screens import AddTrackScreen, GestureScreen, HelpScreen, NameScreen, QuitScreen, RecoveryScreen
 from animatronic.tui.timeline import GUTTER, ROW_H, Timeline

@@ -12,7 +12,7 @@ import soundfile as sf
 
 from animatronic.curves import sample_keys
 from animatronic.errors import UserError
-from animatronic.show import Key, load_show, save_show
+from animatronic.show import load_show, save_show
 from animatronic.show.model import Generator, Track
 from animatronic.tui.draw import KeyCurve, braille_rows, format_time, key_envelope, ruler_text, span_envelope
 from animatronic.tui.edits import EditError, ShowEditor, round_t, round_v

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from animatronic.errors import UserError
+from animatronic.fileio import read_user_text
 from animatronic.validate import Reader, parse_toml
 
 __all__ = ["Box", "Region", "Regions", "load_regions", "loads_regions", "dumps_regions", "COMPONENTS", "REGIONS_FORMAT"]
@@ -138,17 +139,7 @@ def load_regions(path: str | os.PathLike[str]) -> Regions:
         Missing or unreadable file, bad TOML, no regions, a bad box or key.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError("regions file not found", file=p) from None
-    except IsADirectoryError:
-        raise UserError("is a folder, expected a regions .toml file", file=p) from None
-    except UnicodeDecodeError:
-        raise UserError("not a text file (expected a TOML regions file)", file=p) from None
-    except OSError as exc:
-        raise UserError(f"cannot read: {exc.strerror}", file=p) from None
-    return loads_regions(text, file=p)
+    return loads_regions(read_user_text(p, what="regions file"), file=p)
 
 
 def loads_regions(text: str, *, file: str | os.PathLike[str] = "<regions>") -> Regions:

@@ -19,6 +19,7 @@ import numpy as np
 
 from animatronic.audio.mouth import CLASSES, CLOSED, FRICATIVE, MID, NARROW, OPEN, REST, ROUND
 from animatronic.errors import UserError
+from animatronic.fileio import read_user_text
 
 __all__ = [
     "ARPABET_CLASS",
@@ -88,12 +89,7 @@ def read_label_file(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
         ``start<TAB>end<TAB>label``, an unknown label; naming the file and line.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise UserError("phoneme file not found", file=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"cannot read phoneme file: {exc}", file=p) from None
+    text = read_user_text(p, what="phoneme file", encoding="utf-8-sig")
     rows: list[tuple[int, list[str]]] = []
     for n, line in enumerate(text.splitlines(), start=1):
         if not line.strip() or line.startswith("\\") or line.lstrip().startswith("#"):

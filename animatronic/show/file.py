@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from animatronic.errors import UserError
-from animatronic.fileio import atomic_write_text
+from animatronic.fileio import atomic_write_text, read_user_text
 from animatronic.rig import Rig, load_rig
 from animatronic.show.model import EASINGS, Bus, Channel, Generator, Key, Show, Track
 from animatronic.validate import KeyPath, Reader, parse_toml
@@ -55,17 +55,7 @@ def load_show(path: str | os.PathLike[str], *, rig: Rig | None = None) -> tuple[
         Missing or unreadable file, bad TOML, or any invalid content.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError("show file not found", file=p) from None
-    except IsADirectoryError:
-        raise UserError("is a folder, expected a .show file", file=p) from None
-    except UnicodeDecodeError:
-        raise UserError("not a text file (expected a TOML show file)", file=p) from None
-    except OSError as exc:
-        raise UserError(f"cannot read: {exc.strerror}", file=p) from None
-    return loads_show(text, file=p, rig=rig)
+    return loads_show(read_user_text(p, what="show file"), file=p, rig=rig)
 
 
 def loads_show(text: str, *, file: str | os.PathLike[str] = "<show>", rig: Rig | None = None) -> tuple[Show, Rig]:
