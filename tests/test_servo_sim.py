@@ -279,3 +279,18 @@ def test_virtual_bus_in_a_thread_speaks_the_same(tmp_path):
         finally:
             port.closePort()
         assert os.path.exists(vb.port)
+
+
+def test_a_late_reply_to_another_instruction_is_not_taken_for_a_read(vb):
+    bus = DynamixelBus(vb.port)
+    bus.open()
+    try:
+        # The next two READs are each preceded by a data-less status from the same servo
+        # (a late reply to an earlier WRITE, as on a loaded machine): the SDK would take
+        # it as the answer; the bus checks its length, and asks again.
+        vb.stale_replies(2)
+        assert bus.read(1, "present_position") == 2048
+        assert bus.read(3, "torque_enable") == 0
+        assert bus.read(2, "present_position") == 1000
+    finally:
+        bus.close()

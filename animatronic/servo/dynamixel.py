@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import serial
-from dynamixel_sdk import COMM_PORT_BUSY, COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler
+from dynamixel_sdk import INST_READ, COMM_PORT_BUSY, COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler
 
 from animatronic.servo import controltable as ct
 from animatronic.servo.bus import BusError, PortGone, ServoBus, ServoErrors, ServoInfo
@@ -157,34 +157,46 @@ class DynamixelBus(ServoBus):
 
     # -- single reads and writes (set-up, scan) --------------------------------------------------
 
-    def read(self, dxl_id: int, name: str) -> int | None:
-        """One control-table item, or ``None`` if the servo did not answer."""
+    def read(self, dxl_id: int, name: str, *, tries: int = 2) -> int | None:
+        """One control-table item, or ``None`` if the servo did not answer.
+
+        Sends the READ with the SDK's ``txRxPacket`` and checks the status packet's own
+        length: a late reply to an earlier instruction (a loaded machine) has the same id
+        but no data, and the SDK's ``readNByteTxRx`` helpers would take its CRC for the
+        value (or fail with an IndexError). Such a reply is skipped for the next one.
+        """
         it = ct.item(name)
         port, ph = self.sdk
-        fn = {1: ph.read1ByteTxRx, 2: ph.read2ByteTxRx, 4: ph.read4ByteTxRx}[it.size]
-        try:
-            value, result, error = fn(port, dxl_id, it.address)
-        except _PORT_ERRORS as exc:
-            raise self._gone(exc) from None
-        if result != COMM_SUCCESS:
-            return None
-        if it.signed and value >= 1 << (8 * it.size - 1):
-            value -= 1 << (8 * it.size)
-        return int(value)
+        want_len = it.size + 4  # instruction, error, data, CRC
+        for _ in range(tries):
+            tx = [0] * 14
+            tx[4], tx[5], tx[6], tx[7] = dxl_id, 7, 0, INST_READ
+            tx[8:12] = [it.address & 0xFF, it.address >> 8, it.size & 0xFF, it.size >> 8]
+            try:
+                rx, result, _ = ph.txRxPacket(port, tx)
+                if result == COMM_SUCCESS:
+                    port.setPacketTimeout(it.size + 11)
+                while result == COMM_SUCCESS and (rx[4] != dxl_id or (rx[5] | rx[6] << 8) != want_len):
+                    rx, result = ph.rxPacket(port, False)
+            except _PORT_ERRORS as exc:
+                raise self._gone(exc) from None
+            if result == COMM_SUCCESS and not rx[8] & 0x7F:
+                return int.from_bytes(bytes(rx[9 : 9 + it.size]), "little", signed=it.signed)
+        return None
 
-    def write(self, dxl_id: int, name: str, value: int) -> int:
+    def write(self, dxl_id: int, name: str, value: int, *, tries: int = 2) -> int:
         """Write one item; returns the servo's error number (0 = done, -1 = no answer)."""
         it = ct.item(name)
         port, ph = self.sdk
-        fn = {1: ph.write1ByteTxRx, 2: ph.write2ByteTxRx, 4: ph.write4ByteTxRx}[it.size]
-        v = int(value) & ((1 << (8 * it.size)) - 1)
-        try:
-            result, error = fn(port, dxl_id, it.address, v)
-        except _PORT_ERRORS as exc:
-            raise self._gone(exc) from None
-        if result != COMM_SUCCESS:
-            return -1
-        return error & 0x7F
+        data = list((int(value) & ((1 << (8 * it.size)) - 1)).to_bytes(it.size, "little"))
+        for _ in range(tries):
+            try:
+                result, error = ph.writeTxRx(port, dxl_id, it.address, it.size, data)
+            except _PORT_ERRORS as exc:
+                raise self._gone(exc) from None
+            if result == COMM_SUCCESS:
+                return error & 0x7F
+        return -1
 
     def ping_all(self) -> dict[int, tuple[int, int]]:
         """Broadcast ping: ``{id: (model number, firmware)}`` of every servo that answers."""
@@ -202,6 +214,8 @@ class DynamixelBus(ServoBus):
             model, result, _ = ph.ping(port, dxl_id)
         except _PORT_ERRORS as exc:
             raise self._gone(exc) from None
+        except IndexError:  # a late, shorter reply to something else: no answer to this
+            return None
         return int(model) if result == COMM_SUCCESS else None
 
     def scan(self) -> list[ServoInfo]:
@@ -351,6 +365,10 @@ class DynamixelBus(ServoBus):
             raise self._gone(exc) from None
         finally:
             port.is_using = False
+        if cut:
+            # Out of time, but if the replies had long been due, silence is a verdict.
+            due_ms = port.tx_time_per_byte * (11 + length) * len(ids) + self.latency_ms + 2.0
+            cut = port.getTimeSinceStart() < due_ms
         return got, [i for i in ids if i not in got], cut
 
     def present(self) -> np.ndarray:

@@ -250,6 +250,7 @@ class SimServer:
         self.reader = PacketReader()
         self.records: list[Record] = []
         self.corrupt_every = 0  # flip the CRC of every N-th status packet (0: never)
+        self.stale = 0  # precede the next N READ replies with a data-less status (a late reply)
         self._status_count = 0
         self.counts = {"packets": 0, "corrupt_in": 0, "corrupt_out": 0, "status": 0}
 
@@ -312,6 +313,9 @@ class SimServer:
                     return self._status(targets[0], ERR["data_length"], kind="read")
                 addr, n = struct.unpack("<HH", prm)
                 err, data = targets[0].read(addr, n, now)
+                if self.stale:
+                    self.stale -= 1
+                    out += self._status(targets[0], 0)
                 out += self._status(targets[0], err, data, kind="read")
         elif p.inst in (INST["write"], INST["reg_write"]):
             if len(prm) < 3:
@@ -457,6 +461,9 @@ def _command(server: SimServer, cmd: str, args: tuple, now: float) -> Any:
         return None
     if cmd == "corrupt":
         server.corrupt_every = int(args[0])
+        return None
+    if cmd == "stale":
+        server.stale = int(args[0])
         return None
     if cmd == "get":
         dxl_id, name = args
@@ -671,6 +678,11 @@ class VirtualBus:
     def corrupt(self, every: int) -> None:
         """Flip the CRC of every ``every``-th status packet (0 turns it off)."""
         self.call("corrupt", every)
+
+    def stale_replies(self, n: int) -> None:
+        """Precede each of the next ``n`` READ replies with a data-less status packet from
+        the same servo, as a late reply to an earlier instruction looks."""
+        self.call("stale", n)
 
     def get(self, dxl_id: int, name: str) -> int:
         """A control-table value of one servo (after advancing its motion)."""
