@@ -13,14 +13,19 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
-HELP = "servo bus tools: scan a bus, serve a virtual bus"
+HELP = "servo bus tools: scan, monitor, set ids and baud rates, calibrate a show to the robot"
 
 DESCRIPTION = """\
-Talk to a servo bus without a show.
+Talk to a servo bus: bring up a robot and fit a show to it.
 
-  scan   list every servo that answers (id, model, firmware, position, limits)
-  sim    serve a virtual Dynamixel bus on a pseudo-terminal and show its servos live;
-         play a show on it from another terminal with --port PATH
+  scan       list every servo that answers (id, model, firmware, position, limits)
+  monitor    a live table of every servo: position, goal, load, voltage, temperature, errors
+  set-id     give a servo a new id (one servo at a time: new servos all answer at id 1)
+  set-baud   change a servo's baud rate
+  calibrate  a guided screen per string: find taut, the pull direction and max pull,
+             and write them into the show's [channels.X]
+  sim        serve a virtual Dynamixel bus on a pseudo-terminal and show its servos live;
+             use it from another terminal with --port PATH
 
 Ports: 'sim' (a virtual bus), a serial port such as /dev/ttyUSB0 (Dynamixel), or
 maestro:PATH. USB-serial adapters (FTDI, U2D2) hold every reply for their latency timer,
@@ -43,6 +48,45 @@ def add_port_arguments(p: argparse.ArgumentParser, *, default: str | None = None
     p.add_argument("--port", required=default is None, default=default, metavar="PORT",
                    help="sim, a serial port (Dynamixel, e.g. /dev/ttyUSB0) or maestro:PATH")
     p.add_argument("--baud", type=int, default=1_000_000, metavar="N", help="Dynamixel baud rate (default 1000000)")
+
+
+def open_dynamixel(args: argparse.Namespace, *, what: str, sim_positions: dict[int, int] | None = None, strings=None):
+    """Open ``args.port`` as a Dynamixel bus (``sim``: a virtual one with ``sim_positions``,
+    default ids 1–9 at 2048, and ``strings`` on their spools).
+
+    Raises :class:`UserError` for bad input (a Maestro, a rate no servo runs at, a port
+    that does not exist) and :class:`BusError` for a port that exists but fails.
+    """
+    import os
+
+    from animatronic.errors import UserError
+    from animatronic.servo import parse_port
+    from animatronic.servo.controltable import baud_code
+    from animatronic.servo.dynamixel import DynamixelBus
+    from animatronic.servo.simbus import SimBus
+
+    kind, path = parse_port(args.port)
+    if kind == "maestro":
+        raise UserError(f"{what} needs Dynamixel servos (a Maestro has no control table to read back)")
+    try:
+        baud_code(args.baud)
+    except ValueError as exc:
+        raise UserError(f"--baud: {exc}") from None
+    if kind == "sim":
+        bus: DynamixelBus = SimBus(sim_positions or {i: 2048 for i in range(1, 10)}, baud=args.baud, strings=strings)
+    else:
+        if not os.path.exists(path):
+            raise UserError(f"serial port {path} not found (is the adapter plugged in? try: ls /dev/serial/by-id/)")
+        bus = DynamixelBus(path, args.baud)
+    bus.open()
+    return bus
+
+
+def _fault(exc: BaseException) -> int:
+    from animatronic.servo import EXIT_FAULT
+
+    print(f"animatronic: error: {exc}", file=sys.stderr)
+    return EXIT_FAULT
 
 
 def open_port(args: argparse.Namespace, *, sim_ids: list[int] | None = None):
@@ -193,6 +237,124 @@ def _sim(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- monitor ------------------------------------------------------------------------------
+
+
+def _monitor_arguments(p: argparse.ArgumentParser) -> None:
+    from animatronic.commands.common import positive_float
+
+    add_port_arguments(p)
+    p.add_argument("--ids", metavar="LIST", help="servo ids to watch, e.g. 1-9 or 1,2,5 (default: every servo that answers a ping)")
+    p.add_argument("--once", action="store_true",
+                   help="print one table and exit (status 1 if a servo did not answer or reports a hardware error)")
+    p.add_argument("--hz", type=positive_float, default=5.0, metavar="HZ", help="refreshes per second of the live table (default 5)")
+
+
+def _monitor(args: argparse.Namespace) -> int:
+    import time
+
+    from rich.console import Console
+    from rich.live import Live
+
+    from animatronic.servo import BusError
+    from animatronic.servo.monitor import read_status, status_table
+
+    ids = parse_ids(args.ids) if args.ids else None
+    bus = open_dynamixel(args, what="monitor", sim_positions={i: 2048 for i in ids} if ids else None)
+    try:
+        if ids:  # unicast pings: quick; a broadcast ping waits ~0.8 s for every possible id
+            models = {i: m for i in ids if (m := bus.ping(i)) is not None}
+        else:
+            models = {i: m for i, (m, _) in bus.ping_all().items()}
+        watch = ids or sorted(models)
+        if not watch:
+            print(f"animatronic: error: no servo answered on {bus.port} at {bus.baud} baud "
+                  f"(another rate? try --baud 57600, the factory setting)", file=sys.stderr)
+            return 1
+        console = Console(highlight=False)
+        if not console.is_terminal:
+            console.width = max(console.width, 100)
+
+        def table():
+            rows = read_status(bus, watch, models)
+            return rows, status_table(rows, title=f"{bus.describe()} · {time.strftime('%H:%M:%S')}")
+
+        if args.once:
+            rows, t = table()
+            console.print(t)
+            return 0 if all(r.ok for r in rows) else 1
+        period = 1.0 / args.hz
+        try:
+            with Live(table()[1], console=console, refresh_per_second=max(args.hz, 1.0)) as live:
+                while True:
+                    time.sleep(period)
+                    live.update(table()[1])
+        except KeyboardInterrupt:
+            return 0
+    except BusError as exc:
+        return _fault(exc)
+    finally:
+        bus.close()
+
+
+# -- set-id / set-baud ------------------------------------------------------------------------
+
+
+def _set_id_arguments(p: argparse.ArgumentParser) -> None:
+    add_port_arguments(p)
+    p.add_argument("old", metavar="OLD", help="the servo's id now (new servos: 1)")
+    p.add_argument("new", metavar="NEW", help="its new id, 0..252, not used by another servo on the bus")
+
+
+def _set_id(args: argparse.Namespace) -> int:
+    from animatronic.servo import BusError
+    from animatronic.servo.eeprom import change_id, check_id
+
+    old, new = check_id(args.old, "OLD"), check_id(args.new, "NEW")
+    bus = open_dynamixel(args, what="set-id")
+    try:
+        done = change_id(bus, old, new)
+    except BusError as exc:
+        return _fault(exc)
+    finally:
+        bus.close()
+    print(done.message)
+    return 0
+
+
+def _set_baud_arguments(p: argparse.ArgumentParser) -> None:
+    add_port_arguments(p)
+    p.add_argument("--id", required=True, metavar="N", help="the servo to change")
+    p.add_argument("rate", metavar="BAUD", help="the new rate: 57600 (factory), 115200, 1000000 (recommended), 2000000, 3000000, 4000000, ...")
+
+
+def _set_baud(args: argparse.Namespace) -> int:
+    from animatronic.errors import UserError
+    from animatronic.servo import BusError
+    from animatronic.servo.eeprom import change_baud, check_id
+
+    dxl_id = check_id(args.id, "--id")
+    try:
+        rate = int(args.rate)
+    except ValueError:
+        raise UserError(f"BAUD: expected a bit rate such as 1000000, got {args.rate!r}") from None
+    old = args.baud
+    bus = open_dynamixel(args, what="set-baud")
+    try:
+        done = change_baud(bus, dxl_id, rate)
+    except BusError as exc:
+        return _fault(exc)
+    finally:
+        bus.close()
+    print(done.message)
+    if rate != old:
+        print(f"from now on use --baud {rate} (and baud = {rate} under [bus] in your show)")
+        if done.others:
+            print(f"note: these servos on {bus.port} still run at {old} baud: {', '.join(map(str, sorted(done.others)))}; "
+                  f"change them too, one bus runs at one rate")
+    return 0
+
+
 SUBCOMMANDS: list[Subcommand] = [
     Subcommand("scan", "list the servos on a bus (id, model, firmware, position, limits)",
                "Broadcast-ping a Dynamixel bus and read each servo's model, firmware, present "
@@ -203,6 +365,29 @@ SUBCOMMANDS: list[Subcommand] = [
                "each servo's goal and present position live. In another terminal: "
                "animatronic play SHOW --port PATH (the path it prints).",
                _sim_arguments, _sim),
+    Subcommand("monitor", "a live table of every servo: position, goal, load, voltage, temperature, errors",
+               "Show what each Dynamixel servo is doing, refreshed live (Ctrl-C stops), or once "
+               "with --once: torque, goal and present position, moving, present current (XL330, "
+               "XM430; load in % on the XL430), input voltage, temperature and hardware error "
+               "status (overload, overheating, input voltage, electrical shock, encoder). All of "
+               "it comes from one Sync Read per refresh. A servo that does not answer is a red "
+               "'no answer' row, and the others go on.",
+               _monitor_arguments, _monitor),
+    Subcommand("set-id", "give a servo a new id (torque off first, checked by ping afterwards)",
+               "Change the id of the servo at OLD to NEW. New servos all answer at id 1, so "
+               "connect them one at a time and give each its own id (the show's [channels.X] "
+               "id). The servo's torque is turned off first (the id lives in EEPROM, which "
+               "is locked while torque is on), then the new id is written. A ping must find "
+               "the servo at NEW and nothing at OLD. Then its torque is put back as it was. An "
+               "id that another servo already uses is refused.",
+               _set_id_arguments, _set_id),
+    Subcommand("set-baud", "change a servo's baud rate (torque off first, checked by ping at the new rate)",
+               "Set the baud rate of servo --id to BAUD. --baud is the rate it runs at now "
+               "(factory servos: 57600). Its torque is turned off first (EEPROM), the rate is "
+               "written, the adapter switches to BAUD, and a ping must find the servo there. "
+               "All servos on one bus have to run at one rate: 1000000 is a good choice for a "
+               "show at 100 frames/s.",
+               _set_baud_arguments, _set_baud),
 ]
 
 

@@ -18,6 +18,7 @@ from typing import Literal
 __all__ = [
     "Item", "Model", "ITEMS", "BY_NAME", "MODELS", "TABLE_SIZE", "EEPROM_END",
     "item", "model_name", "BAUD_CODES", "baud_code", "TICKS_PER_REV", "RPM_PER_UNIT",
+    "HARDWARE_ERRORS", "hardware_errors", "current_reading",
 ]
 
 Area = Literal["eeprom", "ram"]
@@ -202,3 +203,27 @@ def baud_code(baud: int) -> int:
         if rate == baud:
             return code
     raise ValueError(f"Dynamixel X-series servos cannot run at {baud} baud; choose one of {', '.join(map(str, BAUD_CODES.values()))}")
+
+
+#: Hardware Error Status bits (address 70) and what they mean.
+HARDWARE_ERRORS: dict[int, str] = {
+    0x01: "input voltage", 0x04: "overheating", 0x08: "motor encoder", 0x10: "electrical shock", 0x20: "overload",
+}
+
+
+def hardware_errors(bits: int) -> list[str]:
+    """``["overload"]`` for Hardware Error Status 0x20; ``[]`` when all is well."""
+    return [name for bit, name in HARDWARE_ERRORS.items() if bits & bit]
+
+
+def current_reading(model: int | None, raw: int) -> tuple[float, str]:
+    """Present Current (126) in its model's unit: mA (XL330 1 mA, XM430 2.69 mA per unit)
+    or, on the XL430 that has no current sensor, Present Load in % (0.1 % per unit)."""
+    m = MODELS.get(model or -1)
+    if m is None:
+        return float(raw), ""
+    if m.name.startswith("XL430"):
+        return raw * 0.1, "%"
+    if m.name.startswith("XM430"):
+        return raw * 2.69, "mA"
+    return float(raw), "mA"

@@ -31,7 +31,7 @@ from animatronic.servo import controltable as ct
 from animatronic.servo.bus import BusError, PortGone, ServoBus, ServoErrors, ServoInfo
 from animatronic.show.model import Channel
 
-__all__ = ["DynamixelBus", "latency_timer", "latency_advice", "ticks_s_to_profile_velocity"]
+__all__ = ["DynamixelBus", "latency_timer", "latency_advice", "ticks_s_to_profile_velocity", "error_text"]
 
 #: What goes wrong on a serial port that vanished: pyserial, the OS, termios.
 _PORT_ERRORS = (serial.SerialException, OSError, termios.error)
@@ -145,6 +145,17 @@ class DynamixelBus(ServoBus):
             raise BusError(f"{self.port}: the adapter cannot run at {self.baud} baud")
         self._port = port
 
+    def set_line_baud(self, baud: int) -> None:
+        """Switch the adapter to another bit rate (after the servos were told to change)."""
+        port, _ = self.sdk
+        try:
+            ok = port.setBaudRate(baud)
+        except _PORT_ERRORS as exc:
+            raise self._gone(exc) from None
+        if not ok:
+            raise BusError(f"{self.port}: the adapter cannot run at {baud} baud")
+        self.baud = baud
+
     def _gone(self, exc: BaseException) -> PortGone:
         return PortGone(f"port {self.port} went away ({_reason(exc)})")
 
@@ -197,6 +208,16 @@ class DynamixelBus(ServoBus):
             if result == COMM_SUCCESS:
                 return error & 0x7F
         return -1
+
+    def reboot(self, dxl_id: int) -> bool:
+        """REBOOT one servo (clears a hardware error; RAM back to its defaults); True if it
+        acknowledged."""
+        port, ph = self.sdk
+        try:
+            result, _ = ph.reboot(port, dxl_id)
+        except _PORT_ERRORS as exc:
+            raise self._gone(exc) from None
+        return result == COMM_SUCCESS
 
     def ping_all(self) -> dict[int, tuple[int, int]]:
         """Broadcast ping: ``{id: (model number, firmware)}`` of every servo that answers."""
@@ -273,7 +294,7 @@ class DynamixelBus(ServoBus):
             for k, v in changes.items():
                 err = self.write(dxl_id, k, v)
                 if err:
-                    return [f"{name}: cannot set {k} = {v} ({_error_text(err)})"]
+                    return [f"{name}: cannot set {k} = {v} ({error_text(err)})"]
         steps = [
             ("bus_watchdog", 0),  # also clears a watchdog that fired in an earlier run
             ("profile_acceleration", 0),
@@ -285,7 +306,7 @@ class DynamixelBus(ServoBus):
         for k, v in steps:
             err = self.write(dxl_id, k, v)
             if err:
-                return [f"{name}: cannot set {k} = {v} ({_error_text(err)})"]
+                return [f"{name}: cannot set {k} = {v} ({error_text(err)})"]
         return []
 
     # -- per frame ---------------------------------------------------------------------------
@@ -432,7 +453,8 @@ def _reason(exc: BaseException) -> str:
     return text
 
 
-def _error_text(err: int) -> str:
+def error_text(err: int) -> str:
+    """``"access error"`` for a status error number (-1: the servo did not answer)."""
     return {
         -1: "no answer", 1: "result fail", 2: "instruction error", 3: "CRC error", 4: "data range error",
         5: "data length error", 6: "data limit error", 7: "access error",

@@ -5,18 +5,31 @@ path like any ``/dev/ttyUSB0``. Behind the master end a :class:`SimServer` parse
 packet (CRC, byte stuffing), answers PING, READ, WRITE, REG WRITE/ACTION, REBOOT, FACTORY
 RESET, SYNC READ/WRITE and BULK READ/WRITE with status packets, keeps a control table per
 servo (:mod:`animatronic.servo.controltable`: EEPROM locked while torque is on, read-only
-items, position limits, Status Return Level, Bus Watchdog), moves each servo from its
-present position toward its goal at the profile speed, and records every packet it
-receives with its arrival time (``time.monotonic()``, the same clock in every process
-on Linux).
+items, position limits, Status Return Level, Bus Watchdog, id and baud changes), moves
+each servo from its present position toward its goal at the profile speed, and records
+every packet it receives with its arrival time (``time.monotonic()``, the same clock in
+every process on Linux).
+
+A servo may pull a :class:`SimString`: slack on one side of its taut point, loaded
+(Present Current rising) past it, and unable to move beyond the point where the figure
+binds; held there against a goal further on it stalls at full current and, after
+``overload_s``, shuts down with an Overload hardware error (torque off, the alert bit in
+every status packet) until it is rebooted, as a real X-series servo does. That is what
+``servos calibrate`` can be tried on without a robot.
+
+With a ``baud`` the bus also checks the line rate: the client's pseudo-terminal speed
+(set by pyserial through termios, read back on the master end) must equal a servo's
+Baud Rate item, or the servo does not hear it, as on a real bus.
 
 :class:`VirtualBus` runs the server in a separate process by default, so its reading
 loop never competes for the GIL with the player's sending thread; arrival times are then
 an outside view of when frames reached the "servos". Fault injection (a servo that stops
 answering, corrupt status packets, a port that vanishes) is driven from the parent.
 
-Not modelled: Return Delay Time (replies come at once), baud mismatches, FAST SYNC/BULK
-READ, indirect addressing (the indirect items are plain memory), current/PWM control.
+Not modelled: Return Delay Time (replies come at once), FAST SYNC/BULK READ, indirect
+addressing (the indirect items are plain memory), current/PWM control, two servos that
+share an id (the bus keeps one per id; ``servos set-id`` refuses taken ids), a string
+that back-drives a servo whose torque is off.
 """
 
 from __future__ import annotations
@@ -26,6 +39,7 @@ import select
 import socket
 import struct
 import subprocess
+import termios
 import sys
 import threading
 import time
@@ -39,10 +53,10 @@ import numpy as np
 
 from animatronic.servo import controltable as ct
 from animatronic.servo.protocol import (
-    BROADCAST_ID, ERR, INST, Corrupt, Packet, PacketReader, make_packet, status_packet,
+    ALERT, BROADCAST_ID, ERR, INST, Corrupt, Packet, PacketReader, make_packet, status_packet,
 )
 
-__all__ = ["SimServo", "SimServer", "VirtualBus", "Record", "MODEL_DEFAULT"]
+__all__ = ["SimServo", "SimServer", "SimString", "VirtualBus", "Record", "MODEL_DEFAULT", "OVERLOAD", "line_rate"]
 
 MODEL_DEFAULT = 1200  # XL330-M288
 
@@ -51,6 +65,46 @@ _TORQUE = ct.item("torque_enable")
 _ID = ct.item("id")
 _WATCHDOG = ct.item("bus_watchdog")
 _WATCHDOG_FIRED = 0xFF  # the item reads -1 after the watchdog stopped the servo
+_BAUD = ct.item("baud_rate")
+_HW_ERROR = ct.item("hardware_error_status")
+#: Hardware Error Status bit of an overload (and the Shutdown bit that turns torque off for it).
+OVERLOAD = 0x20
+
+#: termios speed constants → bit rates (what pyserial set on the pseudo-terminal).
+_TERMIOS_RATES = {getattr(termios, f"B{r}"): r for r in ct.BAUD_CODES.values() if hasattr(termios, f"B{r}")}
+
+
+def line_rate(fd: int) -> int | None:
+    """The bit rate the client set on a pseudo-terminal (``None``: unknown or custom)."""
+    try:
+        return _TERMIOS_RATES.get(termios.tcgetattr(fd)[4])
+    except termios.error:
+        return None
+
+
+@dataclass
+class SimString:
+    """A string on a virtual servo's spool.
+
+    Attributes
+    ----------
+    taut : int
+        Position (ticks) where the string is just taut: on the far side of ``bind`` it
+        is slack and the servo turns freely.
+    bind : int
+        Position where the figure binds: the servo cannot turn past it.
+    overload_s : float
+        Seconds of stalling against the bind before the Overload shutdown.
+    """
+
+    taut: int
+    bind: int
+    overload_s: float = 1.0
+
+    @property
+    def direction(self) -> int:
+        """+1 when pulling means larger positions."""
+        return 1 if self.bind >= self.taut else -1
 
 
 def _writable_span(address: int, length: int) -> tuple[list[ct.Item], int]:
@@ -90,6 +144,10 @@ class SimServo:
         self._last_comm = self._last
         self._speed = 0.0  # ticks/s of the current move (time-based profiles)
         self._registered: tuple[int, bytes] | None = None
+        self.string: SimString | None = None
+        self._stall_since: float | None = None
+        #: Another master keeps the torque on: a write of Torque Enable = 0 does not stick.
+        self.hold_torque = False
         self.factory_reset(keep_id=False)
         self.set("id", dxl_id)
         self.set("goal_position", position)
@@ -100,6 +158,11 @@ class SimServo:
     @property
     def id(self) -> int:
         return self.mem[_ID.address]
+
+    @property
+    def baud(self) -> int | None:
+        """The bit rate its Baud Rate item selects."""
+        return ct.BAUD_CODES.get(self.mem[_BAUD.address])
 
     def get(self, name: str) -> int:
         it = ct.item(name)
@@ -156,16 +219,25 @@ class SimServo:
             self.mem[_WATCHDOG.address] = _WATCHDOG_FIRED
             self.set("goal_position", round(self._pos))
         vel = 0.0
+        st = self.string
+        goal = self.get("goal_position")
+        arrived = now  # when the horn got where it is now (the motion is integrated lazily)
         if torque:
-            goal = self.get("goal_position")
-            step = self._max_speed() * dt
-            d = goal - self._pos
+            target = goal
+            if st is not None and st.direction * (goal - st.bind) > 0:
+                target = st.bind  # the figure binds: the horn goes no further
+            speed = self._max_speed()
+            step = speed * dt
+            d = target - self._pos
             if abs(d) <= step:
-                new = float(goal)
+                new = float(target)
+                arrived = now - dt + (abs(d) / speed if speed > 0 else 0.0)
             else:
                 new = self._pos + (step if d > 0 else -step)
             vel = (new - self._pos) / dt if dt > 0 else 0.0
             self._pos = new
+        if st is not None:
+            self._string_load(now, arrived, torque, goal, st)
         p = round(self._pos)
         self.set("present_position", p)
         self.set("present_velocity", round(vel / ct.TICKS_PER_REV * 60.0 / ct.RPM_PER_UNIT))
@@ -173,6 +245,31 @@ class SimServo:
         self.mem[122] = int(moving)
         self.mem[123] = int(moving) | (0 if moving else 0x01)
         self.set("realtime_tick", int(now * 1000) % 32768)
+
+    def _string_load(self, now: float, arrived: float, torque: bool, goal: int, st: SimString) -> None:
+        """Present Current from the string's tension; the stall and the Overload shutdown."""
+        d = st.direction
+        full = 1000 if self.model.name.startswith("XL430") else max(1, self.get("current_limit"))  # XL430: load in 0.1 %
+        stalled = torque and d * (goal - st.bind) > self.get("moving_threshold") and abs(self._pos - st.bind) < 1.0
+        if not torque:
+            current = 0
+        elif stalled:
+            current = full
+        else:
+            stretch = d * (self._pos - st.taut)
+            span = max(1, abs(st.bind - st.taut))
+            current = round(0.6 * full * min(1.0, stretch / span)) if stretch > 0 else 0
+        self.set("present_current", d * current)
+        if not stalled:
+            self._stall_since = None
+            return
+        if self._stall_since is None:
+            self._stall_since = arrived
+        if now - self._stall_since >= st.overload_s and self.get("shutdown") & OVERLOAD:
+            self.mem[_HW_ERROR.address] |= OVERLOAD
+            self.mem[_TORQUE.address] = 0
+            self._stall_since = None
+            self.set("present_current", 0)
 
     def touch(self, now: float) -> None:
         """A packet for this servo arrived (feeds the Bus Watchdog)."""
@@ -211,9 +308,18 @@ class SimServo:
                 return ERR["data_limit"]
         if "bus_watchdog" in values and values["bus_watchdog"] > 127:
             return ERR["data_range"]
+        if "id" in values and not 0 <= values["id"] <= 252:
+            return ERR["data_range"]
+        if "baud_rate" in values and values["baud_rate"] not in ct.BAUD_CODES:
+            return ERR["data_range"]
         for it in items:
             off = it.address - address
             self.mem[it.address : it.end] = data[off : off + it.size]
+        if values.get("torque_enable") == 0 and self.hold_torque and torque:
+            self.mem[_TORQUE.address] = 1  # another master turned it straight back on
+        if values.get("torque_enable") == 1 and self.mem[_HW_ERROR.address]:
+            self.mem[_TORQUE.address] = 0  # after a shutdown only a reboot brings torque back
+            return 0
         if values.get("torque_enable") == 1 and not torque:
             # Torque on: hold where the horn is instead of jumping to an old goal.
             self.set("goal_position", round(self._pos))
@@ -251,6 +357,10 @@ class SimServer:
         self.records: list[Record] = []
         self.corrupt_every = 0  # flip the CRC of every N-th status packet (0: never)
         self.stale = 0  # precede the next N READ replies with a data-less status (a late reply)
+        #: Bit rate the client's line runs at; servos at another rate do not hear it (None: any).
+        self.line_baud: int | None = None
+        #: Follow the pseudo-terminal's line rate (see :func:`line_rate`).
+        self.check_baud = False
         self._status_count = 0
         self.counts = {"packets": 0, "corrupt_in": 0, "corrupt_out": 0, "status": 0}
 
@@ -271,21 +381,26 @@ class SimServer:
             out += self.handle(p, now)
         return bytes(out)
 
+    def _hears(self, s: SimServo) -> bool:
+        return s.online and (self.line_baud is None or s.baud == self.line_baud)
+
     def _online(self, dxl_id: int) -> SimServo | None:
         s = self.servos.get(dxl_id)
-        return s if s is not None and s.online else None
+        return s if s is not None and self._hears(s) else None
 
     def _targets(self, dxl_id: int) -> list[SimServo]:
         if dxl_id == BROADCAST_ID:
-            return [s for _, s in sorted(self.servos.items()) if s.online]
+            return [s for _, s in sorted(self.servos.items()) if self._hears(s)]
         s = self._online(dxl_id)
         return [s] if s else []
 
-    def _status(self, s: SimServo, error: int, params: bytes = b"", *, kind: str = "write") -> bytes:
+    def _status(self, s: SimServo, error: int, params: bytes = b"", *, kind: str = "write", dxl_id: int | None = None) -> bytes:
         level = s.get("status_return_level")
         if kind != "ping" and (level == 0 or (level == 1 and kind != "read")):
             return b""
-        pkt = status_packet(s.id, error, params)
+        if s.mem[_HW_ERROR.address]:
+            error |= ALERT  # a hardware error is flagged in every status packet
+        pkt = status_packet(s.id if dxl_id is None else dxl_id, error, params)
         self._status_count += 1
         self.counts["status"] += 1
         if self.corrupt_every and self._status_count % self.corrupt_every == 0:
@@ -322,23 +437,26 @@ class SimServer:
                 return self._status(targets[0], ERR["data_length"]) if unicast and targets else b""
             addr = prm[0] | prm[1] << 8
             for s in targets:
+                old_id = s.id  # a new id takes effect after the status packet
                 if p.inst == INST["write"]:
                     err = s.write(addr, prm[2:], now)
                 else:
                     s._registered, err = (addr, bytes(prm[2:])), 0
                     s.mem[69] = 1
                 if unicast:
-                    out += self._status(s, err)
+                    out += self._status(s, err, dxl_id=old_id)
             self._rekey()
         elif p.inst == INST["action"]:
             for s in targets:
+                old_id = s.id
                 if s._registered is not None:
                     err = s.write(s._registered[0], s._registered[1], now)
                     s._registered, s.mem[69] = None, 0
                 else:
                     err = ERR["result_fail"]
                 if unicast:
-                    out += self._status(s, err)
+                    out += self._status(s, err, dxl_id=old_id)
+            self._rekey()
         elif p.inst == INST["reboot"]:
             for s in targets:
                 if unicast:
@@ -436,7 +554,16 @@ class SimServer:
 
 def _make_server(config: Mapping[str, Any]) -> SimServer:
     servos = [SimServo(int(i), int(m), int(config.get("positions", {}).get(i, 2048))) for i, m in config["servos"].items()]
-    return SimServer(servos)
+    baud = config.get("baud")
+    strings = config.get("strings", {})
+    for s in servos:
+        if baud is not None:
+            s.mem[_BAUD.address] = ct.baud_code(baud)
+        if s.id in strings:
+            s.string = SimString(*strings[s.id])
+    server = SimServer(servos)
+    server.check_baud = baud is not None
+    return server
 
 
 def _command(server: SimServer, cmd: str, args: tuple, now: float) -> Any:
@@ -465,6 +592,14 @@ def _command(server: SimServer, cmd: str, args: tuple, now: float) -> Any:
     if cmd == "stale":
         server.stale = int(args[0])
         return None
+    if cmd == "string":
+        dxl_id, taut, bind, overload_s = args
+        server.servos[dxl_id].string = None if taut is None else SimString(int(taut), int(bind), float(overload_s))
+        return None
+    if cmd == "hold_torque":
+        dxl_id, on = args
+        server.servos[dxl_id].hold_torque = bool(on)
+        return None
     if cmd == "get":
         dxl_id, name = args
         s = server.servos[dxl_id]
@@ -486,6 +621,8 @@ def _command(server: SimServer, cmd: str, args: tuple, now: float) -> Any:
             out[dxl_id] = {
                 "model": s.model.name, "online": s.online, "present": s.get("present_position"),
                 "goal": s.get("goal_position"), "torque": s.get("torque_enable"), "moving": s.get("moving"),
+                "current": s.get("present_current"), "hardware_error": s.get("hardware_error_status"),
+                "baud": s.baud,
             }
         return out
     if cmd == "counts":
@@ -509,6 +646,8 @@ def _serve(master: int, conn: Any, server: SimServer) -> None:
                 except OSError:
                     return
                 now = time.monotonic()
+                if server.check_baud:
+                    server.line_baud = line_rate(master)
                 out = server.receive(data, now)
                 if out:
                     os.write(master, out)
@@ -581,6 +720,11 @@ class VirtualBus:
     realtime : bool
         Ask for real-time (SCHED_FIFO) priority for the server process, as a servo's own
         microcontroller would have; silently refused without the privilege.
+    baud : int, optional
+        The servos' Baud Rate at power-up; the bus then checks the client's line rate
+        (a servo at another rate does not hear it). ``None``: any line rate works.
+    strings : mapping of id to SimString, optional
+        Strings on the servos' spools (a stall past the bind, load past taut).
 
     Examples
     --------
@@ -595,12 +739,19 @@ class VirtualBus:
         positions: Mapping[int, int] | None = None,
         process: bool = True,
         realtime: bool = True,
+        baud: int | None = None,
+        strings: Mapping[int, SimString] | None = None,
     ) -> None:
         table = dict(servos) if isinstance(servos, Mapping) else {int(i): MODEL_DEFAULT for i in servos}
         for dxl_id in table:
             if not 0 <= dxl_id <= 252:
                 raise ValueError(f"Dynamixel ids are 0..252, got {dxl_id}")
-        self.config = {"servos": table, "positions": dict(positions or {})}
+        if baud is not None:
+            ct.baud_code(baud)  # ValueError for a rate the servos cannot run at
+        self.config = {
+            "servos": table, "positions": dict(positions or {}), "baud": baud,
+            "strings": {int(i): (st.taut, st.bind, st.overload_s) for i, st in (strings or {}).items()},
+        }
         self.process = process
         self.realtime = realtime
         self.port = ""
@@ -683,6 +834,18 @@ class VirtualBus:
         """Precede each of the next ``n`` READ replies with a data-less status packet from
         the same servo, as a late reply to an earlier instruction looks."""
         self.call("stale", n)
+
+    def string(self, dxl_id: int, string: SimString | None) -> None:
+        """Put a string on a servo's spool (``None`` takes it off)."""
+        if string is None:
+            self.call("string", dxl_id, None, None, 0.0)
+        else:
+            self.call("string", dxl_id, string.taut, string.bind, string.overload_s)
+
+    def hold_torque(self, dxl_id: int, on: bool = True) -> None:
+        """Another master keeps the servo's torque on: Torque Enable = 0 does not stick, so
+        EEPROM writes get an Access Error."""
+        self.call("hold_torque", dxl_id, on)
 
     def get(self, dxl_id: int, name: str) -> int:
         """A control-table value of one servo (after advancing its motion)."""

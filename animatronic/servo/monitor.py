@@ -1,0 +1,113 @@
+"""What each Dynamixel servo on a bus is doing, read with one Sync Read per refresh.
+
+One Sync Read of the control table from Torque Enable (64) to Present Temperature (146)
+gives, per servo, torque, hardware error status, goal, moving, present current (or load),
+present position, input voltage and temperature: 83 bytes, one status packet per servo.
+A servo that does not answer becomes a row that says so; it never stops the others.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from animatronic.servo import controltable as ct
+
+__all__ = ["ServoStatus", "BLOCK", "read_status", "status_table", "decode_status"]
+
+_FIRST = ct.item("torque_enable")
+_LAST = ct.item("present_temperature")
+#: ``(address, length)`` of the block read per servo.
+BLOCK = (_FIRST.address, _LAST.end - _FIRST.address)
+
+
+@dataclass(frozen=True)
+class ServoStatus:
+    """One servo's state (``answered=False``: every value is ``None``)."""
+
+    id: int
+    model: int | None
+    answered: bool
+    torque: bool | None = None
+    hardware_error: int | None = None
+    goal: int | None = None
+    moving: bool | None = None
+    current: int | None = None
+    present: int | None = None
+    voltage: float | None = None
+    temperature: int | None = None
+
+    @property
+    def model_name(self) -> str:
+        return "" if self.model is None else ct.model_name(self.model)
+
+    def current_text(self) -> str:
+        """``"412 mA"`` or ``"12.5 %"`` (XL430 load)."""
+        if self.current is None:
+            return ""
+        value, unit = ct.current_reading(self.model, self.current)
+        return f"{value:.1f} %" if unit == "%" else f"{value:.0f} {unit}".rstrip()
+
+    def error_text(self) -> str:
+        if not self.answered:
+            return "no answer"
+        names = ct.hardware_errors(self.hardware_error or 0)
+        return ", ".join(names) if names else "ok"
+
+    @property
+    def ok(self) -> bool:
+        return self.answered and not self.hardware_error
+
+
+def decode_status(dxl_id: int, model: int | None, data: bytes) -> ServoStatus:
+    """A :class:`ServoStatus` from the bytes of :data:`BLOCK`."""
+    base = BLOCK[0]
+
+    def get(name: str) -> int:
+        it = ct.item(name)
+        return int.from_bytes(data[it.address - base : it.end - base], "little", signed=it.signed)
+
+    return ServoStatus(
+        id=dxl_id, model=model, answered=True, torque=bool(get("torque_enable")),
+        hardware_error=get("hardware_error_status"), goal=get("goal_position"), moving=bool(get("moving")),
+        current=get("present_current"), present=get("present_position"),
+        voltage=get("present_input_voltage") / 10.0, temperature=get("present_temperature"),
+    )
+
+
+def read_status(bus, ids: Sequence[int], models: Mapping[int, int] | None = None) -> list[ServoStatus]:
+    """One Sync Read of :data:`BLOCK` from ``ids`` on a :class:`DynamixelBus`.
+
+    ``models`` (id → model number, from a ping) chooses the unit of the current column.
+    Raises :class:`~animatronic.servo.bus.PortGone` only when the port itself is gone.
+    """
+    models = models or {}
+    got, _ = bus.sync_read(list(ids), *BLOCK)
+    out = []
+    for i in ids:
+        data = got.get(i)
+        if data is None or len(data) < BLOCK[1]:
+            out.append(ServoStatus(id=i, model=models.get(i), answered=False))
+        else:
+            out.append(decode_status(i, models.get(i), data))
+    return out
+
+
+def status_table(rows: Sequence[ServoStatus], *, title: str | None = None):
+    """A rich Table of :func:`read_status` rows; a servo that did not answer is a red row."""
+    from rich.table import Table
+    from rich.text import Text
+
+    t = Table(title=title, title_justify="left")
+    for col in ("id", "model", "torque", "goal", "present", "moving", "load/current", "volts", "°C", "hardware error"):
+        t.add_column(col, justify="left" if col in ("model", "hardware error") else "right")
+    for r in rows:
+        if not r.answered:
+            t.add_row(str(r.id), r.model_name, "", "", "", "", "", "", "", Text("no answer", style="bold red"))
+            continue
+        err = Text(r.error_text(), style="bold red" if r.hardware_error else "green")
+        t.add_row(
+            str(r.id), r.model_name, "on" if r.torque else "off", str(r.goal), str(r.present),
+            "yes" if r.moving else "", r.current_text(), f"{r.voltage:.1f}", str(r.temperature), err,
+        )
+    return t
