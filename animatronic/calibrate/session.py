@@ -177,12 +177,26 @@ class StringSession:
                 if st.hardware_error:
                     return st, "hardware"
                 if abs(st.present - target) <= TOLERANCE:
-                    return st, "reached"
+                    return self._settle(st, on_status), "reached"
             if cancel.is_set():
                 return st, "cancelled"
             if time.monotonic() > deadline:
                 return st, "stalled"
             time.sleep(0.03)
+
+    def _settle(self, st: ServoStatus, on_status: Callable[[ServoStatus], None], seconds: float = 0.3) -> ServoStatus:
+        """Wait (a little) until the horn stops moving, so the position reported is final."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            time.sleep(0.03)
+            nxt = self.status()
+            if not nxt.answered:
+                break
+            on_status(nxt)
+            if nxt.present == st.present:
+                return nxt
+            st = nxt
+        return st
 
     def sweep(self, zero: int, max_pull: int, *, leg_s: float = 1.5, on_status: Callable[[ServoStatus], None] = lambda s: None,
               cancel: threading.Event | None = None) -> SweepResult:

@@ -355,6 +355,100 @@ def _set_baud(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- calibrate ----------------------------------------------------------------------------
+
+
+def _calibrate_arguments(p: argparse.ArgumentParser) -> None:
+    from animatronic.commands.common import positive_float
+
+    p.add_argument("show", metavar="SHOW", help="the show file (*.show) whose [channels.X] get the calibration")
+    p.add_argument("--port", metavar="PORT",
+                   help="sim (a virtual figure to try it on) or a serial port such as /dev/ttyUSB0 (default: the show's bus.port)")
+    p.add_argument("--baud", type=int, metavar="N", help="Dynamixel baud rate (default: the show's bus.baud, usually 1000000)")
+    p.add_argument("--string", metavar="LIST", help="only these strings, e.g. e or a,b (default: every string of the rig, in order)")
+    p.add_argument("--sweep-s", type=positive_float, default=1.5, metavar="S", help="seconds per leg of the confirming sweep (default 1.5)")
+    p.add_argument("--fine", type=int, default=4, metavar="TICKS", help="ticks per ←/→ jog (default 4, about 0.06 mm on a 10 mm spool)")
+    p.add_argument("--coarse", type=int, default=64, metavar="TICKS", help="ticks per ↑/↓ jog (default 64, about 1 mm)")
+    p.add_argument("--torque-off-at-end", action="store_true", help="turn each servo's torque off once it is back at rest")
+
+
+def _pick_strings(text: str | None, rig) -> list[str]:
+    from animatronic.errors import UserError
+
+    if not text:
+        return list(rig.strings)
+    picked = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [s for s in picked if s not in rig.strings]
+    if bad or not picked:
+        raise UserError(f"--string: {', '.join(bad) or repr(text)} is not a string of rig {rig.name!r} (its strings: {', '.join(rig.strings)})")
+    return [s for s in rig.strings if s in picked]
+
+
+def finish_calibration(show, text: str, result, *, out=None) -> int:
+    """Report the flow's outcome and, if asked, write the calibrated channels (exit status)."""
+    from animatronic.calibrate.showfile import write_channels
+    from animatronic.servo import EXIT_FAULT
+
+    err = out or sys.stderr
+    name = show.path.name if show.path is not None else "the show"
+    if result is None:
+        print(f"animatronic: error: the calibration ended unexpectedly; {name} was not changed", file=err)
+        return EXIT_FAULT
+    for o in result.outcomes:
+        print(o.line(), file=err)
+    if result.action == "abort":
+        print(f"{result.message or 'calibration interrupted'}", file=err)
+        return 130
+    if result.action == "fault":
+        print(f"animatronic: error: {result.message}", file=err)
+        return EXIT_FAULT
+    chans = result.channels
+    if result.action == "write" and chans:
+        path = write_channels(show, text, chans)
+        print(f"wrote {len(chans)} calibrated channel{'s' * (len(chans) != 1)} ({', '.join(chans)}) into {path}", file=err)
+    else:
+        print(f"{name} was not changed", file=err)
+    return 0
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    import signal
+    from pathlib import Path
+
+    from animatronic.calibrate.virtual import virtual_figure
+    from animatronic.fileio import read_user_text
+    from animatronic.render import channels_for
+    from animatronic.servo import BusError, parse_port
+    from animatronic.show.file import loads_show
+    from animatronic.tui.calibrate import CalibrateApp
+
+    path = Path(args.show)
+    text = read_user_text(path, what="show file")
+    show, rig = loads_show(text, file=path)
+    strings = _pick_strings(args.string, rig)
+    channels = {ch.string: ch for ch in channels_for(show, rig)}
+    args.port = args.port or show.bus.port
+    args.baud = args.baud or show.bus.baud
+    figure = None
+    if parse_port(args.port)[0] == "sim":
+        figure = virtual_figure(list(channels.values()), rig)
+    positions = {ch.id: int(round(ch.zero)) for ch in channels.values()}
+    try:
+        bus = open_dynamixel(args, what="calibrate", sim_positions=positions, strings=figure)
+    except BusError as exc:
+        return _fault(exc)
+    app = CalibrateApp(rig, bus, strings, channels, show_name=path.name, leg_s=args.sweep_s,
+                       fine=max(1, args.fine), coarse=max(1, args.coarse), torque_off_at_end=args.torque_off_at_end)
+    old = {s: signal.signal(s, lambda *_: app.request_abort()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        result = app.run()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        bus.close()
+    return finish_calibration(show, text, result)
+
+
 SUBCOMMANDS: list[Subcommand] = [
     Subcommand("scan", "list the servos on a bus (id, model, firmware, position, limits)",
                "Broadcast-ping a Dynamixel bus and read each servo's model, firmware, present "
@@ -365,6 +459,20 @@ SUBCOMMANDS: list[Subcommand] = [
                "each servo's goal and present position live. In another terminal: "
                "animatronic play SHOW --port PATH (the path it prints).",
                _sim_arguments, _sim),
+    Subcommand("calibrate", "find each string's taut point, pull direction and max pull; write them into the show",
+               "A guided screen, one string of the rig after another (or --string e). The servo "
+               "holds where it is, torque on. Jog it with the arrow keys (←/→ fine, ↑/↓ coarse, g "
+               "types a position) until the string is just taut and press t; jog on the way that "
+               "pulls, as far as the figure may go without binding, and press m (the direction is "
+               "the way from taut to max); press s to sweep taut → max → taut slowly and watch; "
+               "enter keeps the values, esc leaves the string as it was. A servo that does not "
+               "answer is skipped with a message. At the end a summary asks before writing: "
+               "zero, direction and min..max go into each string's [channels.X] table (atomic; "
+               "the rest of the file, comments included, is untouched). Each servo goes back to "
+               "rest (its new zero, or where it was) with torque left on unless "
+               "--torque-off-at-end; on Ctrl-C and on a fault too, and then the show is not "
+               "changed. --port sim tries it on a made-up figure of virtual servos.",
+               _calibrate_arguments, _calibrate),
     Subcommand("monitor", "a live table of every servo: position, goal, load, voltage, temperature, errors",
                "Show what each Dynamixel servo is doing, refreshed live (Ctrl-C stops), or once "
                "with --once: torque, goal and present position, moving, present current (XL330, "
