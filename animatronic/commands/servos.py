@@ -170,6 +170,8 @@ def _sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default="XL330-M288", metavar="NAME",
                    help="servo model: XL330-M288, XL330-M077, XL430-W250, XM430-W350, XM430-W210")
     p.add_argument("--position", type=int, default=2048, metavar="TICKS", help="power-up position (default 2048)")
+    p.add_argument("--baud", type=int, metavar="N",
+                   help="the servos' baud rate; a client at another rate is not heard, as on a real bus (default: any rate is heard)")
     p.add_argument("--once", action="store_true", help="print the port and one snapshot, then keep serving without a live view")
 
 
@@ -209,22 +211,31 @@ def _sim(args: argparse.Namespace) -> int:
     model = MODEL_BY_NAME.get(args.model.lower())
     if model is None:
         raise UserError(f"--model: unknown model {args.model!r}; known: {', '.join(m.name for m in MODEL_BY_NAME.values())}")
+    if args.baud is not None:
+        from animatronic.servo.controltable import baud_code
+
+        try:
+            baud_code(args.baud)
+        except ValueError as exc:
+            raise UserError(f"--baud: {exc}") from None
     stop = threading.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: stop.set())
     console = Console(highlight=False)
-    with VirtualBus({i: model.number for i in ids}, positions={i: args.position for i in ids}) as vb:
-        print(f"virtual Dynamixel bus on {vb.port}: {len(ids)} × {model.name}, ids {args.ids}", flush=True)
+    with VirtualBus({i: model.number for i in ids}, positions={i: args.position for i in ids}, baud=args.baud) as vb:
+        rate = f" at {args.baud} baud" if args.baud else ""
+        print(f"virtual Dynamixel bus on {vb.port}: {len(ids)} × {model.name}, ids {args.ids}{rate}", flush=True)
         print(f"play on it with: animatronic play SHOW --port {vb.port}   (Ctrl-C here to stop)", flush=True)
 
         def table() -> Table:
             snap = vb.snapshot()
             counts = vb.counts()
             t = Table(title=f"{vb.port}: {counts['packets']} packets, {counts['corrupt_in']} corrupt", title_justify="left")
-            for col in ("id", "model", "torque", "goal", "present", "moving"):
+            for col in ("id", "model", "torque", "goal", "present", "moving", "baud"):
                 t.add_column(col, justify="right")
             for i, s in snap.items():
-                t.add_row(str(i), s["model"], "on" if s["torque"] else "off", str(s["goal"]), str(s["present"]), "yes" if s["moving"] else "")
+                t.add_row(str(i), s["model"], "on" if s["torque"] else "off", str(s["goal"]), str(s["present"]),
+                          "yes" if s["moving"] else "", str(s["baud"] or ""))
             return t
 
         if args.once or not console.is_terminal:
