@@ -85,7 +85,7 @@ class StringSession:
         Raises :class:`ServoMissing` when it does not answer.
         """
         bus, i = self.bus, self.id
-        self.model = bus.ping(i)
+        self.model = bus.ping(i, tries=3)
         if self.model is None:
             raise ServoMissing(f"servo {i} did not answer on {bus.port} at {bus.baud} baud")
         for name in ("torque_enable", "operating_mode", "min_position_limit", "max_position_limit", "present_position", "current_limit"):
@@ -154,7 +154,7 @@ class StringSession:
         clears it, and hold where it stands again."""
         self.bus.reboot(self.id)
         deadline = time.monotonic() + 2.0
-        while self.bus.ping(self.id) is None:  # a real servo takes a moment to boot
+        while self.bus.ping(self.id, tries=2) is None:  # a real servo takes a moment to boot
             if time.monotonic() > deadline:
                 raise ServoLost(f"servo {self.id} did not come back after a reboot")
             time.sleep(0.05)
@@ -245,11 +245,14 @@ class StringSession:
         if new is None and self.found.get("operating_mode") not in (None, 3):
             eeprom["operating_mode"] = self.found["operating_mode"]
         self._steps([("profile_velocity", ticks_s_to_profile_velocity(JOG_TICKS_S)), ("goal_position", rest)])
+        # Wait until the horn has stopped at rest: torque off on the way would drop it short.
         deadline = time.monotonic() + wait_s
+        last = None
         while time.monotonic() < deadline:
             here = self.bus.read(self.id, "present_position")
-            if here is not None and abs(here - rest) <= TOLERANCE:
+            if here is not None and (here == rest or (abs(here - rest) <= TOLERANCE and here == last)):
                 break
+            last = here
             time.sleep(0.03)
         # Goal Position stays at rest through the EEPROM write (a goal outside the old
         # limits could not be written again).

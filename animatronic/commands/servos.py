@@ -274,7 +274,7 @@ def _monitor(args: argparse.Namespace) -> int:
     bus = open_dynamixel(args, what="monitor", sim_positions={i: 2048 for i in ids} if ids else None)
     try:
         if ids:  # unicast pings: quick; a broadcast ping waits ~0.8 s for every possible id
-            models = {i: m for i in ids if (m := bus.ping(i)) is not None}
+            models = {i: m for i in ids if (m := bus.ping(i, tries=2)) is not None}
         else:
             models = {i: m for i, (m, _) in bus.ping_all().items()}
         watch = ids or sorted(models)

@@ -228,16 +228,19 @@ class DynamixelBus(ServoBus):
             raise self._gone(exc) from None
         return {int(i): (int(v[0]), int(v[1])) for i, v in found.items()}
 
-    def ping(self, dxl_id: int) -> int | None:
-        """Model number, or ``None`` when the servo does not answer."""
+    def ping(self, dxl_id: int, *, tries: int = 1) -> int | None:
+        """Model number, or ``None`` when the servo does not answer (``tries`` times)."""
         port, ph = self.sdk
-        try:
-            model, result, _ = ph.ping(port, dxl_id)
-        except _PORT_ERRORS as exc:
-            raise self._gone(exc) from None
-        except IndexError:  # a late, shorter reply to something else: no answer to this
-            return None
-        return int(model) if result == COMM_SUCCESS else None
+        for _ in range(max(1, tries)):
+            try:
+                model, result, _ = ph.ping(port, dxl_id)
+            except _PORT_ERRORS as exc:
+                raise self._gone(exc) from None
+            except IndexError:  # a late, shorter reply to something else: no answer to this
+                continue
+            if result == COMM_SUCCESS:
+                return int(model)
+        return None
 
     def scan(self) -> list[ServoInfo]:
         out = []

@@ -85,18 +85,18 @@ def change_id(bus: DynamixelBus, old: int, new: int) -> Changed:
         raise UserError(f"the servo already has id {old}")
     # Unicast pings answer in milliseconds; a broadcast ping waits ~0.8 s for 253 ids,
     # so it is only sent to list what is there when the servo is not.
-    model = bus.ping(old)
+    model = bus.ping(old, tries=3)
     if model is None:
         found = bus.ping_all()
         raise UserError(f"no servo answers at id {old} on {bus.port} at {bus.baud} baud (ids found: {_found_text(found)})")
-    taken = bus.ping(new)
+    taken = bus.ping(new, tries=3)
     if taken is not None:
         raise UserError(f"id {new} is taken on {bus.port} (a {ct.model_name(taken)} answers there); choose a free id")
     torque = _torque_off(bus, old)
     # The status packet comes from the old id, before the new one takes effect; a servo
     # that answers from the new id instead looks like silence here: the pings decide.
     _write_eeprom(bus, old, "id", new, f"new id {new}")
-    at_new = bus.ping(new)
+    at_new = bus.ping(new, tries=3)
     at_old = bus.ping(old)
     if at_new != model or at_old is not None:
         raise BusError(
@@ -135,9 +135,9 @@ def change_baud(bus: DynamixelBus, dxl_id: int, baud: int) -> Changed:
     _write_eeprom(bus, dxl_id, "baud_rate", code, f"baud rate {baud}")
     time.sleep(_SETTLE_S)
     bus.set_line_baud(baud)
-    if bus.ping(dxl_id) != model:
+    if bus.ping(dxl_id, tries=3) != model:
         bus.set_line_baud(old_baud)
-        where = f"it still answers at {old_baud} baud" if bus.ping(dxl_id) is not None else f"it answers at neither {baud} nor {old_baud} baud"
+        where = f"it still answers at {old_baud} baud" if bus.ping(dxl_id, tries=3) is not None else f"it answers at neither {baud} nor {old_baud} baud"
         raise BusError(f"servo {dxl_id} does not answer at {baud} baud after the change; {where}")
     if torque:
         bus.write(dxl_id, "torque_enable", 1)

@@ -18,6 +18,7 @@ the result says "abort" so nothing is written. A port that vanishes ends it with
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -44,8 +45,8 @@ Action = Literal["write", "quit", "abort", "fault"]
 _HOLDING = ("taut", "max", "ready", "swept")
 #: Smallest distance (ticks) between the taut and max-pull marks.
 MIN_SPAN = 8
-#: Ticks between goal and present, unchanged for this many reads, that mean a stall.
-_STALL_TICKS, _STALL_READS = 16, 3
+#: Ticks between goal and present, with the horn still for this long (s), that mean a stall.
+_STALL_TICKS, _STALL_S = 16, 0.3
 
 
 @dataclass
@@ -140,7 +141,7 @@ class CalibrateApp(App[CalibrationResult]):
         self._inflight = 0
         self._cancel = threading.Event()
         self._recovering = False
-        self._stall: list[int] = []
+        self._stall: tuple[float, int] | None = None
 
     # -- layout ---------------------------------------------------------------------------
 
@@ -219,7 +220,7 @@ class CalibrateApp(App[CalibrationResult]):
         self.zero = self.max_pull = None
         self.sweep_result = None
         self.last = None
-        self._stall = []
+        self._stall = None
         self._recovering = False
         self._cancel = threading.Event()
         self._draw()
@@ -339,12 +340,16 @@ class CalibrateApp(App[CalibrationResult]):
                 self._status(s)
 
             self._bus(self.session.recover, recovered)
-        self._stall = (self._stall + [st.present])[-_STALL_READS:]
+        now = time.monotonic()
+        if self._stall is None or self._stall[1] != st.present:
+            self._stall = (now, st.present)  # when the horn last moved
         stalled = (self.phase in _HOLDING and st.torque and abs(st.goal - st.present) > _STALL_TICKS
-                   and len(self._stall) == _STALL_READS and len(set(self._stall)) == 1)
+                   and now - self._stall[0] >= _STALL_S)
         if stalled:
             self._say(f"stalled at {st.present} short of the goal {st.goal}: the figure binds here. Back off (← or ↓); "
                       f"mark max pull before this point.")
+        elif self.message.startswith("stalled"):
+            self.message = ""
         self._draw()
 
     def _say(self, text: str) -> None:
