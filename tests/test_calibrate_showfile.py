@@ -67,3 +67,13 @@ def test_gauge_marks_taut_max_goal_and_present():
     assert cells.index("│") < cells.index("●") < cells.index("┃")
     assert cells.index("●") == 20  # half way between taut and max
     assert line.endswith("2050..2350")
+
+
+def test_the_files_number_style_is_kept(tmp_path: Path):
+    text = PLAIN + "\n[channels.e]\nid = 5\nzero = 2048.0  # from 'new'\ndirection = 1\nmin = 1984.0\nmax = 2308.0\n"
+    p = tmp_path / "floats.show"
+    p.write_text(text, encoding="utf-8")
+    show, _ = load_show(p)
+    write_channels(show, text, {"e": calibrated_channel(show.channels["e"], 2198, 1900)})
+    assert p.read_text(encoding="utf-8") == text.replace("zero = 2048.0", "zero = 2198.0").replace(
+        "direction = 1\nmin = 1984.0\nmax = 2308.0", "direction = -1\nmin = 1900.0\nmax = 2262.0")

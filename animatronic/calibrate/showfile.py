@@ -67,7 +67,9 @@ def edit_channels(text: str, channels: Mapping[str, Channel]) -> str:
             continue
         t = table[sid]
         for key in CALIBRATED_KEYS:
-            t[key] = _number(getattr(ch, key))
+            v = getattr(ch, key)
+            # Keep the file's own style: 2048.0 stays a float, 2048 an integer.
+            t[key] = float(v) if isinstance(t.get(key), float) and key != "direction" else _number(v)
     return tomlkit.dumps(doc)
 
 

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+from rich.markup import escape
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -170,10 +171,10 @@ class SummaryScreen(ModalScreen[str]):
             yield table
             with Horizontal():
                 if n:
-                    yield Button("Write [enter]", id="write", variant="primary")
-                    yield Button("Quit without writing [esc]", id="quit", variant="error")
+                    yield Button(escape("Write [enter]"), id="write", variant="primary")
+                    yield Button(escape("Quit without writing [esc]"), id="quit", variant="error")
                 else:
-                    yield Button("Done [enter]", id="write", variant="primary")
+                    yield Button(escape("Done [enter]"), id="write", variant="primary")
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         self.dismiss(event.button.id or "quit")
