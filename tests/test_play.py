@@ -146,7 +146,7 @@ def test_start_and_end_play_only_that_span(vb, tmp_path, capsys):
     ticks = render_ticks(show, tmp_path)
     assert main(["play", str(show), "--port", vb.port, "--audio", "null", "--start", "0.5", "--end", "0.9", "-q"]) == 0
     err = capsys.readouterr().err
-    assert "frames sent: 41 of 121" in err, err
+    assert "frames sent: 41 of 41" in err, err
     _, arrived = vb.goal_frames(IDS)
     span = ticks[50:91]
     start = find_block(arrived, span)

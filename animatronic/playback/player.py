@@ -331,10 +331,10 @@ class Player:
         period = 1.0 / fr.rate
         t = fr.t
         values = fr.values
-        res.frames_total = len(t)
         # Frames whose moment (minus the lead) is already past at the start are skipped.
         k = int(np.searchsorted(t, self._at + self.lead - 1e-9))
         k_end = len(t) if self.end is None else int(np.searchsorted(t, self.end + 1e-9, side="right"))
+        res.frames_total = max(0, k_end - k)  # what this run is due to send (--start/--end)
         if k >= k_end:
             return
         self._phase = "easing in"
