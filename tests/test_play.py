@@ -287,8 +287,11 @@ def test_a_port_that_disappears_ends_the_show_with_status_1(tmp_path):
 
 def test_a_port_that_does_not_exist(tmp_path, capsys):
     show = write_show(tmp_path, 0.4, audio=False)
-    assert main(["play", str(show), "--port", str(tmp_path / "ttyUSB7")]) == 1
-    assert "not found" in capsys.readouterr().err
+    # Bad input, not a fault during the show: exit 2, one line naming the option.
+    assert main(["play", str(show), "--port", str(tmp_path / "ttyUSB7")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("animatronic: error: --port: serial port") and "ttyUSB7 not found" in err[-1]
+    assert not any("Traceback" in line for line in err)
 
 
 def test_an_unknown_audio_device_is_a_usage_error(vb, tmp_path, capsys):
@@ -315,7 +318,7 @@ def test_servos_scan_on_sim(capsys):
 
 
 def test_servos_scan_missing_port(tmp_path, capsys):
-    assert main(["servos", "scan", "--port", str(tmp_path / "nope")]) == 1
+    assert main(["servos", "scan", "--port", str(tmp_path / "nope")]) == 2  # a port that is not there is bad input
     assert "not found" in capsys.readouterr().err
 
 

@@ -262,12 +262,13 @@ def test_port_vanishing_raises_port_gone(vb):
     bus.close()
 
 
-def test_missing_serial_port_is_a_clear_bus_error(tmp_path):
-    from animatronic.servo.bus import BusError
+def test_missing_serial_port_is_a_clear_user_error(tmp_path):
+    from animatronic.errors import UserError
 
     bus = DynamixelBus(str(tmp_path / "ttyUSB9"))
-    with pytest.raises(BusError, match="not found"):
+    with pytest.raises(UserError, match="not found") as info:
         bus.open()
+    assert info.value.where == "--port"
 
 
 def test_virtual_bus_in_a_thread_speaks_the_same(tmp_path):

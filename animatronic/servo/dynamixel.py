@@ -27,6 +27,7 @@ import numpy as np
 import serial
 from dynamixel_sdk import INST_READ, COMM_PORT_BUSY, COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler
 
+from animatronic.errors import UserError
 from animatronic.servo import controltable as ct
 from animatronic.servo.bus import BusError, PortGone, ServoBus, ServoErrors, ServoInfo
 from animatronic.show.model import Channel
@@ -135,7 +136,8 @@ class DynamixelBus(ServoBus):
 
     def open(self) -> None:
         if not os.path.exists(self.port):
-            raise BusError(f"serial port {self.port} not found (is the adapter plugged in? try: ls /dev/serial/by-id/)")
+            # A port that is not there at start is bad input (exit 2), not a fault during the show.
+            raise UserError(f"serial port {self.port} not found (is the adapter plugged in? try: ls /dev/serial/by-id/)", where="--port")
         port = _Port(self.port, self.latency_ms)
         try:
             ok = port.setBaudRate(self.baud)

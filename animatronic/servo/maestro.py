@@ -21,6 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 import serial
 
+from animatronic.errors import UserError
 from animatronic.servo.bus import BusError, PortGone, ServoBus, ServoErrors
 from animatronic.show.model import Channel
 
@@ -96,7 +97,8 @@ class MaestroBus(ServoBus):
 
     def open(self) -> None:
         if not os.path.exists(self.port):
-            raise BusError(f"serial port {self.port} not found (is the Maestro plugged in? its command port is usually /dev/ttyACM0)")
+            # A port that is not there at start is bad input (exit 2), not a fault during the show.
+            raise UserError(f"serial port {self.port} not found (is the Maestro plugged in? its command port is usually /dev/ttyACM0)", where="--port")
         try:
             self._ser = serial.Serial(self.port, self.baud, timeout=self.timeout, write_timeout=1.0)
         except _PORT_ERRORS as exc:
