@@ -226,7 +226,7 @@ async def test_ctrl_c_leaves_the_show_unchanged_and_the_servo_at_rest(show_path,
 
 @aio
 async def test_a_stall_past_the_bind_is_reported_and_an_overload_recovered(show_path):
-    figure = {5: SimString(taut=2148, bind=2250, overload_s=0.4)}
+    figure = {5: SimString(taut=2148, bind=2250, overload_s=0.9)}
     show, text, bus, app = open_flow(show_path, ["e"], servos={5: 2048}, figure=figure)
     try:
         async with app.run_test(size=SIZE) as pilot:

@@ -32,6 +32,8 @@ TOLERANCE = 12
 _TICK_MAX = 4095
 #: Status reads in a row without an answer before the servo counts as lost.
 _MISSES = 3
+#: Attempts per write before the servo counts as lost.
+_WRITE_TRIES = 4
 
 
 class ServoMissing(BusError):
@@ -105,7 +107,9 @@ class StringSession:
 
     def _steps(self, steps: list[tuple[str, int]]) -> None:
         for name, value in steps:
-            err = self.bus.write(self.id, name, value)
+            # A status packet can come late on a busy USB bus or machine: retry before
+            # calling the servo lost.
+            err = self.bus.write(self.id, name, value, tries=_WRITE_TRIES)
             if err == -1:
                 raise ServoLost(f"servo {self.id} stopped answering (writing {name})")
             if err:

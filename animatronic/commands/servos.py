@@ -57,8 +57,6 @@ def open_dynamixel(args: argparse.Namespace, *, what: str, sim_positions: dict[i
     Raises :class:`UserError` for bad input (a Maestro, a rate no servo runs at, a port
     that does not exist) and :class:`BusError` for a port that exists but fails.
     """
-    import os
-
     from animatronic.errors import UserError
     from animatronic.servo import parse_port
     from animatronic.servo.controltable import baud_code
@@ -75,10 +73,8 @@ def open_dynamixel(args: argparse.Namespace, *, what: str, sim_positions: dict[i
     if kind == "sim":
         bus: DynamixelBus = SimBus(sim_positions or {i: 2048 for i in range(1, 10)}, baud=args.baud, strings=strings)
     else:
-        if not os.path.exists(path):
-            raise UserError(f"serial port {path} not found (is the adapter plugged in? try: ls /dev/serial/by-id/)")
         bus = DynamixelBus(path, args.baud)
-    bus.open()
+    bus.open()  # a port that does not exist: UserError (exit 2)
     return bus
 
 
