@@ -201,3 +201,10 @@ def test_every_subcommand_explains_itself(sub, capsys):
     assert e.value.code == 0
     out = capsys.readouterr().out
     assert "--port" in out and len(out.splitlines()) > 8
+
+
+@pytest.mark.parametrize("argv", [["set-id", "1", "2"], ["set-baud", "--id", "1", "57600"], ["monitor", "--once"]])
+def test_a_port_that_will_not_open_is_one_line_and_exit_1(argv, capsys):
+    assert main(["servos", *argv, "--port", "/dev/null"]) == 1  # exists, but is no serial port
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "cannot open /dev/null" in err and "Traceback" not in err

@@ -85,6 +85,16 @@ def _fault(exc: BaseException) -> int:
     return EXIT_FAULT
 
 
+def _with_bus(args: argparse.Namespace, what: str, fn):
+    """Open the Dynamixel bus of ``args``, return ``(fn(bus), port)``, close it.
+    Raises UserError (bad input) or BusError (the port or a servo failed)."""
+    bus = open_dynamixel(args, what=what)
+    try:
+        return fn(bus), bus.port
+    finally:
+        bus.close()
+
+
 def open_port(args: argparse.Namespace, *, sim_ids: list[int] | None = None):
     """Open the bus of ``args.port`` (a virtual bus gets ``sim_ids``, default 1–9)."""
     from animatronic.servo import make_bus
@@ -267,7 +277,10 @@ def _monitor(args: argparse.Namespace) -> int:
     from animatronic.servo.monitor import read_status, status_table
 
     ids = parse_ids(args.ids) if args.ids else None
-    bus = open_dynamixel(args, what="monitor", sim_positions={i: 2048 for i in ids} if ids else None)
+    try:
+        bus = open_dynamixel(args, what="monitor", sim_positions={i: 2048 for i in ids} if ids else None)
+    except BusError as exc:
+        return _fault(exc)
     try:
         if ids:  # unicast pings: quick; a broadcast ping waits ~0.8 s for every possible id
             models = {i: m for i in ids if (m := bus.ping(i, tries=2)) is not None}
@@ -318,13 +331,10 @@ def _set_id(args: argparse.Namespace) -> int:
     from animatronic.servo.eeprom import change_id, check_id
 
     old, new = check_id(args.old, "OLD"), check_id(args.new, "NEW")
-    bus = open_dynamixel(args, what="set-id")
     try:
-        done = change_id(bus, old, new)
+        done, _ = _with_bus(args, "set-id", lambda bus: change_id(bus, old, new))
     except BusError as exc:
         return _fault(exc)
-    finally:
-        bus.close()
     print(done.message)
     return 0
 
@@ -346,18 +356,15 @@ def _set_baud(args: argparse.Namespace) -> int:
     except ValueError:
         raise UserError(f"BAUD: expected a bit rate such as 1000000, got {args.rate!r}") from None
     old = args.baud
-    bus = open_dynamixel(args, what="set-baud")
     try:
-        done = change_baud(bus, dxl_id, rate)
+        done, port = _with_bus(args, "set-baud", lambda bus: change_baud(bus, dxl_id, rate))
     except BusError as exc:
         return _fault(exc)
-    finally:
-        bus.close()
     print(done.message)
     if rate != old:
         print(f"from now on use --baud {rate} (and baud = {rate} under [bus] in your show)")
         if done.others:
-            print(f"note: these servos on {bus.port} still run at {old} baud: {', '.join(map(str, sorted(done.others)))}; "
+            print(f"note: these servos on {port} still run at {old} baud: {', '.join(map(str, sorted(done.others)))}; "
                   f"change them too, one bus runs at one rate")
     return 0
 
