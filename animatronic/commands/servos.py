@@ -468,25 +468,6 @@ SUBCOMMANDS: list[Subcommand] = [
                "Broadcast-ping a Dynamixel bus and read each servo's model, firmware, present "
                "position, torque, operating mode, position limits, voltage and temperature.",
                _scan_arguments, _scan),
-    Subcommand("sim", "serve a virtual Dynamixel bus and show its servos live",
-               "Serve a virtual Dynamixel bus (real Protocol 2.0 on a pseudo-terminal) and show "
-               "each servo's goal and present position live. In another terminal: "
-               "animatronic play SHOW --port PATH (the path it prints).",
-               _sim_arguments, _sim),
-    Subcommand("calibrate", "find each string's taut point, pull direction and max pull; write them into the show",
-               "A guided screen, one string of the rig after another (or --string e). The servo "
-               "holds where it is, torque on. Jog it with the arrow keys (←/→ fine, ↑/↓ coarse, g "
-               "types a position) until the string is just taut and press t; jog on the way that "
-               "pulls, as far as the figure may go without binding, and press m (the direction is "
-               "the way from taut to max); press s to sweep taut → max → taut slowly and watch; "
-               "enter keeps the values, esc leaves the string as it was. A servo that does not "
-               "answer is skipped with a message. At the end a summary asks before writing: "
-               "zero, direction and min..max go into each string's [channels.X] table (atomic; "
-               "the rest of the file, comments included, is untouched). Each servo goes back to "
-               "rest (its new zero, or where it was) with torque left on unless "
-               "--torque-off-at-end; on Ctrl-C and on a fault too, and then the show is not "
-               "changed. --port sim tries it on a made-up figure of virtual servos.",
-               _calibrate_arguments, _calibrate),
     Subcommand("monitor", "a live table of every servo: position, goal, load, voltage, temperature, errors",
                "Show what each Dynamixel servo is doing, refreshed live (Ctrl-C stops), or once "
                "with --once: torque, goal and present position, moving, present current (XL330, "
@@ -510,6 +491,25 @@ SUBCOMMANDS: list[Subcommand] = [
                "All servos on one bus have to run at one rate: 1000000 is a good choice for a "
                "show at 100 frames/s.",
                _set_baud_arguments, _set_baud),
+    Subcommand("calibrate", "find each string's taut point, pull direction and max pull; write them into the show",
+               "A guided screen, one string of the rig after another (or --string e). The servo "
+               "holds where it is, torque on. Jog it with the arrow keys (←/→ fine, ↑/↓ coarse, g "
+               "types a position) until the string is just taut and press t; jog on the way that "
+               "pulls, as far as the figure may go without binding, and press m (the direction is "
+               "the way from taut to max); press s to sweep taut → max → taut slowly and watch; "
+               "enter keeps the values, esc leaves the string as it was. A servo that does not "
+               "answer is skipped with a message. At the end a summary asks before writing: "
+               "zero, direction and min..max go into each string's [channels.X] table (atomic; "
+               "the rest of the file, comments included, is untouched). Each servo goes back to "
+               "rest (its new zero, or where it was) with torque left on unless "
+               "--torque-off-at-end; on Ctrl-C and on a fault too, and then the show is not "
+               "changed. --port sim tries it on a made-up figure of virtual servos.",
+               _calibrate_arguments, _calibrate),
+    Subcommand("sim", "serve a virtual Dynamixel bus and show its servos live",
+               "Serve a virtual Dynamixel bus (real Protocol 2.0 on a pseudo-terminal) and show "
+               "each servo's goal and present position live. In another terminal: "
+               "animatronic play SHOW --port PATH (the path it prints).",
+               _sim_arguments, _sim),
 ]
 
 
