@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 import pytest
-import serial
 from dynamixel_sdk import COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncWrite, PacketHandler, PortHandler
 
 from animatronic.servo import controltable as ct

@@ -172,7 +172,7 @@ class Transport:
         if name == NULL:
             self._device = miniaudio.PlaybackDevice(backends=[miniaudio.Backend.NULL], **kw)
         elif name == DEFAULT:
-            with _quiet_stderr() as chatter:
+            with _quiet_stderr():
                 try:
                     self._device = miniaudio.PlaybackDevice(**kw)
                 except miniaudio.MiniaudioError:

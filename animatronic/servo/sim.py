@@ -53,7 +53,7 @@ import numpy as np
 
 from animatronic.servo import controltable as ct
 from animatronic.servo.protocol import (
-    ALERT, BROADCAST_ID, ERR, INST, Corrupt, Packet, PacketReader, make_packet, status_packet,
+    ALERT, BROADCAST_ID, ERR, INST, Corrupt, Packet, PacketReader, status_packet,
 )
 
 __all__ = ["SimServo", "SimServer", "SimString", "VirtualBus", "Record", "MODEL_DEFAULT", "OVERLOAD", "line_rate"]
