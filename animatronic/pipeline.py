@@ -66,13 +66,9 @@ def generated_values(show: Show, rig: Rig, t: np.ndarray) -> dict[str, np.ndarra
     tracks = [tr for tr in show.tracks if tr.generator is not None and not tr.mute]
     if not tracks:
         return {}
-    try:
-        from animatronic.audio.generators import generate_tracks  # provided by the audio package
-    except ImportError:
-        names = ", ".join(repr(tr.name) for tr in tracks)
-        raise UserError(
-            f"tracks {names} use audio generators, which this version cannot run yet", file=show.path
-        ) from None
+    # Imported here: librosa and numba take a second to import, and most commands never need them.
+    from animatronic.audio.generators import generate_tracks
+
     return generate_tracks(show, rig, t)
 
 

@@ -16,7 +16,6 @@ import pytest
 import soundfile as sf
 
 from animatronic.show import load_show
-from animatronic.tui import audio_link
 from animatronic.tui.app import EditorApp
 from animatronic.tui.recovery import recovery_path
 from animatronic.tui.screens import AddTrackScreen, GestureScreen, HelpScreen, NameScreen, QuitScreen, RecoveryScreen
@@ -373,21 +372,17 @@ async def test_inspector_edits_generator_parameters(show_path: Path) -> None:
         await settle(pilot)
         await pilot.pause(0.2)
         await settle(pilot)
-        if not audio_link.available():
-            # Without the audio package the track says why it cannot be drawn.
-            assert "cannot run yet" in tl.generated_error["auto jaw"]
-        else:
-            made_for, values = tl.generated["auto jaw"]
-            assert made_for.generator.params == {"attack_ms": 300.0, "release_ms": 400}
-            # Regenerated: slower attack/release, so a different, smoother curve …
-            assert first is not None and not np.allclose(first[1], values)
-            assert np.abs(np.diff(values)).max() < np.abs(np.diff(first[1])).max()
-            # … and the very values the renderer uses.
-            from animatronic.pipeline import render_show
+        made_for, values = tl.generated["auto jaw"]
+        assert made_for.generator.params == {"attack_ms": 300.0, "release_ms": 400}
+        # Regenerated: slower attack/release, so a different, smoother curve …
+        assert first is not None and not np.allclose(first[1], values)
+        assert np.abs(np.diff(values)).max() < np.abs(np.diff(first[1])).max()
+        # … and the very values the renderer uses.
+        from animatronic.pipeline import render_show
 
-            frames = render_show(dataclasses.replace(app.show, tracks=[app.show.tracks[2]]), app.editor.rig).frames
-            assert np.allclose(frames.controls["jaw"], np.clip(values, 0, 1))
-            assert tl.mouth is not None and len(tl.mouth.codes) > 0
+        frames = render_show(dataclasses.replace(app.show, tracks=[app.show.tracks[2]]), app.editor.rig).frames
+        assert np.allclose(frames.controls["jaw"], np.clip(values, 0, 1))
+        assert tl.mouth is not None and len(tl.mouth.codes) > 0
         await pilot.press("ctrl+z", "ctrl+z")
         assert app.show.tracks[2].generator.params == {"attack_ms": 15.0}
 

@@ -20,7 +20,8 @@ from animatronic.tui.gestures import (
     builtin_gestures, capture_gesture, gesture_library, load_gesture, load_user_gestures, save_gesture,
 )
 from animatronic.tui.recovery import discard_recovery, read_recovery, recovery_path, write_recovery
-from animatronic.tui.transport import AudioTransport, ClockTransport
+from animatronic.tui.live import PlaybackTransport
+from animatronic.tui.transport import ClockTransport
 from animatronic.tui.waveform import read_envelope
 
 SHOW = """
@@ -427,11 +428,14 @@ def test_clock_transport_uses_the_clock_not_calls() -> None:
     assert tr.position() == 10.0 and not tr.playing  # stops at the end
 
 
-def test_audio_transport_follows_the_audio_clock(tmp_path: Path) -> None:
+def test_playback_transport_follows_the_audio_clock(tmp_path: Path) -> None:
+    from animatronic.show import Show
+
     sr = 16000
     p = tmp_path / "tone.wav"
     sf.write(p, (0.2 * np.sin(np.arange(sr) * 0.1)).astype(np.float32), sr)
-    tr = AudioTransport(p, backend="null")
+    show = Show(audio="tone.wav", path=tmp_path / "t.show")
+    tr = PlaybackTransport(show, 1.0, device="null")
     try:
         assert tr.description.startswith("audio: Null")
         tr.seek(0.2)
@@ -440,15 +444,15 @@ def test_audio_transport_follows_the_audio_clock(tmp_path: Path) -> None:
         time.sleep(0.4)
         pos, wall = tr.position(), time.monotonic() - t0
         # The null device pulls in real time: the position advances with the wall clock
-        # (less the device's buffer lead), from where we seeked.
-        assert 0.2 + wall - 0.12 < pos <= 0.2 + wall + 0.01
+        # (less the device's start-up and buffer lead), from where we seeked.
+        assert 0.2 + wall - 0.25 < pos <= 0.2 + wall + 0.01
         tr.pause()
         p1 = tr.position()
         time.sleep(0.1)
         assert tr.position() == p1
         tr.seek(0.95)
         tr.play()
-        time.sleep(0.3)
+        time.sleep(0.4)
         assert not tr.playing and tr.position() == 1.0
     finally:
         tr.close()

@@ -84,8 +84,6 @@ def run(args: argparse.Namespace) -> int:
 
     bus = None
     if args.port:
-        if not live.available():
-            raise UserError("--port needs servo playback (animatronic.playback), which this version does not have yet")
         bus = live.open_live_servos(show, rig, args.port)
 
     from animatronic.tui.app import EditorApp

@@ -35,7 +35,7 @@ from animatronic.tui.inspector import Inspector, parse_number, parse_value
 from animatronic.tui.recovery import TrackTexts, discard_recovery, read_recovery, write_recovery
 from animatronic.tui.screens import AddTrackScreen, GestureScreen, HelpScreen, NameScreen, QuitScreen, RecoveryScreen
 from animatronic.tui.timeline import Timeline
-from animatronic.tui.transport import ClockTransport, Transport, open_transport
+from animatronic.tui.transport import ClockTransport, Transport
 
 __all__ = ["EditorApp"]
 
@@ -192,7 +192,7 @@ class EditorApp(App[None]):
         if tl.has_audio:
             tl.audio_note = "reading…"
             self._read_waveform()
-            if audio_link.available() and self.analyse_audio:
+            if self.analyse_audio:
                 self._analyse()
         tl.update_size()
         tl.focus()
@@ -210,18 +210,15 @@ class EditorApp(App[None]):
         self.call_after_refresh(self._check_recovery)
 
     def _open_transport(self) -> tuple[Transport, str | None]:
-        """Play through ``animatronic.playback`` when it is there (it shares the audio clock
-        with ``animatronic play`` and drives live servos), else through our own miniaudio
-        transport."""
-        if live.available():
-            device = {"auto": "default", "null": "null", "none": None}[self.audio_backend]
-            try:
-                tr = live.PlaybackTransport(self.show, self.duration, device=device, bus=self.bus,
-                                            frames=self._bus_frames, lead=self.show.bus.lead_ms / 1000.0)
-            except (UserError, OSError, RuntimeError) as exc:
-                return ClockTransport(self.duration, description="audio unavailable: clock"), f"cannot play the audio: {exc}"
-            return tr, "; ".join(tr.warnings) or None
-        return open_transport(self.show.audio_path(), self.duration, backend=self.audio_backend)
+        """Play through ``animatronic.playback``: the same audio clock and sending thread as
+        ``animatronic play``, and live servos with ``--port``."""
+        device = {"auto": "default", "null": "null", "none": None}[self.audio_backend]
+        try:
+            tr = live.PlaybackTransport(self.show, self.duration, device=device, bus=self.bus,
+                                        frames=self._bus_frames, lead=self.show.bus.lead_ms / 1000.0)
+        except (UserError, OSError, RuntimeError) as exc:
+            return ClockTransport(self.duration, description="audio unavailable: clock"), f"cannot play the audio: {exc}"
+        return tr, "; ".join(tr.warnings) or None
 
     def playback_show(self) -> Show:
         """The show as it should sound and move now: solo mutes the other tracks."""

@@ -2,8 +2,7 @@
 
 ``animatronic.audio`` provides the features, mouth classes and generators; the editor
 uses them for the mouth band under the waveform, the generator parameters in the
-inspector and regenerating a track when its parameters change. Without that package
-(an older checkout) the editor still runs: generated tracks say why they cannot be drawn.
+inspector and regenerating a track when its parameters change.
 
 Long analyses report progress through a callback instead of a rich bar, which would
 write over the editor's screen.
@@ -21,7 +20,7 @@ from animatronic.rig import Rig
 from animatronic.show.model import Show
 from animatronic.tui.timeline import MouthBand
 
-__all__ = ["ParamInfo", "available", "generator_params", "mouth_band", "generate"]
+__all__ = ["ParamInfo", "generator_params", "mouth_band", "generate"]
 
 Progress = Callable[[float, float], None]
 
@@ -36,20 +35,10 @@ class ParamInfo:
     help: str = ""
 
 
-def available() -> bool:
-    try:
-        import animatronic.audio.generators  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def generator_params(kind: str) -> list[ParamInfo]:
     """Every parameter of a generator kind with its default ([] if unknown here)."""
-    try:
-        from animatronic.audio.generators import GENERATORS
-    except ImportError:
-        return []
+    from animatronic.audio.generators import GENERATORS
+
     spec = GENERATORS.get(kind)
     if spec is None:
         return []
@@ -61,12 +50,10 @@ def mouth_band(show: Show, *, progress: Progress | None = None) -> MouthBand | N
     path = show.audio_path()
     if path is None:
         return None
-    try:
-        from animatronic.audio.cache import cached_features
-        from animatronic.audio.generators import mouth_classes
-        from animatronic.audio.mouth import CLASSES
-    except ImportError:
-        return None
+    from animatronic.audio.cache import cached_features
+    from animatronic.audio.generators import mouth_classes
+    from animatronic.audio.mouth import CLASSES
+
     features = cached_features(path, progress=progress)
     codes = np.asarray(mouth_classes(features, "features", show=show), np.int8)
     return MouthBand(t=np.arange(len(codes)) / features.rate, codes=codes, names=CLASSES, colors=MOUTH_COLORS)
@@ -75,13 +62,8 @@ def mouth_band(show: Show, *, progress: Progress | None = None) -> MouthBand | N
 def generate(show: Show, rig: Rig, t: np.ndarray, *, progress: Progress | None = None) -> dict[str, np.ndarray]:
     """Generator output of the show's generated tracks on the grid ``t``.
 
-    The same computation as :func:`animatronic.pipeline.render_show` uses; without the
-    audio package it raises the pipeline's :class:`~animatronic.errors.UserError`.
+    The same computation as :func:`animatronic.pipeline.render_show` uses.
     """
-    try:
-        from animatronic.audio.generators import generate_tracks
-    except ImportError:
-        from animatronic.pipeline import generated_values
+    from animatronic.audio.generators import generate_tracks
 
-        return generated_values(show, rig, t)
     return generate_tracks(show, rig, t, progress=progress or (lambda done, total: None))

@@ -1,7 +1,7 @@
 """Playback through ``animatronic.playback``: the show's audio and, with ``--port``, live servos.
 
-When the playback package is installed the editor plays through it, so that the editor
-and ``animatronic play`` share one audio clock and one sending thread: its
+The editor plays through the playback package, so that the editor and
+``animatronic play`` share one audio clock and one sending thread: its
 :class:`~animatronic.playback.audio.Transport` gives the position the listener hears, and
 a :class:`~animatronic.playback.player.Player` sends servo frames in step with it. This
 module adapts them to the editor's :class:`~animatronic.tui.transport.Transport`
@@ -18,16 +18,7 @@ from animatronic.errors import UserError
 from animatronic.rig import Rig
 from animatronic.show.model import Show
 
-__all__ = ["available", "PlaybackTransport", "open_live_servos"]
-
-
-def available() -> bool:
-    try:
-        import animatronic.playback.audio  # noqa: F401
-        import animatronic.playback.player  # noqa: F401
-    except ImportError:
-        return False
-    return True
+__all__ = ["PlaybackTransport", "open_live_servos"]
 
 
 class PlaybackTransport:
