@@ -367,7 +367,11 @@ def _item(key: str, v: Any) -> Any:
 
 
 def _emit(data: Mapping[str, Any]) -> str:
-    """Canonical TOML for show data: scalars first, then tables, keyframes one per line."""
+    """Canonical TOML for show data: scalars first, then tables, keyframes one per line.
+
+    (tomli-w would write every number of a nested array on a line of its own; one key per
+    line keeps a show readable and its diffs small.)
+    """
     lines: list[str] = []
     _emit_table(lines, [], data)
     return "\n".join(lines).rstrip("\n") + "\n"
