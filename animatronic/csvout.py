@@ -7,12 +7,13 @@ array integer arithmetic, and the padding is dropped with one boolean mask.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import BinaryIO
 
 import numpy as np
 
-__all__ = ["format_csv", "write_csv", "time_decimals"]
+__all__ = ["format_csv", "write_csv", "save_csv", "time_decimals"]
 
 _ZERO = ord("0")
 
@@ -122,3 +123,17 @@ def write_csv(fh: BinaryIO, header: Sequence[str], columns: Sequence[np.ndarray]
     for a in range(0, n, chunk):
         body = format_csv([], [c[a : a + chunk] for c in columns], decimals)
         fh.write(body[1:])  # drop the empty header line
+
+
+def save_csv(dest: "str | os.PathLike[str]", header: Sequence[str], columns: Sequence[np.ndarray], decimals: Sequence[int]) -> None:
+    """Write CSV to ``dest`` atomically, or to standard output when ``dest`` is ``"-"``."""
+    import sys
+
+    from animatronic.fileio import atomic_write
+
+    if str(dest) == "-":
+        write_csv(sys.stdout.buffer, header, columns, decimals)
+        sys.stdout.flush()
+        return
+    with atomic_write(dest, "wb") as fh:
+        write_csv(fh, header, columns, decimals)

@@ -48,9 +48,9 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.audio.load import check_audio
     from animatronic.commands.common import print_warnings
     from animatronic.commands.new import _analyse
-    from animatronic.csvout import write_csv
+    from animatronic.csvout import save_csv
     from animatronic.errors import ShowWarning
-    from animatronic.fileio import atomic_write, check_output_path
+    from animatronic.fileio import check_output_path
     from animatronic.show.model import Show
 
     audio = Path(args.audio)
@@ -74,12 +74,7 @@ def run(args: argparse.Namespace) -> int:
     decs = [2, *(decimals.get(c, 4) for c in COLUMNS), 0]
     # Silence gives -120 dB: finite, so every cell is a number.
     columns = [np.nan_to_num(np.asarray(c, dtype=float), nan=0.0) for c in columns]
-    if to_stdout:
-        write_csv(sys.stdout.buffer, header, columns, decs)
-        sys.stdout.flush()
-    else:
-        with atomic_write(out, "wb") as fh:
-            write_csv(fh, header, columns, decs)
+    save_csv("-" if to_stdout else out, header, columns, decs)
     if args.plot:
         from animatronic.audio.plot import plot_tracks
 

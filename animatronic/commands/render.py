@@ -38,8 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from animatronic.csvout import time_decimals, write_csv
-    from animatronic.fileio import atomic_write, check_output_path
+    from animatronic.csvout import save_csv, time_decimals
+    from animatronic.fileio import check_output_path
     from animatronic.pipeline import render_show
     from animatronic.render import channels_for, to_units
     from animatronic.show import load_show
@@ -59,12 +59,7 @@ def run(args: argparse.Namespace) -> int:
     header = ["time_s", *frames.strings]
     columns = [frames.t, *values.T]
     decs = [time_decimals(frames.rate)] + [decimals] * len(frames.strings)
-    if to_stdout:
-        write_csv(sys.stdout.buffer, header, columns, decs)
-        sys.stdout.flush()
-    else:
-        with atomic_write(out, "wb") as fh:
-            write_csv(fh, header, columns, decs)
+    save_csv("-" if to_stdout else out, header, columns, decs)
     if not args.quiet:
         span = f"{frames.t[0]:.2f}–{frames.t[-1]:.2f} s" if len(frames) else "empty"
         dest = "stdout" if to_stdout else str(args.output)
