@@ -147,7 +147,7 @@ def run_once(show_path: Path, *, spin_ms: float, realtime: bool, monitor_hz: flo
     bus = SimBus({c.id: int(c.zero) for c in channels})
     bus.open()
     fr = bus_frames(show, rig, result.frames, bus.units)
-    bus.configure(channels, speeds=fr.speeds, watchdog_ms=1000)
+    bus.configure(fr.servos, speeds=fr.speeds, watchdog_ms=1000)
     transport = Transport(samples, sr, device="null", record=True)
     lead = lead_ms / 1000.0
     player = Player(transport, bus, fr, lead=lead, monitor_hz=monitor_hz, spin_ms=spin_ms, realtime=realtime)

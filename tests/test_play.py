@@ -185,17 +185,15 @@ def _player(show_path: Path, vb: VirtualBus, **kw):
     from animatronic.pipeline import render_show
     from animatronic.playback.audio import Transport
     from animatronic.playback.player import Player, bus_frames
-    from animatronic.render import channels_for
     from animatronic.servo.dynamixel import DynamixelBus
     from animatronic.show import load_show
 
     show, rig = load_show(show_path)
     frames = render_show(show, rig).frames
-    channels = channels_for(show, rig)
     bus = DynamixelBus(vb.port)
     bus.open()
     fr = bus_frames(show, rig, frames, bus.units)
-    missing = bus.configure(channels, speeds=fr.speeds, watchdog_ms=1000)
+    missing = bus.configure(fr.servos, speeds=fr.speeds, watchdog_ms=1000)
     return Player(Transport(None, device=None), bus, fr, **kw), bus, fr, missing
 
 

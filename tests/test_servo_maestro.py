@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from animatronic.servo.maestro import MaestroBus, set_multiple_targets, set_target
-from animatronic.show.model import Channel
+from animatronic.servo.bus import ServoChannel
 
 
 class FakeMaestro:
@@ -72,7 +72,7 @@ def test_compact_protocol_vectors():
 def test_frames_are_set_multiple_targets_per_run_of_channels(maestro):
     bus = MaestroBus(maestro.port)
     bus.open()
-    chans = [Channel(string="a", id=0), Channel(string="b", id=1), Channel(string="e", id=5)]
+    chans = [ServoChannel(name="a", id=0), ServoChannel(name="b", id=1), ServoChannel(name="e", id=5)]
     bus.configure(chans, speeds=np.array([1000.0, np.inf, 250.0]))
     setup = maestro.wait_for(24)
     # Set Speed (quarter-µs per 10 ms) and Set Acceleration 0 for each channel.
@@ -90,7 +90,7 @@ def test_present_reads_get_position(maestro):
     bus = MaestroBus(maestro.port)
     bus.open()
     try:
-        bus.configure([Channel(string="a", id=3), Channel(string="b", id=4), Channel(string="c", id=6)])
+        bus.configure([ServoChannel(name="a", id=3), ServoChannel(name="b", id=4), ServoChannel(name="c", id=6)])
         p = bus.present()
     finally:
         bus.close()
@@ -105,7 +105,7 @@ def test_channel_out_of_range_is_a_bus_error(maestro):
     bus.open()
     try:
         with pytest.raises(BusError, match="channel 30"):
-            bus.configure([Channel(string="a", id=30)])
+            bus.configure([ServoChannel(name="a", id=30)])
     finally:
         bus.close()
 

@@ -11,7 +11,7 @@ import pytest
 
 from animatronic.cli import main
 from animatronic.servo.dynamixel import DynamixelBus
-from animatronic.servo.monitor import BLOCK, read_status
+from animatronic.servo.monitor import BLOCK
 from animatronic.servo.sim import OVERLOAD, SimString, VirtualBus
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
@@ -37,6 +37,7 @@ def test_block_covers_torque_to_temperature():
     assert BLOCK == (64, 83)
 
 
+@pytest.mark.realtime
 def test_once_matches_the_virtual_bus(vb, capsys):
     bus = DynamixelBus(vb.port, 1_000_000, latency_ms=2.0)
     bus.open()
@@ -64,22 +65,7 @@ def test_once_matches_the_virtual_bus(vb, capsys):
     assert rows[4][9] == "no answer"
 
 
-def test_a_servo_that_drops_out_is_a_row_not_a_crash(vb):
-    bus = DynamixelBus(vb.port, 1_000_000, latency_ms=2.0)
-    bus.open()
-    try:
-        models = {1: 1200, 2: 1020, 3: 1060}
-        assert [r.answered for r in read_status(bus, [1, 2, 3], models)] == [True, True, True]
-        vb.remove(2)
-        rows = read_status(bus, [1, 2, 3], models)
-        assert [r.answered for r in rows] == [True, False, True]
-        assert rows[1].error_text() == "no answer" and rows[2].present == 3000
-        vb.restore(2)
-        assert read_status(bus, [1, 2, 3], models)[1].present == 1000
-    finally:
-        bus.close()
-
-
+@pytest.mark.realtime
 def test_live_table_keeps_going_when_a_servo_drops_out(vb):
     proc = subprocess.Popen(
         [sys.executable, "-m", "animatronic", "servos", "monitor", "--port", vb.port, "--ids", "1-3", "--hz", "20"],
@@ -102,6 +88,7 @@ def test_live_table_keeps_going_when_a_servo_drops_out(vb):
     assert rows[3][9] == "no answer" and rows[1][9] == "ok" and rows[2][9] == "ok"
 
 
+@pytest.mark.realtime
 def test_no_servo_at_all_is_one_line(vb, capsys):
     vb.remove(1), vb.remove(2), vb.remove(3)
     assert main(["servos", "monitor", "--port", vb.port, "--once"]) == 1

@@ -70,9 +70,9 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.fileio import check_output_path
     from animatronic.pipeline import render_show
     from animatronic.playback.audio import Transport, load_audio
-    from animatronic.playback.player import Player, bus_frames
+    from animatronic.playback.player import Player, bus_frames, servo_channels
     from animatronic.render import channels_for
-    from animatronic.servo import EXIT_FAULT, BusError, make_bus
+    from animatronic.servo import EXIT_FAULT, BusError, make_bus, port_units
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
 
     channels = channels_for(show, rig)
     spec = args.port or show.bus.port
-    bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=channels)
+    bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=servo_channels(channels, port_units(spec)))
     try:
         bus.open()
     except BusError as exc:
@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         try:
-            missing = bus.configure(channels, speeds=frames.speeds, watchdog_ms=WATCHDOG_MS)
+            missing = bus.configure(frames.servos, speeds=frames.speeds, watchdog_ms=WATCHDOG_MS)
         except BusError as exc:
             print(f"animatronic: error: {exc}", file=err)
             return EXIT_FAULT

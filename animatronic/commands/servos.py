@@ -97,11 +97,10 @@ def _with_bus(args: argparse.Namespace, what: str, fn):
 
 def open_port(args: argparse.Namespace, *, sim_ids: list[int] | None = None):
     """Open the bus of ``args.port`` (a virtual bus gets ``sim_ids``, default 1–9)."""
-    from animatronic.servo import make_bus
-    from animatronic.show.model import Channel
+    from animatronic.servo import ServoChannel, make_bus
 
     ids = sim_ids or list(range(1, 10))
-    channels = [Channel(string=str(i), id=i) for i in ids]
+    channels = [ServoChannel(id=i) for i in ids]
     bus = make_bus(args.port, baud=args.baud, channels=channels)
     bus.open()
     return bus

@@ -43,10 +43,10 @@ from animatronic.playback.audio import Transport
 from animatronic.playback.sender import SendLog, interval_errors, summary_ms, try_realtime, wait_until
 from animatronic.render import Frames, Units, channels_for, to_units
 from animatronic.rig import Rig
-from animatronic.servo.bus import BusError, PortGone, ServoBus, ServoErrors
+from animatronic.servo.bus import BusError, PortGone, ServoBus, ServoChannel, ServoErrors
 from animatronic.show.model import Channel, Show
 
-__all__ = ["BusFrames", "bus_frames", "Player", "PlayResult", "PlayStatus"]
+__all__ = ["BusFrames", "bus_frames", "servo_channels", "Player", "PlayResult", "PlayStatus"]
 
 
 @dataclass
@@ -67,6 +67,8 @@ class BusFrames:
     units : {"ticks", "us"}
     rate : float
     warnings : list of ShowWarning
+    servos : list of ServoChannel
+        What the bus needs of each channel, in its units (:func:`servo_channels`).
     """
 
     t: np.ndarray
@@ -77,6 +79,21 @@ class BusFrames:
     units: Units
     rate: float
     warnings: list[ShowWarning] = field(default_factory=list)
+    servos: list[ServoChannel] = field(default_factory=list)
+
+
+def servo_channels(channels: list[Channel], units: Units, rest: np.ndarray | None = None) -> list[ServoChannel]:
+    """The servo layer's view of show channels: id, limits and rest in bus ``units``,
+    protocol and model (``rest``: the rest pose if already converted, else each zero)."""
+    out = []
+    for j, c in enumerate(channels):
+        us = units == "us"
+        lo, hi, zero = (c.min_us, c.max_us, c.zero_us) if us else (c.min, c.max, c.zero)
+        out.append(ServoChannel(
+            id=c.id, name=c.string, min=float(lo), max=float(hi), rest=float(zero if rest is None else rest[j]),
+            protocol=int(getattr(c, "protocol", 2)), model=getattr(c, "model", None),
+        ))
+    return out
 
 
 def bus_frames(show: Show, rig: Rig, frames: Frames, units: Units) -> BusFrames:
@@ -91,7 +108,7 @@ def bus_frames(show: Show, rig: Rig, frames: Frames, units: Units) -> BusFrames:
     ])
     return BusFrames(
         t=frames.t, values=values, rest=rest[0], speeds=mm_s * per_mm, channels=channels,
-        units=units, rate=frames.rate, warnings=warnings,
+        units=units, rate=frames.rate, warnings=warnings, servos=servo_channels(channels, units, rest[0]),
     )
 
 

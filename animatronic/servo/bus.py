@@ -1,8 +1,12 @@
 """The servo-bus interface shared by Dynamixel, Maestro and the virtual bus.
 
-A bus is opened, configured for the show's channels, sent one frame at a time (a value
-per channel, in the bus's own units: Dynamixel ticks or Maestro microseconds), read back
-when it can, and closed. The player only ever talks to this interface.
+A bus is opened, configured for its channels, sent one frame at a time (a value per
+channel, in the bus's own units: Dynamixel ticks or Maestro microseconds), read back when
+it can, and closed. The player only ever talks to this interface.
+
+The servo layer takes numbers, not shows: a :class:`ServoChannel` says per column of a
+frame which servo it is, its limits and rest in bus units, and (Dynamixel) its protocol
+and model. Whoever knows the show builds them (``animatronic.playback.servo_channels``).
 
 Errors
 ------
@@ -17,14 +21,14 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 
-from animatronic.render import Units
-from animatronic.show.model import Channel
+__all__ = ["BusError", "PortGone", "ServoInfo", "ServoErrors", "ServoBus", "ServoChannel", "Units", "EXIT_FAULT"]
 
-__all__ = ["BusError", "PortGone", "ServoInfo", "ServoErrors", "ServoBus", "EXIT_FAULT"]
+#: What :meth:`ServoBus.send` takes: Dynamixel ticks or Maestro microseconds.
+Units = Literal["ticks", "us"]
 
 #: Exit status when the hardware fails (the port vanished, a strict start found a servo missing).
 EXIT_FAULT = 1
@@ -36,6 +40,40 @@ class BusError(Exception):
 
 class PortGone(BusError):
     """The port went away while in use (USB unplugged, adapter reset, virtual bus closed)."""
+
+
+@dataclass(frozen=True)
+class ServoChannel:
+    """One column of a frame, as the servo layer needs it: numbers in bus units.
+
+    Attributes
+    ----------
+    id : int
+        Servo id (Maestro: channel number).
+    name : str
+        What messages call it (the string it pulls: ``"e"``).
+    min, max : float
+        Position limits in bus units (ticks or µs); Dynamixel servos get them as their
+        position limits.
+    rest : float
+        The rest pose (zero pull) in bus units; a virtual servo powers up there.
+    protocol : {1, 2}
+        Dynamixel protocol the servo speaks (1.0: AX, MX with 1.0 firmware).
+    model : str or None
+        The model expected at that id (``"AX-12A"``); ``None``: whatever answers.
+    """
+
+    id: int
+    name: str = ""
+    min: float = 0.0
+    max: float = 4095.0
+    rest: float = 2048.0
+    protocol: int = 2
+    model: str | None = None
+
+    def label(self) -> str:
+        """``"servo 5 (string e)"`` for messages."""
+        return f"servo {self.id}" + (f" (string {self.name})" if self.name else "")
 
 
 @dataclass(frozen=True)
@@ -78,7 +116,7 @@ class ServoBus(ABC):
         What :meth:`send` takes (see :func:`animatronic.render.to_units`).
     port : str
         Where the bus is, for messages.
-    channels : list of Channel
+    channels : list of ServoChannel
         As given to :meth:`configure`, one per column of a frame.
     active : np.ndarray of bool, shape=(n_channels,)
         Channels that answered at start (a missing servo is left out of every frame).
@@ -93,7 +131,7 @@ class ServoBus(ABC):
 
     def __init__(self, port: str) -> None:
         self.port = port
-        self.channels: list[Channel] = []
+        self.channels: list[ServoChannel] = []
         self.active = np.zeros(0, dtype=bool)
         self.errors: dict[int, ServoErrors] = {}
 
@@ -109,13 +147,13 @@ class ServoBus(ABC):
         return []
 
     @abstractmethod
-    def configure(self, channels: Sequence[Channel], *, speeds: np.ndarray | None = None, watchdog_ms: float = 0.0) -> list[int]:
+    def configure(self, channels: Sequence[ServoChannel], *, speeds: np.ndarray | None = None, watchdog_ms: float = 0.0) -> list[int]:
         """Prepare the servos of ``channels`` for a show.
 
         Parameters
         ----------
-        channels : sequence of Channel
-            One per frame column; ``Channel.id`` is the servo id (Maestro: channel).
+        channels : sequence of ServoChannel
+            One per frame column; ``id`` is the servo id (Maestro: channel).
         speeds : np.ndarray, shape=(n_channels,), optional
             Speed limit per channel in bus units per second (set on the device where it
             has a profile; ``inf`` or ``None``: no limit).
@@ -156,5 +194,5 @@ class ServoBus(ABC):
         """``"servo 5 (string e)"`` for messages."""
         for ch in self.channels:
             if ch.id == dxl_id:
-                return f"servo {dxl_id} (string {ch.string})"
+                return ch.label()
         return f"servo {dxl_id}"

@@ -22,8 +22,7 @@ import numpy as np
 import serial
 
 from animatronic.errors import UserError
-from animatronic.servo.bus import BusError, PortGone, ServoBus, ServoErrors
-from animatronic.show.model import Channel
+from animatronic.servo.bus import BusError, PortGone, ServoBus, ServoChannel, ServoErrors
 
 __all__ = ["MaestroBus", "set_target", "set_multiple_targets", "quarter_us"]
 
@@ -112,11 +111,11 @@ class MaestroBus(ServoBus):
         except _PORT_ERRORS as exc:
             raise PortGone(f"port {self.port} went away ({exc})") from None
 
-    def configure(self, channels: Sequence[Channel], *, speeds: np.ndarray | None = None, watchdog_ms: float = 0.0) -> list[int]:
+    def configure(self, channels: Sequence[ServoChannel], *, speeds: np.ndarray | None = None, watchdog_ms: float = 0.0) -> list[int]:
         self.channels = list(channels)
         for ch in self.channels:
             if not 0 <= ch.id <= 23:
-                raise BusError(f"string {ch.string}: Maestro channel {ch.id} does not exist (0..23)")
+                raise BusError(f"string {ch.name}: Maestro channel {ch.id} does not exist (0..23)")
         self.errors = {ch.id: ServoErrors() for ch in self.channels}
         self.active = np.ones(len(self.channels), dtype=bool)
         self._runs = _runs([ch.id for ch in self.channels])

@@ -123,10 +123,11 @@ def open_live_servos(show: Show, rig: Rig, port: str) -> Any:
     UserError
         The bus cannot be opened or no servo answers.
     """
+    from animatronic.playback.player import servo_channels
     from animatronic.render import channels_for
-    from animatronic.servo import BusError, make_bus
+    from animatronic.servo import BusError, make_bus, port_units
 
-    channels = channels_for(show, rig)
+    channels = servo_channels(channels_for(show, rig), port_units(port))
     bus = make_bus(port, baud=show.bus.baud, channels=channels)
     try:
         bus.open()
