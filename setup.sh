@@ -24,4 +24,8 @@ if [ ! -x .venv/bin/python ]; then
   .venv/bin/python -m pip install -q --upgrade pip
 fi
 .venv/bin/python -m pip install -q -e '.[test]'
+# pypot: an independent Dynamixel client for the compatibility tests (tests/test_servo_compat.py).
+# Without its dependencies: they include the GUI opencv-contrib-python, which would overwrite
+# the headless OpenCV of this project; its dynamixel package needs only numpy and pyserial.
+.venv/bin/python -m pip install -q --no-deps 'pypot==5.0.2'
 echo "setup: done (.venv/bin/animatronic)" >&2

@@ -222,7 +222,7 @@ _P1_AX = [(26, 1, "cw_compliance_margin"), (27, 1, "ccw_compliance_margin"), (28
 _P1_MX = [(20, 2, "multi_turn_offset"), (22, 1, "resolution_divider"), (26, 1, "d_gain"), (27, 1, "i_gain"),
           (28, 1, "p_gain"), (50, 2, "realtime_tick"), (73, 1, "goal_acceleration")]
 _P1_MX_CURRENT = [(68, 2, "current"), (70, 1, "torque_control_mode_enable"), (71, 2, "goal_torque")]
-_P1_DEFAULTS = {"baud_rate": 1, "return_delay_time": 250, "status_return_level": 2, "alarm_led": 36, "shutdown": 36,
+_P1_DEFAULTS = {"id": 1, "baud_rate": 1, "return_delay_time": 250, "status_return_level": 2, "alarm_led": 36, "shutdown": 36,
                 "cw_compliance_margin": 1, "ccw_compliance_margin": 1, "cw_compliance_slope": 32,
                 "ccw_compliance_slope": 32, "resolution_divider": 1, "present_temperature": 30}
 
