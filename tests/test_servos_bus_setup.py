@@ -98,3 +98,22 @@ def test_a_port_that_will_not_open_is_one_line_and_exit_1(argv, capsys):
     assert main(["servos", *argv, "--port", "/dev/null"]) == 1  # exists, but is no serial port
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "cannot open /dev/null" in err and "Traceback" not in err
+
+
+# -- play and the frame budget ------------------------------------------------------------------
+
+
+@pytest.mark.realtime
+def test_play_refuses_a_show_whose_frames_do_not_fit_the_wire(simple_show, capsys):
+    # Nine XL330s at 57 600 baud: a Sync Write of Goal Position is 59 bytes = 10.2 ms > 10 ms.
+    assert main(["play", str(simple_show), "--port", "sim", "--baud", "57600", "--no-audio", "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "one frame for 9 servos takes 10.24 ms on the wire at 57600 baud, longer than the 10.00 ms" in err[-1]
+
+
+@pytest.mark.realtime
+def test_play_warns_when_the_read_back_does_not_fit(simple_show, capsys):
+    assert main(["play", str(simple_show), "--port", "sim", "--baud", "57600", "--rate", "50", "--no-audio",
+                 "-q", "--end", "0.1"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: at 57600 baud the read-back of 9 servos (17.88 ms) does not fit between frames (9.76 ms free)" in err

@@ -127,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         advice = _latency_advice(bus)
         if advice:
             print(f"tip: {advice}", file=err)
+        _check_budget(bus, frames.rate, args.monitor_hz, err)
         for dxl_id in missing:
             print(f"{'error' if args.strict else 'warning'}: {bus.id_name(dxl_id)} did not answer on {bus.port}"
                   + ("" if args.strict else "; the show goes on without it"), file=err)
@@ -169,6 +170,27 @@ def run(args: argparse.Namespace) -> int:
         transport.close()
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def _check_budget(bus, rate: float, monitor_hz: float, err) -> None:
+    """Refuse a show whose frames cannot cross the wire in time; warn when the read-back
+    that notices lost servos does not fit between frames."""
+    from animatronic.errors import UserError
+
+    budget = getattr(bus, "budget", None)
+    if budget is None or not bus.active.any():
+        return
+    b = budget(rate, monitor=monitor_hz > 0)
+    n = int(bus.active.sum())
+    if not b.fits:
+        raise UserError(
+            f"one frame for {n} servos takes {b.write_ms:.2f} ms on the wire at {bus.baud} baud, longer than the "
+            f"{b.period_ms:.2f} ms between frames at {rate:g} Hz; raise the servos' baud rate "
+            f"(animatronic servos set-baud) or lower --rate", where="--rate")
+    if monitor_hz > 0 and not b.read_fits:
+        print(f"warning: at {bus.baud} baud the read-back of {n} servos ({b.read_ms:.2f} ms) does not fit between "
+              f"frames ({b.period_ms - b.write_ms:.2f} ms free); a lost servo may go unnoticed (--monitor-hz 0 "
+              f"turns the read-back off, a higher baud rate makes room)", file=err)
 
 
 def _latency_advice(bus) -> str | None:

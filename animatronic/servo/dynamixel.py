@@ -59,7 +59,7 @@ _RETRY_S = 2.0
 #: X-series firmware that has Fast Sync Read and Fast Bulk Read.
 FAST_READ_FIRMWARE = 45
 #: Extra reply timeout on a pseudo-terminal (see :class:`DynamixelBus`).
-PTY_SLACK_MS = 25.0
+PTY_SLACK_MS = 100.0
 
 
 def _is_pty(port: str) -> bool:
@@ -436,7 +436,7 @@ class DynamixelBus(ServoBus):
             pack = struct.Struct({(4, True): "<i", (4, False): "<I", (2, True): "<h", (2, False): "<H"}[(size, signed)])
             self._groups.append((gw, members, pack))
         self._misses = {i: 0 for i in self._ids}
-        self.fast_read = all(self.firmware.get(i, 0) >= FAST_READ_FIRMWARE for i in self._ids if self._protocol(i) == 2)
+        self.fast_read = self.supports_fast_read([i for i in self._ids if self._protocol(i) == 2])
         return missing
 
     def _setup_servo(self, ch: ServoChannel, speed: float | None, watchdog_ms: float) -> list[str]:
@@ -586,6 +586,21 @@ class DynamixelBus(ServoBus):
             last = max((k for k, i in enumerate(ids) if i in got), default=-1)
             missing = [i for i in ids[:last] if i not in got]
         return got, missing, cut
+
+    def supports_fast_read(self, ids: Sequence[int]) -> bool:
+        """Whether every servo of ``ids`` has Fast Sync Read (Protocol 2.0, firmware 45 or
+        later; read from the servo once when no broadcast ping told it)."""
+        for i in ids:
+            if self._protocol(i) != 2:
+                return False
+            if i not in self.firmware:
+                fw = self.read(i, "firmware_version")
+                if fw is None:
+                    return False
+                self.firmware[i] = fw
+            if self.firmware[i] < FAST_READ_FIRMWARE:
+                return False
+        return True
 
     def _count_corrupt(self, dxl_id: int | None) -> None:
         self.corrupt_packets += 1

@@ -1,9 +1,11 @@
-"""What each Dynamixel servo on a bus is doing, read with one Sync Read per refresh.
+"""What each Dynamixel servo on a bus is doing, read with one Fast Sync Read per refresh.
 
-One Sync Read of the control table from Torque Enable (64) to Present Temperature (146)
-gives, per servo, torque, hardware error status, goal, moving, present current (or load),
-present position, input voltage and temperature: 83 bytes, one status packet per servo.
-A servo that does not answer becomes a row that says so; it never stops the others.
+One read of the control table from Torque Enable (64) to Present Temperature (146) gives,
+per servo, torque, hardware error status, goal, moving, present current (or load), present
+position, input voltage and temperature: 83 bytes. Where every servo has it (X-series,
+firmware 45 and later) it is a Fast Sync Read, one status packet for all of them; else a
+Sync Read, one status packet each. A servo that does not answer becomes a row that says
+so; it never stops the others. (Protocol 2.0 servos: the 1.0 tables are laid out otherwise.)
 """
 
 from __future__ import annotations
@@ -82,7 +84,7 @@ def read_status(bus, ids: Sequence[int], models: Mapping[int, int] | None = None
     Raises :class:`~animatronic.servo.bus.PortGone` only when the port itself is gone.
     """
     models = models or {}
-    got, _ = bus.sync_read(list(ids), *BLOCK)
+    got, _ = bus.sync_read(list(ids), *BLOCK, fast=bus.supports_fast_read(ids))
     out = []
     for i in ids:
         data = got.get(i)

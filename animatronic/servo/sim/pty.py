@@ -10,7 +10,7 @@ before, then spins the last fraction of a millisecond.
 With a ``baud`` the bus also checks the line rate: the client's pseudo-terminal speed
 (set by pyserial through termios, read back on the master end) must equal a servo's Baud
 Rate, or the servo does not hear it, as on a real bus. The wire time is always counted at
-the client's line rate.
+the client's line rate, from when the client wrote (:func:`pty_latency`).
 
 A client's flush and a real adapter
 -----------------------------------
@@ -50,7 +50,7 @@ from animatronic.servo import controltable as ct
 from animatronic.servo.sim.model import SimServo, SimString
 from animatronic.servo.sim.server import CONTROL, Reply, SimServer
 
-__all__ = ["VirtualBus", "line_rate", "make_server"]
+__all__ = ["VirtualBus", "line_rate", "make_server", "pty_latency"]
 
 #: termios speed constants → bit rates (what pyserial set on the pseudo-terminal).
 _RATES = sorted({*ct.BAUD_CODES.values(), *ct.BAUD_CODES_1.values()})
@@ -87,20 +87,55 @@ def make_server(config: Mapping[str, Any], now: float | None = None) -> SimServe
     return server
 
 
-def _serve(master: int, conn: Any, server: SimServer) -> None:
+def pty_latency(master: int, slave: int, n: int = 60) -> tuple[float, float]:
+    """A lower bound (s) of the time bytes take through the pseudo-terminal, slave → master
+    (a client's write reaching the bus) and master → slave (a reply reaching the client).
+
+    The kernel moves pty bytes through a work queue, tens of microseconds even on an idle
+    machine. The bus counts a packet's wire time from when it was written (read time minus
+    the inward bound) and writes each reply that much before it is due (the outward
+    bound), so a reply reaches the client about when its last byte would have crossed the
+    wire. Each direction is timed by spinning on a non-blocking read, as the SDK reads;
+    half the least of ``n`` samples is kept, so that a reply is not early.
+    """
+    best = [float("inf"), float("inf")]
+    for fd in (master, slave):
+        os.set_blocking(fd, False)
+    try:
+        for _ in range(n):
+            for k, (w, r) in enumerate(((slave, master), (master, slave))):
+                t = time.monotonic()
+                os.write(w, b"\x00")
+                while time.monotonic() - t < 0.01:
+                    try:
+                        if os.read(r, 64):
+                            break
+                    except BlockingIOError:
+                        pass
+                best[k] = min(best[k], time.monotonic() - t)
+    finally:
+        for fd in (master, slave):
+            os.set_blocking(fd, True)
+    return best[0] / 2, best[1] / 2
+
+
+def _serve(master: int, conn: Any, server: SimServer, latency: tuple[float, float] = (0.0, 0.0)) -> None:
     """Answer the pseudo-terminal and the control channel until told to stop.
 
     Blocks in ``select`` while nothing is due: the loop costs nothing while the bus is
-    idle. Replies go out in order, each at its :attr:`Reply.at`.
+    idle. Replies go out in order, each at its :attr:`Reply.at` less the pseudo-terminal's
+    outward latency (:func:`pty_latency`).
     """
+    inward, outward = latency
     pending: deque[Reply] = deque()
     cfd = conn.fileno()
     while True:
         timeout = None
         if pending:
-            timeout = pending[0].at - time.monotonic()
+            due = pending[0].at - outward
+            timeout = due - time.monotonic()
             if timeout <= _SPIN_S:
-                while time.monotonic() < pending[0].at:
+                while time.monotonic() < due:
                     pass
                 os.write(master, pending.popleft().data)
                 continue
@@ -113,7 +148,7 @@ def _serve(master: int, conn: Any, server: SimServer) -> None:
                 return
             now = time.monotonic()
             server.line_baud = line_rate(master)
-            pending.extend(server.receive(data, now))
+            pending.extend(server.receive(data, now, sent=now - inward))
         if cfd in ready:
             try:
                 name, args = conn.recv()
@@ -158,10 +193,11 @@ def _child_main(conn: Any) -> None:
     config = conn.recv()
     master, slave, path = _open_pty()
     server = make_server(config)
+    latency = pty_latency(master, slave) if config.get("wire", True) else (0.0, 0.0)
     gc.freeze()  # what exists now never needs collecting: keep collections short
     conn.send(("ready", path))
     try:
-        _serve(master, conn, server)
+        _serve(master, conn, server, latency)
     finally:
         # Closing the master is what a vanished port looks like to the client (EIO).
         os.close(master)

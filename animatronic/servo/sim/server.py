@@ -126,12 +126,14 @@ class SimServer:
         """Seconds per byte at the line rate."""
         return wire_bytes_s(self.line_baud or self.baud)
 
-    def receive(self, data: bytes, now: float) -> list[Reply]:
-        """Take the bytes read at ``now``; return what the servos send back, and when."""
+    def receive(self, data: bytes, now: float, *, sent: float | None = None) -> list[Reply]:
+        """Take the bytes read at ``now`` (that left the client at ``sent``, if known:
+        their wire time counts from then); return what the servos send back, and when."""
         self._out = []
         self._now = now
+        start = now if sent is None else min(sent, now)
         for p in self.reader.feed(data, now):
-            end = max(now, self._line_free) + (len(p.raw) * self.byte_s() if self.wire else 0.0)
+            end = max(start, self._line_free) + (len(p.raw) * self.byte_s() if self.wire else 0.0)
             self._line_free = end
             if isinstance(p, Corrupt):
                 self.tally["corrupt_in"] += 1
