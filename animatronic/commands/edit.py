@@ -23,7 +23,8 @@ generator, and a status line.
   ctrl+z undo  ctrl+y redo  ctrl+s save  q quit  ? help  ctrl+p every command
 
 Unsaved edits are copied to .SHOW.recovery beside the show a moment after each edit; if
-the editor or the terminal dies, the next 'animatronic edit SHOW' offers to restore them.
+the editor or the terminal dies, the next 'animatronic edit SHOW' offers to restore them
+(or keeps the file for later). Only a save, an explicit discard or a clean quit removes it.
 Your own gestures are saved in $ANIMATRONIC_GESTURES or ~/.config/animatronic/gestures.
 
 Audio plays through the sound card, or with --audio null on miniaudio's null device

@@ -9,7 +9,9 @@ command palette list the same actions as the keys.
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
+import functools
 import gc
 import threading
 from collections.abc import Callable
@@ -32,7 +34,7 @@ from animatronic.tui.draw import format_time
 from animatronic.tui.edits import EditError, ShowEditor, display_range, value_range
 from animatronic.tui.gestures import Gesture, capture_gesture, gesture_library, save_gesture
 from animatronic.tui.inspector import Inspector, parse_number, parse_value
-from animatronic.tui.recovery import TrackTexts, discard_recovery, read_recovery, write_recovery
+from animatronic.tui.recovery import RecoveryKeeper, read_recovery, recovery_files, recovery_problem
 from animatronic.tui.screens import AddTrackScreen, GestureScreen, HelpScreen, NameScreen, QuitScreen, RecoveryScreen
 from animatronic.tui.timeline import Timeline
 from animatronic.tui.transport import ClockTransport, Transport
@@ -146,13 +148,15 @@ class EditorApp(App[None]):
         # Textual writes the screen) for a moment while they probe the devices.
         self.transport, self._transport_note = self._open_transport()
         self.gestures: list[Gesture] = []
-        self._recovery_lock = threading.Lock()
-        self._texts = TrackTexts()
         self._analysis_lock = threading.Lock()
         self._busy = ""
+        self.recovery: RecoveryKeeper | None = None
         self._recovery_timer: Any = None
-        self._recovery_serial = -1
-        self._seen_version = -1
+        # True while this session's recovery file holds edits restored from an earlier
+        # session: it is kept even when the show is back as saved (undo), until a save,
+        # a discard or a clean quit.
+        self._adopted = False
+        self._seen_version = self.editor.version
         self._status_t = -1.0
         self.playhead_updates = 0
         self._notes = list(notes or [])
@@ -200,12 +204,22 @@ class EditorApp(App[None]):
         for n in ([note] if note else []) + self._notes:
             self.notify(n, severity="warning")
         self._load_gestures()
+        # Recovery files left by earlier sessions, listed before this one can write its own.
+        self._found_recovery = recovery_files(self.path)
+        loop = asyncio.get_running_loop()
+
+        def recovery_error(msg: str) -> None:  # on the keeper's thread; never wait for the UI
+            if not loop.is_closed():
+                loop.call_soon_threadsafe(functools.partial(self.notify, msg, severity="error"))
+
+        self.recovery = RecoveryKeeper(self.path, on_error=recovery_error)
         self._after_change()
+        self._regenerate_if_needed()
         # A long show is ~10^5 keyframe objects that live as long as the editor: moving
         # them out of the garbage collector's generations keeps its passes (which would
         # cost a few ms per repaint) short.
         gc.freeze()
-        self._warm_recovery(list(self.show.tracks))
+        self.recovery.warm(list(self.show.tracks))
         self.set_interval(1.0 / self.tick_hz, self._tick)
         self.call_after_refresh(self._check_recovery)
 
@@ -238,6 +252,11 @@ class EditorApp(App[None]):
 
     def on_unmount(self) -> None:
         self.transport.close()
+        if self.recovery is not None:
+            if self._recovery_timer is not None:  # an edit of the last moment: keep it
+                self._recovery_timer.stop()
+                self._write_recovery()
+            self.recovery.close()
 
     # -- workers: waveform, generated tracks, recovery --------------------------------------------
 
@@ -352,63 +371,74 @@ class EditorApp(App[None]):
         self._recovery_timer = self.set_timer(self.recovery_delay, self._write_recovery)
 
     def _write_recovery(self) -> None:
-        # Edits replace track objects instead of changing them, so a shallow copy is a
-        # consistent snapshot that a thread may serialise while the user goes on editing.
-        snap = dataclasses.replace(self.show, tracks=list(self.show.tracks))
-        self._recovery_worker(snap, self.editor.dirty, self.editor.version)
-
-    @work(thread=True, group="recovery")
-    def _recovery_worker(self, snap: Show, dirty: bool, version: int) -> None:
-        with self._recovery_lock:
-            if version < self._recovery_serial:
-                return
-            self._recovery_serial = version
-            try:
-                if dirty:
-                    write_recovery(snap, self.path, texts=self._texts)
-                else:
-                    discard_recovery(self.path)
-            except OSError as exc:
-                self.call_from_thread(self.notify, f"cannot write the recovery file: {exc}", severity="error")
+        self._recovery_timer = None
+        if self.recovery is None:
+            return
+        if self.editor.dirty:
+            # Edits replace track objects instead of changing them, so a shallow copy is a
+            # consistent snapshot that the keeper's thread may serialise while the user
+            # goes on editing.
+            self.recovery.write(dataclasses.replace(self.show, tracks=list(self.show.tracks)))
+        elif not self._adopted:
+            self.recovery.drop()  # undone back to the saved show: nothing to recover
 
     def flush_recovery(self) -> None:
-        """Write the recovery file now (tests; before risky operations)."""
+        """Write the recovery file now and wait for it (tests; before risky operations)."""
+        if self._recovery_timer is not None:
+            self._recovery_timer.stop()
+        self._write_recovery()
+        if self.recovery is not None:
+            self.recovery.flush()
+
+    def _drop_recovery(self) -> None:
+        """The edits are saved or thrown away on purpose: this session's file goes."""
         if self._recovery_timer is not None:
             self._recovery_timer.stop()
             self._recovery_timer = None
-        with self._recovery_lock:
-            self._recovery_serial = self.editor.version
-            if self.editor.dirty:
-                write_recovery(self.show, self.path, texts=self._texts)
-            else:
-                discard_recovery(self.path)
-
-    @work(thread=True, group="recovery")
-    def _warm_recovery(self, tracks: list) -> None:
-        # Serialise every track once while the user looks at the show, so that the
-        # recovery file written after the first edit only has to serialise that edit.
-        with self._recovery_lock:
-            for tr in tracks:
-                self._texts.text(tr)
+        self._adopted = False
+        if self.recovery is not None:
+            self.recovery.drop()
 
     def _check_recovery(self) -> None:
-        rec = read_recovery(self.path, self.editor.rig)
-        if rec is None:
-            return
-        if rec.show.tracks == self.show.tracks:
-            discard_recovery(self.path)
+        """Offer the newest recovery file of an earlier session (then the next, if discarded)."""
+        found = self._found_recovery
+        while found:
+            path = found[0]
+            rec = read_recovery(self.path, self.editor.rig, path)
+            if rec is None:
+                found.pop(0)
+                if path.exists():
+                    why = recovery_problem(path, self.editor.rig) or "unreadable"
+                    self.notify(f"recovery file {path.name} cannot be read ({why}); it is left as it is", severity="warning")
+                continue
+            if rec.show.tracks == self.show.tracks:  # nothing in it that the show lacks
+                found.pop(0)
+                assert self.recovery is not None
+                self.recovery.discard(path)
+                continue
+            break
+        else:
             return
         note = "The show file was saved again since then." if not rec.same_base else "The show file is as it was when they were made."
+        more = len(found) - 1
+        if more:
+            note += f" ({more} older recovery file{'s' * (more > 1)} after this one.)"
 
         def done(choice: str | None) -> None:
+            assert self.recovery is not None
+            found.pop(0)
             if choice == "restore":
                 self.editor.replace_tracks(rec.show.tracks, "restore recovered edits")
-                self.editor.mark_dirty()
+                self.recovery.adopt(path)
+                self._adopted = True
                 self._after_change()
                 self.notify("recovered edits restored (ctrl+z undoes; ctrl+s saves)")
             elif choice == "discard":
-                discard_recovery(self.path)
-                self.notify("recovery file discarded")
+                self.recovery.discard(path)
+                self.notify(f"recovery file {path.name} discarded")
+                self.call_after_refresh(self._check_recovery)
+            else:
+                self.notify(f"kept {path.name} for later: the next 'animatronic edit' offers it again", timeout=4)
 
         self.push_screen(RecoveryScreen(self.path.name, rec.modified.strftime("%Y-%m-%d %H:%M:%S"), note), done)
 
@@ -749,17 +779,14 @@ class EditorApp(App[None]):
             self.notify(f"not saved: {exc}", severity="error")
             return False
         self.editor.mark_saved()
-        if self._recovery_timer is not None:
-            self._recovery_timer.stop()
-        with self._recovery_lock:
-            self._recovery_serial = self.editor.version
-            discard_recovery(self.path)
+        self._drop_recovery()
         self._after_change()
         self.notify(f"saved {self.path}", timeout=2)
         return True
 
     async def action_quit(self) -> None:
         if not self.editor.dirty:
+            self._drop_recovery()  # a clean quit (files of other sessions stay)
             self.exit()
             return
 
@@ -768,11 +795,7 @@ class EditorApp(App[None]):
                 if self.action_save():
                     self.exit()
             elif choice == "discard":
-                if self._recovery_timer is not None:
-                    self._recovery_timer.stop()
-                with self._recovery_lock:
-                    self._recovery_serial = 1 << 60
-                    discard_recovery(self.path)
+                self._drop_recovery()
                 self.exit()
 
         self.push_screen(QuitScreen(self.path.name), done)

@@ -2,13 +2,23 @@
 
 While a show has unsaved edits the editor keeps a copy of it beside the show, in
 ``.<name>.show.recovery`` (a complete show file, written atomically a moment after every
-edit). Saving or quitting on purpose removes it; finding one when the show is opened means
-the last session ended without either, and the editor offers to restore it.
+edit). Finding one when the show is opened means the last session ended without saving or
+quitting on purpose, and the editor offers to restore it.
+
+A session only ever removes a recovery file it wrote (or restored from) itself, and only
+when the user saves, discards on purpose or quits cleanly; a file found at start is left
+exactly as it is until the user restores or discards it ("not now" keeps it, and this
+session's own edits then go to ``.<name>.show.recovery-2``, the first free name).
+:class:`RecoveryKeeper` does the file work on a thread of its own, so that writing a
+1-hour show never holds up the keyboard.
 """
 
 from __future__ import annotations
 
 import hashlib
+import queue
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
@@ -18,13 +28,35 @@ from animatronic.fileio import atomic_write_text
 from animatronic.rig import Rig
 from animatronic.show import Show, Track, dumps_show, loads_show
 
-__all__ = ["recovery_path", "write_recovery", "read_recovery", "discard_recovery", "Recovery", "TrackTexts"]
+__all__ = [
+    "recovery_path", "recovery_files", "write_recovery", "read_recovery", "discard_recovery", "Recovery",
+    "RecoveryKeeper", "TrackTexts",
+]
 
 _HEADER = "# animatronic editor recovery file: unsaved edits of {name} (based on sha256 {sha})\n"
 
 
-def recovery_path(show_path: Path) -> Path:
-    return show_path.with_name(f".{show_path.name}.recovery")
+def recovery_path(show_path: Path, n: int = 1) -> Path:
+    """``.NAME.show.recovery`` (``n`` = 1), or ``.NAME.show.recovery-N``."""
+    return show_path.with_name(f".{show_path.name}.recovery" + (f"-{n}" if n > 1 else ""))
+
+
+def recovery_files(show_path: Path) -> list[Path]:
+    """Every recovery file of a show, newest first."""
+    base = recovery_path(show_path).name
+    found = []
+    for p in show_path.parent.glob(f"{glob_escape(base)}*"):
+        tail = p.name[len(base):]
+        if tail == "" or (tail.startswith("-") and tail[1:].isdigit()):
+            try:
+                found.append((p.stat().st_mtime, p))
+            except OSError:
+                continue
+    return [p for _, p in sorted(found, key=lambda x: (-x[0], x[1].name))]
+
+
+def glob_escape(name: str) -> str:
+    return "".join(f"[{c}]" if c in "*?[" else c for c in name)
 
 
 def _sha(path: Path) -> str:
@@ -65,9 +97,9 @@ class TrackTexts:
         return head + "".join("\n" + t for t in texts)
 
 
-def write_recovery(show: Show, show_path: Path, *, texts: TrackTexts | None = None) -> Path:
+def write_recovery(show: Show, show_path: Path, *, texts: TrackTexts | None = None, path: Path | None = None) -> Path:
     """Write the show's current state to its recovery file (atomically)."""
-    p = recovery_path(show_path)
+    p = path or recovery_path(show_path)
     body = texts.dumps(show) if texts is not None else dumps_show(show)
     atomic_write_text(p, _HEADER.format(name=show_path.name, sha=_sha(show_path)) + body)
     return p
@@ -84,13 +116,13 @@ class Recovery:
     same_base: bool
 
 
-def read_recovery(show_path: Path, rig: Rig) -> Recovery | None:
-    """The recovery file of a show, if there is one that differs from the saved show.
+def read_recovery(show_path: Path, rig: Rig, path: Path | None = None) -> Recovery | None:
+    """A recovery file of a show (``path``, by default ``.NAME.show.recovery``).
 
-    A recovery file that cannot be read is left alone (returns None): it is never deleted
-    behind the user's back.
+    Returns None when there is none, or when it cannot be read: such a file is left
+    alone, never deleted behind the user's back (:func:`recovery_problem` says why).
     """
-    p = recovery_path(show_path)
+    p = path or recovery_path(show_path)
     if not p.exists():
         return None
     try:
@@ -104,8 +136,145 @@ def read_recovery(show_path: Path, rig: Rig) -> Recovery | None:
     return Recovery(path=p, show=show, modified=datetime.fromtimestamp(p.stat().st_mtime), same_base=same)
 
 
-def discard_recovery(show_path: Path) -> None:
+def recovery_problem(path: Path, rig: Rig) -> str | None:
+    """Why a recovery file cannot be read (None if it can)."""
     try:
-        recovery_path(show_path).unlink()
+        loads_show(path.read_text(encoding="utf-8"), file=path, rig=rig)
+    except (OSError, UnicodeDecodeError) as exc:
+        return str(exc)
+    except UserError as exc:
+        return str(exc)
+    return None
+
+
+def discard_recovery(show_path: Path, path: Path | None = None) -> None:
+    try:
+        (path or recovery_path(show_path)).unlink()
     except FileNotFoundError:
         pass
+
+
+class RecoveryKeeper:
+    """Writes and removes this session's recovery file, on a thread of its own.
+
+    Every call returns at once; the thread does the work in order, and of several writes
+    waiting only the newest is done. Files found when the session started belong to the
+    user, not to this session: they are never written over and removed only through
+    :meth:`discard` (the user said so).
+
+    Parameters
+    ----------
+    show_path : Path
+    on_error : callable, optional
+        Called on the keeper's thread with a message when a file cannot be written.
+    """
+
+    def __init__(self, show_path: Path, *, on_error: Callable[[str], None] | None = None) -> None:
+        self.show_path = show_path
+        self.on_error = on_error
+        self.texts = TrackTexts()
+        #: The file this session writes to (chosen at the first write), or None.
+        self.own: Path | None = None
+        self._q: queue.SimpleQueue[tuple[str, object]] = queue.SimpleQueue()
+        self._idle = threading.Event()
+        self._idle.set()
+        self._pending = 0
+        self._count_lock = threading.Lock()
+        self._thread = threading.Thread(target=self._run, name="recovery", daemon=True)
+        self._thread.start()
+        #: Seconds each write took (for the benchmark).
+        self.write_seconds: list[float] = []
+
+    # -- called from the UI thread -----------------------------------------------------------
+
+    def write(self, show: Show) -> None:
+        """Copy ``show`` (a snapshot: its track list must not change afterwards) to the file."""
+        self._put("write", show)
+
+    def drop(self) -> None:
+        """Remove this session's own file (after a save, a discard or a clean quit)."""
+        self._put("drop", None)
+
+    def discard(self, path: Path) -> None:
+        """Remove a recovery file the user chose to discard."""
+        self._put("discard", path)
+
+    def adopt(self, path: Path) -> None:
+        """Make a found file this session's own (its edits were restored): later writes go
+        there, and a save removes it."""
+        self._put("adopt", path)
+
+    def warm(self, tracks: list[Track]) -> None:
+        """Serialise tracks ahead of time, so the first write after an edit is quick."""
+        self._put("warm", tracks)
+
+    def flush(self, timeout: float | None = 10.0) -> bool:
+        """Wait until everything asked so far is done."""
+        return self._idle.wait(timeout)
+
+    def close(self, timeout: float | None = 10.0) -> None:
+        self._put("stop", None)
+        self._thread.join(timeout)
+
+    # -- the thread ----------------------------------------------------------------------------
+
+    def _put(self, op: str, arg: object) -> None:
+        with self._count_lock:
+            self._pending += 1
+            self._idle.clear()
+        self._q.put((op, arg))
+
+    def _done(self, n: int) -> None:
+        with self._count_lock:
+            self._pending -= n
+            if self._pending == 0:
+                self._idle.set()
+
+    def _run(self) -> None:
+        import time
+
+        while True:
+            batch = [self._q.get()]
+            while True:
+                try:
+                    batch.append(self._q.get_nowait())
+                except queue.Empty:
+                    break
+            # Of consecutive writes only the newest matters.
+            ops = [b for i, b in enumerate(batch) if not (b[0] == "write" and i + 1 < len(batch) and batch[i + 1][0] == "write")]
+            stop = False
+            for op, arg in ops:
+                try:
+                    if op == "write":
+                        t0 = time.perf_counter()
+                        self._write(arg)  # type: ignore[arg-type]
+                        self.write_seconds.append(time.perf_counter() - t0)
+                    elif op == "drop":
+                        if self.own is not None:
+                            discard_recovery(self.show_path, self.own)
+                            self.own = None
+                    elif op == "discard":
+                        discard_recovery(self.show_path, arg)  # type: ignore[arg-type]
+                        if arg == self.own:
+                            self.own = None
+                    elif op == "adopt":
+                        self.own = arg  # type: ignore[assignment]
+                    elif op == "warm":
+                        for tr in arg:  # type: ignore[attr-defined]
+                            self.texts.text(tr)
+                    elif op == "stop":
+                        stop = True
+                except OSError as exc:
+                    if self.on_error is not None:
+                        self.on_error(f"recovery file: {exc.strerror or exc}")
+            self._done(len(batch))
+            if stop:
+                return
+
+    def _write(self, show: Show) -> None:
+        if self.own is None:
+            n = 1
+            while recovery_path(self.show_path, n).exists():  # a file of another session
+                n += 1
+            self.own = recovery_path(self.show_path, n)
+        write_recovery(show, self.show_path, texts=self.texts, path=self.own)
