@@ -107,7 +107,7 @@ def playhead_repaint(tl: Timeline, t: float) -> float:
 async def bench_show(path: Path, repeat: int, play_seconds: float) -> dict:
     show, rig = load_show(path)
     t_load = time.perf_counter()
-    app = EditorApp(show, rig, duration=show_duration(show), audio_backend="null", gesture_folder=path.parent / "g")
+    app = EditorApp(show, rig, duration=show_duration(show), audio_device="null", gesture_folder=path.parent / "g")
     out: dict = {}
     async with app.run_test(size=(200, 50)) as pilot:
         await app.workers.wait_for_complete()

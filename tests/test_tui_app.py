@@ -73,7 +73,7 @@ def make_app(path: Path, **kw) -> EditorApp:
     show, rig = load_show(path)
     from animatronic.pipeline import show_duration
 
-    kw.setdefault("audio_backend", "null")
+    kw.setdefault("audio_device", "null")
     kw.setdefault("gesture_folder", path.parent / "gestures")
     return EditorApp(show, rig, duration=show_duration(show), **kw)
 

@@ -221,7 +221,7 @@ class Tmux:
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="needs tmux (setup.sh installs it)")
 def test_kill_minus_9_then_reopen_offers_the_edits(show_path: Path) -> None:
     exe = Path(sys.executable).with_name("animatronic")
-    cmd = f"exec {exe} edit {show_path.name} --audio none"
+    cmd = f"exec {exe} edit {show_path.name} --no-audio"
     rp = recovery_path(show_path)
     t = Tmux("crash", show_path.parent)
     try:

@@ -49,7 +49,7 @@ def test_main_screen(snap_compare, tmp_path: Path) -> None:
     p = tmp_path / "snap.show"
     p.write_text(textwrap.dedent(SHOW).lstrip(), encoding="utf-8")
     show, rig = load_show(p)
-    app = EditorApp(show, rig, duration=show_duration(show), audio_backend="none", gesture_folder=tmp_path / "g",
+    app = EditorApp(show, rig, duration=show_duration(show), audio_device=None, gesture_folder=tmp_path / "g",
                     analyse_audio=False)
 
     async def run_before(pilot) -> None:

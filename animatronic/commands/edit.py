@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -27,43 +26,50 @@ the editor or the terminal dies, the next 'animatronic edit SHOW' offers to rest
 (or keeps the file for later). Only a save, an explicit discard or a clean quit removes it.
 Your own gestures are saved in $ANIMATRONIC_GESTURES or ~/.config/animatronic/gestures.
 
-Audio plays through the sound card, or with --audio null on miniaudio's null device
-(silent, real time: the playhead still follows the audio clock).
+Sound plays through the sound card, or with --audio-device null on miniaudio's null
+device (silent, real time: the playhead still follows the audio clock); --no-audio plays on
+the system clock. 'animatronic edit --new X.show --audio voice.wav' makes the show as
+'animatronic new' does (one generated track per gesture) and opens it.
 """
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("edit", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_show_argument(p)
-    p.add_argument("--audio", choices=["auto", "null", "none"], default="auto",
-                   help="auto: sound card if any, else the null device; null: silent, real time; none: no audio (default: auto)")
+    sound = p.add_mutually_exclusive_group()
+    sound.add_argument("--audio-device", metavar="NAME", default="default",
+                       help="sound output while playing: 'default' (the sound card, else the null device), 'null' "
+                            "(silent, real time) or a device name (default: default)")
+    sound.add_argument("--no-audio", action="store_true", help="play without sound: the playhead follows the system clock")
     p.add_argument("--port", metavar="PORT",
-                   help="also drive servos live on this bus while playing ('sim' for the virtual bus); needs animatronic.playback")
+                   help="also drive servos live on this bus while playing ('sim' for the virtual bus)")
     p.add_argument("--gestures", metavar="DIR", type=Path, help="folder of your gesture files (default: ~/.config/animatronic/gestures)")
-    p.add_argument("--new", action="store_true", help="create SHOW if it does not exist (with --rig, --duration, --audio-file)")
+    p.add_argument("--new", action="store_true",
+                   help="create SHOW if it does not exist: with --audio, every generated track as 'animatronic new' "
+                        "makes them; without, an empty show of --duration seconds")
+    p.add_argument("--audio", metavar="AUDIO", type=Path, help="with --new: the voice recording of the new show (as 'new --audio')")
     p.add_argument("--rig", default="head", help="with --new: built-in rig name or .rig path (default: head)")
     p.add_argument("--duration", type=positive_float, metavar="S", help="with --new and no audio: length in seconds (default 30)")
-    p.add_argument("--audio-file", metavar="WAV", type=Path, help="with --new: the show's audio")
     p.set_defaults(func=run)
 
 
 def _create(path: Path, args: argparse.Namespace) -> None:
-    from animatronic.errors import UserError
-    from animatronic.fileio import check_output_path, file_sha256
+    from animatronic.fileio import check_output_path
     from animatronic.rig import load_rig
     from animatronic.show import Show, save_show
 
+    if args.audio is not None:
+        # The same show 'animatronic new' makes (generated tracks, channels), through its
+        # own parser so that its options and checks stay in one place.
+        from animatronic.cli import build_parser
+
+        argv = ["new", str(path), "--audio", str(args.audio), "--rig", args.rig, "-q"]
+        new_args = build_parser().parse_args(argv)
+        new_args.func(new_args)
+        return
     check_output_path(path)
     load_rig(args.rig, base=path.parent)  # a bad rig name fails before anything is written
-    show = Show(rig=args.rig, title=path.stem)
-    if args.audio_file is not None:
-        audio = args.audio_file if args.audio_file.is_absolute() else Path.cwd() / args.audio_file
-        if not audio.exists():
-            raise UserError("audio file not found", file=args.audio_file)
-        show.audio = os.path.relpath(audio, path.parent.resolve())
-        show.audio_sha256 = file_sha256(audio)
-    else:
-        show.duration = args.duration or 30.0
+    show = Show(rig=args.rig, title=path.stem, duration=args.duration or 30.0)
     save_show(show, path)
 
 
@@ -73,14 +79,19 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.show import load_show
 
     path = Path(args.show)
+    if (args.audio is not None or args.duration is not None) and not (args.new and not path.exists()):
+        what = "--audio" if args.audio is not None else "--duration"
+        raise UserError(
+            f"{what} is for a new show (with --new, when SHOW does not exist yet); to choose the sound output "
+            "use --audio-device NAME|null or --no-audio", file=path)
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        raise UserError("the editor needs a terminal (stdin and stdout are not a tty)", file=path)
     if not path.exists():
         if not args.new:
             raise UserError("show file not found (use --new to start a new show)", file=path)
         _create(path, args)
     show, rig = load_show(path)
     duration = show_duration(show)
-    if not (sys.stdin.isatty() and sys.stdout.isatty()):
-        raise UserError("the editor needs a terminal (stdin and stdout are not a tty)", file=path)
     from animatronic.tui import live
 
     bus = None
@@ -90,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.tui.app import EditorApp
 
     notes = [str(w) for w in audio_warnings(show)]
-    app = EditorApp(show, rig, duration=duration, audio_backend=args.audio, gesture_folder=args.gestures, bus=bus, notes=notes)
+    device = None if args.no_audio else args.audio_device
+    app = EditorApp(show, rig, duration=duration, audio_device=device, gesture_folder=args.gestures, bus=bus, notes=notes)
     app.run()
     return 0

@@ -56,9 +56,10 @@ class EditorApp(App[None]):
         A loaded show (``show.path`` is where it is saved) and its rig.
     duration : float
         Length of the show (s).
-    audio_backend : {"auto", "null", "none"}
-        How to play the audio: a sound card if there is one, the null device (silent, real
-        time), or no audio at all (the clock).
+    audio_device : str or None
+        Where the sound goes: ``"default"`` (the sound card, else the null device),
+        ``"null"`` (silent, real time), a device name, or None for no sound (the system
+        clock).
     gesture_folder : Path, optional
         Where user gestures are read and saved (default: :func:`~.gestures.gesture_dir`).
     recovery_delay : float
@@ -125,7 +126,7 @@ class EditorApp(App[None]):
         rig: Rig,
         *,
         duration: float,
-        audio_backend: str = "auto",
+        audio_device: str | None = "default",
         gesture_folder: Path | None = None,
         recovery_delay: float = 0.5,
         bus: Any = None,
@@ -138,7 +139,7 @@ class EditorApp(App[None]):
             raise ValueError("the editor needs a show loaded from a file")
         self.editor = ShowEditor(show, rig)
         self.duration = duration
-        self.audio_backend = audio_backend
+        self.audio_device = audio_device
         self.gesture_folder = gesture_folder
         self.recovery_delay = recovery_delay
         self.bus = bus
@@ -226,7 +227,7 @@ class EditorApp(App[None]):
     def _open_transport(self) -> tuple[Transport, str | None]:
         """Play through ``animatronic.playback``: the same audio clock and sending thread as
         ``animatronic play``, and live servos with ``--port``."""
-        device = {"auto": "default", "null": "null", "none": None}[self.audio_backend]
+        device = self.audio_device
         try:
             tr = live.PlaybackTransport(self.show, self.duration, device=device, bus=self.bus,
                                         frames=self._bus_frames, lead=self.show.bus.lead_ms / 1000.0)

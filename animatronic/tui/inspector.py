@@ -65,7 +65,7 @@ class Inspector(VerticalScroll):
     Inspector .section { margin-top: 1; text-style: bold; color: $accent; }
     Inspector Label { color: $text-muted; margin-top: 0; }
     Inspector Input { border: none; height: 1; padding: 0 1; background: $boost; }
-    Inspector Input:focus { background: $primary 40%; }
+    Inspector Input:focus { border: none; background: $primary 40%; }
     Inspector Select { height: 3; }
     Inspector .info { color: $text-muted; }
     """
@@ -144,15 +144,19 @@ class Inspector(VerticalScroll):
             self.query_one("#key-info", Static).update("")
             self._set("key-t", f"{k.t:.3f}")
             self._set("key-v", f"{k.v:.4f}".rstrip("0").rstrip("."))
-            if ease.value != k.ease:
-                ease.value = k.ease
+            # Showing a value is not choosing one: no Changed message (it would arrive
+            # later, when the selection may have moved on, and be taken for an edit).
+            with ease.prevent(Select.Changed):
+                if ease.value != k.ease:
+                    ease.value = k.ease
             ease.disabled = False
         else:
             self.query_one("#key-title", Static).update("Keyframe: none")
             self.query_one("#key-info", Static).update("k adds one at the playhead")
             self._set("key-t", "")
             self._set("key-v", "")
-            ease.clear()
+            with ease.prevent(Select.Changed):
+                ease.clear()
             ease.disabled = True
         self._show_generator(tr, note)
 
@@ -208,7 +212,7 @@ class Inspector(VerticalScroll):
 
     def on_select_changed(self, event: Select.Changed) -> None:
         event.stop()
-        if self._updating or event.value is Select.BLANK:
+        if self._updating or event.value == Select.NULL:
             return
         tr, key = self._track, self._key
         if tr is not None and key is not None and 0 <= key < len(tr.keys) and tr.keys[key].ease == event.value:

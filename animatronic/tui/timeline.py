@@ -301,7 +301,9 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
         if ruler:
             mid = Strip([Segment("▼", _S_PLAYHEAD_RULER)], 1)
         else:
-            mid = mid.apply_style(_S_PLAYHEAD)
+            # On top of the cell's own style (Strip.apply_style would put it underneath,
+            # where the row's background hides it).
+            mid = Strip([Segment(seg.text, (seg.style or Style()) + _S_PLAYHEAD) for seg in mid], 1)
         return Strip.join([left, mid, right])
 
     def _ruler(self, width: int) -> Strip:
