@@ -83,13 +83,43 @@ def main() -> None:
                 f"→ {seconds / med:,.0f}× real time"
             )
         p = Path(d) / "bench.show"
-        t0 = time.perf_counter()
+        t_save = _median(lambda: save_show(show, Path(d) / f"fresh-{time.perf_counter_ns()}.show"), args.repeat)
         save_show(show, p)
-        t_save = time.perf_counter() - t0
+        t_load = _median(lambda: load_show(p), args.repeat)
+        print(f"show file: {p.stat().st_size / 1e6:.1f} MB, save (new file) {t_save * 1000:.0f} ms, load {t_load * 1000:.0f} ms")
+        # The editor's case: a commented file on disk, one key changed, saved over it.
+        p.write_text("# a comment the save must keep\n" + p.read_text(encoding="utf-8"), encoding="utf-8")
+        edited, _ = load_show(p)
+
+        def one_edit() -> None:
+            k = edited.tracks[4].keys[100]
+            edited.tracks[4].keys[100] = Key(k.t, round(k.v + 0.001, 4) + 0.0, k.ease)
+            save_show(edited)
+
+        t_edit = _median(one_edit, args.repeat)
+        assert p.read_text(encoding="utf-8").startswith("# a comment")
+        from animatronic.show.file import TrackTextCache
+
+        cache = TrackTextCache()
+        cache.dumps(edited)
+
+        def recovery() -> None:
+            tr = edited.tracks[4]
+            edited.tracks[4] = Track(tr.name, control=tr.control, string=tr.string, keys=list(tr.keys), gain=tr.gain + 0.01)
+            cache.dumps(edited)
+
+        t_rec = _median(recovery, args.repeat)
+        print(f"save over the commented file after one key edit {t_edit * 1000:.0f} ms; "
+              f"recovery text after one edit (per-track cache) {t_rec * 1000:.0f} ms")
+
+
+def _median(fn, n: int) -> float:
+    times = []
+    for _ in range(n):
         t0 = time.perf_counter()
-        load_show(p)
-        t_load = time.perf_counter() - t0
-        print(f"show file: {p.stat().st_size / 1e6:.1f} MB, save {t_save * 1000:.0f} ms, load {t_load * 1000:.0f} ms")
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
 
 if __name__ == "__main__":

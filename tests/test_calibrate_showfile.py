@@ -43,7 +43,10 @@ def test_a_show_without_channels_gets_tables_that_load(tmp_path: Path):
     new = {"e": calibrated_channel(Channel("e", 5), 2150, 2350), "a": calibrated_channel(Channel("a", 1), 2000, 1700)}
     write_channels(show, PLAIN, new)
     text = p.read_text(encoding="utf-8")
-    assert text.startswith(PLAIN)  # appended; nothing before it moved
+    # Nothing the file had moved: the new channel tables go between the head and the tracks.
+    head, tracks = PLAIN[: PLAIN.index("[[tracks]]")], PLAIN[PLAIN.index("[[tracks]]") :]
+    assert text.startswith(head) and text.endswith("\n\n" + tracks)
+    assert text[len(head) :].startswith("[channels.e]\nid = 5\nzero = 2150.0\n")
     again, _ = load_show(p)
     assert again.channels["e"] == new["e"] and again.channels["a"] == new["a"]
     assert again.tracks == show.tracks

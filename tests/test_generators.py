@@ -145,15 +145,25 @@ def test_deterministic_and_seeded(tmp_path, audio):
     ],
 )
 def test_bad_generator_parameters(tmp_path, audio, generator, where, message):
+    # Checked when the show is loaded (not first at render time), with the line.
     p = write(tmp_path, f'\n[[tracks]]\nname = "x"\ncontrol = "jaw"\n\n[tracks.generator]\n{generator}\n')
-    show, rig = load_show(p)
     with pytest.raises(UserError) as err:
-        generate_tracks(show, rig, np.arange(0, 1, 0.01))
+        load_show(p)
     e = err.value
     assert e.where == where
     assert message in e.message
     assert e.file == str(p)
     assert e.line is not None and e.line >= 9
+
+
+def test_bad_generator_set_in_memory_is_caught_at_render(tmp_path, audio):
+    p = write(tmp_path, '\n[[tracks]]\nname = "x"\ncontrol = "jaw"\n\n[tracks.generator]\nkind = "jaw"\nenvelope = 0.5\n')
+    show, rig = load_show(p)
+    show.tracks[0].generator.params["envelope"] = 1.5
+    with pytest.raises(UserError) as err:
+        generate_tracks(show, rig, np.arange(0, 1, 0.01))
+    assert err.value.where == "tracks[0].generator.envelope" and "above the maximum 1" in err.value.message
+    assert err.value.line == 14  # the line of envelope (the header has 7 lines)
 
 
 def test_bad_generator_through_the_cli(tmp_path, audio, capsys):

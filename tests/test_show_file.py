@@ -27,7 +27,7 @@ def test_load_simple(simple_show: Path) -> None:
 def test_round_trip_equal(simple_show: Path, tmp_path: Path) -> None:
     show, _ = load_show(simple_show)
     show.tracks.append(
-        Track(name="gen", control="jaw", generator=Generator("jaw", {"lead_ms": 80.0, "classes": {"open": 1.0}, "seed": 3}),
+        Track(name="gen", control="jaw", generator=Generator("jaw", {"lead_ms": 80.0, "openness": {"open": 1.0}, "phonemes": "features"}),
               keys=[Key(0.5, -0.1, "ease-in")], gain=0.5, mute=True)
     )
     show.audio = "voice.wav"

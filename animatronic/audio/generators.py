@@ -23,7 +23,6 @@ parameters (random choices come from ``seed``).
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -33,38 +32,46 @@ from typing import Any
 import numpy as np
 
 from animatronic.audio.features import Features
-from animatronic.audio.mouth import CLASSES, CLOSED, DEFAULT_OPENNESS, NARROW
+from animatronic.audio.mouth import CLASSES, CLOSED, NARROW
 from animatronic.errors import UserError
 from animatronic.rig import Rig
+from animatronic.show.file import located_error
+from animatronic.show.generators import GENERATOR_SCHEMAS, GeneratorSchema, Param, check_params
 from animatronic.show.model import Show, Track
 
 __all__ = ["Param", "GeneratorSpec", "GENERATORS", "DEFAULT_KINDS", "generate_tracks", "run_generator", "resolve_params", "mouth_classes"]
 
 
 @dataclass(frozen=True)
-class Param:
-    """One generator parameter: its default, type and range."""
-
-    name: str
-    default: Any
-    kind: str = "number"  # number | int | string | table
-    lo: float | None = None
-    hi: float | None = None
-    help: str = ""
-
-
-@dataclass(frozen=True)
 class GeneratorSpec:
-    kind: str
-    help: str
-    params: tuple[Param, ...]
+    """A generator: its schema (kind, parameters, defaults, ranges: declared in
+    :mod:`animatronic.show.generators`, where the show loader checks them) and its code."""
+
+    schema: GeneratorSchema
     func: Callable[["_Context", dict[str, Any]], np.ndarray]
-    #: Value range of the output, in control units.
-    lo: float = -1.0
-    hi: float = 1.0
+
+    @property
+    def kind(self) -> str:
+        return self.schema.kind
+
+    @property
+    def help(self) -> str:
+        return self.schema.help
+
+    @property
+    def params(self) -> tuple[Param, ...]:
+        return self.schema.params
+
+    @property
+    def lo(self) -> float:
+        return self.schema.lo
+
+    @property
+    def hi(self) -> float:
+        return self.schema.hi
 
     def defaults(self) -> dict[str, Any]:
-        return {p.name: (dict(p.default) if isinstance(p.default, dict) else p.default) for p in self.params}
+        return self.schema.defaults()
 
 
 @dataclass
@@ -354,73 +361,10 @@ def _breath(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
     return np.clip(p["amount"] * window * wave, 0.0, 1.0)
 
 
-_LEAD = lambda ms: Param("lead_ms", ms, lo=-1000.0, hi=2000.0, help="motion comes this much earlier than the sound (ms)")  # noqa: E731
-_SEED = lambda s: Param("seed", s, kind="int", lo=0, hi=2**31 - 1, help="random choices (same seed, same motion)")  # noqa: E731
-
-GENERATORS: dict[str, GeneratorSpec] = {
-    "jaw": GeneratorSpec(
-        "jaw", "mouth opening from the voice: per mouth class × loudness", (
-            Param("phonemes", "features", kind="string", help="features | pocketsphinx | path of a Rhubarb TSV / Audacity label file"),
-            _LEAD(80.0),
-            Param("attack_ms", 15.0, lo=0.0, hi=1000.0, help="time constant of opening (ms)"),
-            Param("release_ms", 30.0, lo=0.0, hi=1000.0, help="time constant of closing (ms)"),
-            Param("min_closed_ms", 30.0, lo=0.0, hi=500.0, help="every lip closure lasts at least this long (ms)"),
-            Param("envelope", 0.5, lo=0.0, hi=1.0, help="how much loudness scales the opening (0 none .. 1 fully)"),
-            Param("f1_blend", 0.5, lo=0.0, hi=1.0, help="vowels: class opening (0) .. F1-like estimate (1)"),
-            Param("max_speed", 35.0, lo=0.0, hi=1000.0, help="fastest change in control units per second (0: no limit)"),
-            Param("openness", dict(DEFAULT_OPENNESS), kind="table", lo=0.0, hi=1.0, help="jaw opening of each mouth class"),
-        ), _jaw, lo=0.0, hi=1.0,
-    ),
-    "nod": GeneratorSpec(
-        "nod", "forward nods on stressed syllables", (
-            _LEAD(150.0),
-            Param("amount", 0.25, lo=0.0, hi=1.0, help="size of the strongest nod"),
-            Param("threshold", 0.75, lo=0.0, hi=1.0, help="stress (0..1) a syllable needs for a nod"),
-            Param("min_gap_ms", 1500.0, lo=0.0, hi=10000.0, help="at most one nod this often (ms)"),
-            Param("rise_ms", 150.0, lo=10.0, hi=2000.0),
-            Param("fall_ms", 450.0, lo=10.0, hi=5000.0),
-        ), _nod, lo=0.0, hi=1.0,
-    ),
-    "brow": GeneratorSpec(
-        "brow", "brow raised on pitch peaks and loud emphasis", (
-            _LEAD(100.0),
-            Param("amount", 0.5, lo=0.0, hi=1.0),
-            Param("pitch_st", 4.0, lo=0.1, hi=24.0, help="semitones above the local median pitch that count as a peak"),
-            Param("emphasis", 0.97, lo=0.01, hi=1.0, help="syllable stress (0..1) that counts as loud emphasis"),
-            Param("min_gap_ms", 2000.0, lo=0.0, hi=20000.0, help="at most one raise this often (ms)"),
-            Param("hold_ms", 250.0, lo=0.0, hi=5000.0),
-            Param("rise_ms", 120.0, lo=10.0, hi=2000.0),
-            Param("fall_ms", 500.0, lo=10.0, hi=5000.0),
-        ), _brow, lo=0.0, hi=1.0,
-    ),
-    "tilt": GeneratorSpec(
-        "tilt", "head tilt at phrase ends; larger for a rising (question) pitch", (
-            _LEAD(200.0),
-            Param("amount", 0.25, lo=0.0, hi=1.0),
-            Param("question_gain", 2.0, lo=0.0, hi=10.0, help="questions tilt this many times more"),
-            Param("move_ms", 600.0, lo=0.0, hi=10000.0, help="how long a tilt takes"),
-            Param("hold_ms", 300.0, lo=0.0, hi=10000.0, help="the tilt lasts this long into the next phrase"),
-            _SEED(1),
-        ), _tilt,
-    ),
-    "turn": GeneratorSpec(
-        "turn", "slow, small turns to a new heading at phrase boundaries", (
-            _LEAD(300.0),
-            Param("amount", 0.2, lo=0.0, hi=1.0),
-            Param("move_ms", 900.0, lo=0.0, hi=20000.0),
-            _SEED(2),
-        ), _turn,
-    ),
-    "breath": GeneratorSpec(
-        "breath", "idle breathing in long pauses", (
-            _LEAD(0.0),
-            Param("amount", 0.3, lo=0.0, hi=1.0),
-            Param("period_s", 3.5, lo=0.5, hi=30.0),
-            Param("min_pause_ms", 700.0, lo=0.0, hi=60000.0),
-            Param("fade_ms", 400.0, lo=0.0, hi=10000.0),
-        ), _breath, lo=0.0, hi=1.0,
-    ),
+_FUNCS: dict[str, Callable[[_Context, dict[str, Any]], np.ndarray]] = {
+    "jaw": _jaw, "nod": _nod, "brow": _brow, "tilt": _tilt, "turn": _turn, "breath": _breath,
 }
+GENERATORS: dict[str, GeneratorSpec] = {kind: GeneratorSpec(GENERATOR_SCHEMAS[kind], f) for kind, f in _FUNCS.items()}
 
 #: What ``animatronic new`` puts in a show, in this order (where the rig has the control).
 DEFAULT_KINDS: tuple[str, ...] = ("jaw", "nod", "brow", "tilt", "turn", "breath")
@@ -430,28 +374,14 @@ DEFAULT_KINDS: tuple[str, ...] = ("jaw", "nod", "brow", "tilt", "turn", "breath"
 
 
 def _error(show: Show, path: tuple[str | int, ...], message: str) -> UserError:
-    """A UserError naming the show file, the key path and (when found) the line."""
-    from animatronic.validate import Reader, format_path
-
-    line = None
-    if show.path is not None:
-        try:
-            text = show.path.read_text(encoding="utf-8")
-            import tomllib
-
-            line = Reader(tomllib.loads(text), file=show.path, text=text).line_of(path)
-        except (OSError, ValueError):
-            line = None
-    return UserError(message, file=show.path, where=format_path(path), line=line)
-
-
-def _did_you_mean(word: str, choices: list[str]) -> str:
-    hint = difflib.get_close_matches(word, choices, n=1, cutoff=0.5)
-    return f"; did you mean {hint[0]!r}?" if hint else f"; expected one of: {', '.join(choices)}"
+    return located_error(show, path, message)
 
 
 def resolve_params(show: Show, index: int, track: Track) -> tuple[GeneratorSpec, dict[str, Any]]:
     """Check a track's generator and fill in the defaults.
+
+    The loader has checked the file's parameters already; this checks them again for
+    shows changed in memory (``regen --set``, the editor).
 
     Raises
     ------
@@ -462,57 +392,8 @@ def resolve_params(show: Show, index: int, track: Track) -> tuple[GeneratorSpec,
     gen = track.generator
     assert gen is not None
     base: tuple[str | int, ...] = ("tracks", index, "generator")
-    spec = GENERATORS.get(gen.kind)
-    if spec is None:
-        raise _error(show, base + ("kind",), f"unknown generator {gen.kind!r}" + _did_you_mean(gen.kind, list(GENERATORS)))
-    params = spec.defaults()
-    names = [p.name for p in spec.params]
-    for key, value in gen.params.items():
-        if key not in names:
-            raise _error(show, base + (key,), f"unknown parameter {key!r} of generator {gen.kind!r}" + _did_you_mean(key, names))
-        par = spec.params[names.index(key)]
-        params[key] = _check(show, base + (key,), par, value)
-    if spec.kind == "jaw":
-        src = params["phonemes"]
-        if src not in ("features", "pocketsphinx"):
-            p = Path(src)
-            full = p if p.is_absolute() else show.folder / p
-            if not full.is_file():
-                raise _error(show, base + ("phonemes",), f"expected 'features', 'pocketsphinx' or a Rhubarb/Audacity label file; {str(full)!r} does not exist")
-    return spec, params
-
-
-def _check(show: Show, path: tuple[str | int, ...], par: Param, value: Any) -> Any:
-    def bad(msg: str) -> UserError:
-        return _error(show, path, msg)
-
-    if par.kind == "string":
-        if not isinstance(value, str):
-            raise bad(f"expected a string, got {value!r}")
-        return value
-    if par.kind == "table":
-        if not isinstance(value, Mapping):
-            raise bad(f"expected a table such as {{ open = 1.0, mid = 0.6 }}, got {value!r}")
-        out = dict(par.default)
-        for k, v in value.items():
-            if k not in out:
-                raise _error(show, path + (k,), f"unknown entry {k!r}" + _did_you_mean(k, list(out)))
-            out[k] = _number(show, path + (k,), par, v)
-        return out
-    if par.kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise bad(f"expected an integer, got {value!r}")
-    return _number(show, path, par, value) if par.kind == "number" else int(_number(show, path, par, value))
-
-
-def _number(show: Show, path: tuple[str | int, ...], par: Param, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _error(show, path, f"expected a number, got {value!r}")
-    if par.lo is not None and value < par.lo:
-        raise _error(show, path, f"{value!r} is below the minimum {par.lo:g}")
-    if par.hi is not None and value > par.hi:
-        raise _error(show, path, f"{value!r} is above the maximum {par.hi:g}")
-    return float(value)
+    params = check_params(gen.kind, gen.params, fail=lambda sub, msg: _error(show, base + sub, msg), folder=show.folder)
+    return GENERATORS[gen.kind], params
 
 
 # -- running ---------------------------------------------------------------------------

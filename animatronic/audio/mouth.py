@@ -25,22 +25,14 @@ from __future__ import annotations
 import numpy as np
 
 from animatronic.audio.features import Features
+from animatronic.show.generators import DEFAULT_OPENNESS, MOUTH_CLASSES
 
 __all__ = ["CLASSES", "REST", "CLOSED", "FRICATIVE", "NARROW", "MID", "OPEN", "ROUND", "DEFAULT_OPENNESS", "classify", "class_names"]
 
-CLASSES: tuple[str, ...] = ("rest", "closed", "fricative", "narrow", "mid", "open", "round")
+# The class names and their default jaw openings are part of the show file's schema
+# (the keys of a jaw generator's ``openness`` table); they are declared there once.
+CLASSES: tuple[str, ...] = MOUTH_CLASSES
 REST, CLOSED, FRICATIVE, NARROW, MID, OPEN, ROUND = range(7)
-
-#: Jaw opening (0..1) of each class; a show may override any of them.
-DEFAULT_OPENNESS: dict[str, float] = {
-    "rest": 0.0,
-    "closed": 0.0,
-    "fricative": 0.15,
-    "narrow": 0.3,
-    "mid": 0.6,
-    "open": 1.0,
-    "round": 0.45,
-}
 
 
 def classify(features: Features) -> np.ndarray:

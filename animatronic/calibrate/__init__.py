@@ -6,6 +6,6 @@ nothing else; the guided screen is :mod:`animatronic.tui.calibrate`.
 """
 
 from animatronic.calibrate.session import ServoLost, ServoMissing, StringSession, SweepResult
-from animatronic.calibrate.showfile import calibrated_channel, edit_channels, write_channels
+from animatronic.calibrate.showfile import calibrated_channel, write_channels
 
-__all__ = ["StringSession", "ServoMissing", "ServoLost", "SweepResult", "calibrated_channel", "edit_channels", "write_channels"]
+__all__ = ["StringSession", "ServoMissing", "ServoLost", "SweepResult", "calibrated_channel", "write_channels"]

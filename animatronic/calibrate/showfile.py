@@ -1,10 +1,11 @@
 """Write calibrated channels into a show file, touching nothing else.
 
-A targeted tomlkit edit: in each ``[channels.X]`` table only ``zero``, ``direction``,
-``min`` and ``max`` are set (a missing table is added with its ``id``); every other byte
-of the file, comments and layout included, stays as it was. The new text must load as a
-show whose channels hold exactly the new values and whose everything else equals the
-show as it was loaded, or nothing is written. The write is atomic.
+Through the show writer (tomlkit, :func:`animatronic.show.file.updated_text`): in each
+``[channels.X]`` table only ``zero``, ``direction``, ``min`` and ``max`` change (a
+missing table is added, before the tracks); every other byte of the file, comments,
+layout and number style included, stays as it was. The new text must load as a show
+whose channels hold exactly the new values and whose everything else equals the show as
+it was loaded, or nothing is written. The write is atomic.
 """
 
 from __future__ import annotations
@@ -17,10 +18,10 @@ from pathlib import Path
 from animatronic.errors import UserError
 from animatronic.fileio import atomic_write_text, read_user_text
 from animatronic.show import Show
-from animatronic.show.file import loads_show, show_to_dict
+from animatronic.show.file import loads_show, show_to_dict, updated_text
 from animatronic.show.model import Channel
 
-__all__ = ["CALIBRATED_KEYS", "calibrated_channel", "edit_channels", "write_channels", "SLACK_TICKS"]
+__all__ = ["CALIBRATED_KEYS", "calibrated_channel", "write_channels", "SLACK_TICKS"]
 
 #: The channel keys the calibration owns.
 CALIBRATED_KEYS = ("zero", "direction", "min", "max")
@@ -43,36 +44,6 @@ def calibrated_channel(ch: Channel, zero: int, max_pull: int, *, slack: int = SL
     return dataclasses.replace(ch, zero=float(zero), direction=d, min=float(lo), max=float(hi))
 
 
-def _number(v: float) -> int | float:
-    return int(v) if float(v).is_integer() else float(v)
-
-
-def edit_channels(text: str, channels: Mapping[str, Channel]) -> str:
-    """The show text with the :data:`CALIBRATED_KEYS` of ``channels`` set (tomlkit)."""
-    import tomlkit
-
-    doc = tomlkit.parse(text)
-    if "channels" not in doc:
-        doc["channels"] = tomlkit.table(is_super_table=True)
-    table = doc["channels"]
-    for sid, ch in channels.items():
-        if sid not in table:
-            t = tomlkit.table()
-            t["id"] = ch.id
-            t["spool_radius_mm"] = float(ch.spool_radius_mm)
-            for key in CALIBRATED_KEYS:
-                t[key] = _number(getattr(ch, key))
-            t.add(tomlkit.nl())
-            table[sid] = t
-            continue
-        t = table[sid]
-        for key in CALIBRATED_KEYS:
-            v = getattr(ch, key)
-            # Keep the file's own style: 2048.0 stays a float, 2048 an integer.
-            t[key] = float(v) if isinstance(t.get(key), float) and key != "direction" else _number(v)
-    return tomlkit.dumps(doc)
-
-
 def write_channels(show: Show, original_text: str, channels: Mapping[str, Channel], path: str | os.PathLike[str] | None = None) -> Path:
     """Write ``channels`` into the show file ``path`` (default: ``show.path``).
 
@@ -91,8 +62,8 @@ def write_channels(show: Show, original_text: str, channels: Mapping[str, Channe
     values = "; ".join(f"{sid}: zero {c.zero:g}, direction {c.direction:+d}, min {c.min:g}, max {c.max:g}" for sid, c in channels.items())
     if now != original_text:
         raise UserError(f"the show changed on disk during the calibration, so it was not written (marked: {values})", file=target)
-    text = edit_channels(original_text, channels)
     expected = dataclasses.replace(show, channels={**show.channels, **{sid: dataclasses.replace(c, string=sid) for sid, c in channels.items()}})
+    text = updated_text(expected, original_text)
     got, _ = loads_show(text, file=target)
     if show_to_dict(got) != show_to_dict(expected):
         raise UserError(f"could not write the calibration without changing other parts of the show (marked: {values})", file=target)

@@ -1,6 +1,9 @@
 """The show: audio, rig, servo channels and tracks, as plain dataclasses.
 
-Nothing here touches files; :mod:`animatronic.show.file` reads and writes them.
+Each field that is a key of the show file carries its schema (type, range, default, when
+it is written, help) in its metadata, through :func:`animatronic.show.schema.key`: this
+is the one place a key is spelled. Nothing here touches files;
+:mod:`animatronic.show.file` reads and writes them.
 """
 
 from __future__ import annotations
@@ -11,6 +14,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+
+from animatronic.show.schema import key
 
 __all__ = [
     "EASINGS",
@@ -62,13 +67,13 @@ class Track:
     keyframes as an additive layer on top (either may be absent).
     """
 
-    name: str
-    control: str | None = None
-    string: str | None = None
-    keys: list[Key] = field(default_factory=list)
-    generator: Generator | None = None
-    gain: float = 1.0
-    mute: bool = False
+    name: str = key(kind="string", required=True, write="always", help="unique name of the track")
+    control: str | None = key(None, kind="string", choices_from="controls", write="set", help="the rig control it drives (or `string`)")
+    string: str | None = key(None, kind="string", choices_from="strings", write="set", help="the raw string it pulls, in mm (or `control`)")
+    gain: float = key(1.0, kind="number", write="always", help="the track's value is gain × (generated + keys)")
+    mute: bool = key(False, kind="bool", write="always", help="a muted track is not rendered")
+    keys: list[Key] = key([], kind="keys", write="always", help="`[time s, value, easing]`, sorted by time; easing of the segment to the next key (default smooth)")
+    generator: Generator | None = key(None, kind="generator", help="`[tracks.generator]`: `kind` and its parameters (table below)")
 
     @property
     def target(self) -> str:
@@ -97,19 +102,19 @@ class Channel:
     ``µs = zero_us + direction × pull_mm × us_per_mm``.
     """
 
-    string: str
-    id: int
-    zero: float = 2048.0
-    direction: int = 1
-    spool_radius_mm: float = 10.0
-    ticks_per_mm: float | None = None
-    zero_us: float = 1500.0
-    us_per_mm: float | None = None
-    min: float = 0.0
-    max: float = 4095.0
-    min_us: float = 500.0
-    max_us: float = 2500.0
-    max_speed_mm_s: float | None = None
+    string: str  # the table's name, not a key
+    id: int = key(kind="int", required=True, lo=0, hi=252, write="always", help="Dynamixel id (or Maestro channel)")
+    zero: float = key(2048.0, kind="number", write="always", help="position (ticks) where the string is just taut")
+    direction: int = key(1, kind="int", choices=("1", "-1"), write="always", help="which way pulls")
+    spool_radius_mm: float = key(10.0, kind="number", lo=0, lo_open=True, write="always", unit="mm", help="ticks = zero + direction × mm / (2π r) × 4096")
+    ticks_per_mm: float | None = key(None, kind="number", lo=0, lo_open=True, help="instead of the spool radius")
+    zero_us: float = key(1500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby (PWM) servo: pulse at zero pull")
+    us_per_mm: float | None = key(None, kind="number", lo=0, lo_open=True, help="hobby servo: µs per mm (default from the spool radius, 1000 µs per 90°)")
+    min: float = key(0.0, kind="number", write="always", help="lowest position (ticks)")
+    max: float = key(4095.0, kind="number", write="always", help="highest position (ticks)")
+    min_us: float = key(500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby servo: shortest pulse")
+    max_us: float = key(2500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby servo: longest pulse")
+    max_speed_mm_s: float | None = key(None, kind="number", lo=0, lo_open=True, unit="mm/s", help="speed limit on top of the rig's")
 
     #: µs per degree of a typical hobby servo (1000 µs for 90°) when ``us_per_mm`` is unset.
     US_PER_DEG = 1000.0 / 90.0
@@ -134,9 +139,9 @@ class Channel:
 class Bus:
     """Where ``play`` sends frames by default."""
 
-    port: str = "sim"
-    baud: int = 1_000_000
-    lead_ms: float = 0.0
+    port: str = key("sim", kind="string", write="always", help="default port for `play` (`sim`, a serial port, `maestro:PATH`)")
+    baud: int = key(1_000_000, kind="int", lo=1200, write="always", help="baud rate")
+    lead_ms: float = key(0.0, kind="number", lo=-1000, hi=1000, write="always", unit="ms", help="servo frames this much ahead of the audio")
 
 
 @dataclass
@@ -162,15 +167,15 @@ class Show:
         Where the show was loaded from (not saved in the file).
     """
 
-    rig: str = "head"
-    rate: float = 100.0
-    audio: str | None = None
-    audio_sha256: str | None = None
-    title: str = ""
-    duration: float | None = None
-    bus: Bus = field(default_factory=Bus)
-    channels: dict[str, Channel] = field(default_factory=dict)
-    tracks: list[Track] = field(default_factory=list)
+    title: str = key("", kind="string", write="set", help="shown by `info` and the editor")
+    rig: str = key("head", kind="string", write="always", help="built-in rig name, or the path of a .rig file (relative to the show)")
+    rate: float = key(100.0, kind="number", lo=1.0, hi=1000.0, write="always", unit="Hz", help="frames per second")
+    duration: float | None = key(None, kind="number", lo=0, lo_open=True, write="set", unit="s", help="length; by default the audio's, or the last keyframe")
+    audio: str | None = key(None, kind="string", key="path", table="audio", required=True, write="set", help="the audio file, relative to the show file")
+    audio_sha256: str | None = key(None, kind="sha256", key="sha256", table="audio", write="set", help="content hash of the audio; a mismatch is a warning")
+    bus: Bus = key(Bus, kind="table", record=Bus, write="always", help="where `play` sends frames")
+    channels: dict[str, Channel] = key({}, kind="tables", record=Channel, help="one per string: how mm of pull become servo units")
+    tracks: list[Track] = key([], kind="array", record=Track, help="the tracks, in order")
     path: Path | None = field(default=None, compare=False, repr=False)
 
     @property

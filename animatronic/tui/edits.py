@@ -23,6 +23,7 @@ import numpy as np
 from animatronic.curves import sample_keys
 from animatronic.rig import Rig
 from animatronic.show.model import EASINGS, Generator, Key, Show, Track
+from animatronic.show.schema import key_range, output_range
 
 if TYPE_CHECKING:
     from animatronic.tui.gestures import Gesture
@@ -59,28 +60,9 @@ def round_v(v: float) -> float:
     return round(float(v), 4) + 0.0
 
 
-def value_range(track: Track, rig: Rig) -> tuple[float, float]:
-    """Allowed keyframe values of a track, as the show loader checks them.
-
-    A control's range, a raw string's travel in mm; on a generated track the keys are an
-    offset layer on the generator, so they may go as far below zero as above.
-    """
-    if track.control is not None:
-        c = rig.controls[track.control]
-        lo, hi = c.lo, c.hi
-    else:
-        lo, hi = 0.0, rig.strings[track.string].travel_mm  # type: ignore[index]
-    if track.generator is not None:
-        return -(hi - lo), hi - lo
-    return lo, hi
-
-
-def display_range(track: Track, rig: Rig) -> tuple[float, float]:
-    """The range a track's *output* lives in (control range or string travel)."""
-    if track.control is not None:
-        c = rig.controls[track.control]
-        return c.lo, c.hi
-    return 0.0, rig.strings[track.string].travel_mm  # type: ignore[index]
+# The loader's limits, from the schema (one definition for the file and the editor).
+value_range = key_range
+display_range = output_range
 
 
 def clone_track(track: Track) -> Track:

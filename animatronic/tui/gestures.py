@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import re
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -176,20 +175,22 @@ def load_user_gestures(folder: Path | None = None) -> tuple[list[Gesture], list[
 
 
 def dumps_gesture(g: Gesture) -> str:
-    """The text of a gesture file: one key per line, like a show's keyframes."""
-    lines = [
-        f"format = {json.dumps(GESTURE_FORMAT)}",
-        f"name = {json.dumps(g.name, ensure_ascii=False)}",
-        f"description = {json.dumps(g.description, ensure_ascii=False)}",
-        "",
-        "# Per control (or \"string X\"): [time s from the insertion point, offset, easing].",
-        "[parts]",
-    ]
+    """The text of a gesture file (tomlkit): one key per line, like a show's keyframes."""
+    import tomlkit
+
+    from animatronic.show.writer import keys_array
+
+    doc = tomlkit.document()
+    doc["format"] = GESTURE_FORMAT
+    doc["name"] = g.name
+    doc["description"] = g.description
+    doc.add(tomlkit.nl())
+    doc.add(tomlkit.comment('Per control (or "string X"): [time s from the insertion point, offset, easing].'))
+    parts = tomlkit.table()
     for target, keys in g.parts.items():
-        lines.append(f"{json.dumps(target, ensure_ascii=False)} = [")
-        lines += [f"  [{float(k.t)!r}, {float(k.v)!r}, {json.dumps(k.ease)}]," for k in keys]
-        lines.append("]")
-    return "\n".join(lines) + "\n"
+        parts[target] = keys_array([[float(k.t), float(k.v), k.ease] for k in keys])
+    doc["parts"] = parts
+    return tomlkit.dumps(doc)
 
 
 def _slug(name: str) -> str:

@@ -9,14 +9,15 @@ the last session ended without either, and the editor offers to restore it.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
 from animatronic.errors import UserError
 from animatronic.fileio import atomic_write_text
 from animatronic.rig import Rig
-from animatronic.show import Show, Track, dumps_show, loads_show
+from animatronic.show import Show, dumps_show, loads_show
+from animatronic.show.file import TrackTextCache
 
 __all__ = ["recovery_path", "write_recovery", "read_recovery", "discard_recovery", "Recovery", "TrackTexts"]
 
@@ -34,35 +35,9 @@ def _sha(path: Path) -> str:
         return "-"
 
 
-class TrackTexts:
-    """The show-file text of each track, kept per track object.
-
-    Edits replace the tracks they change (never mutate them), so a track object's text
-    never goes stale: after an edit only the edited track is written out again. On a
-    1-hour show that is the difference between ~0.5 s and a few ms of work per save of
-    the recovery file, work that would otherwise compete with the playhead.
-    """
-
-    def __init__(self) -> None:
-        self._texts: dict[int, tuple[Track, str]] = {}
-
-    def text(self, track: Track) -> str:
-        hit = self._texts.get(id(track))
-        if hit is not None and hit[0] is track:
-            return hit[1]
-        one = dumps_show(Show(tracks=[track]))
-        text = one[one.index("[[tracks]]") :]
-        self._texts[id(track)] = (track, text)
-        return text
-
-    def dumps(self, show: Show) -> str:
-        """Same content as :func:`dumps_show` (tracks last, each from the cache)."""
-        head = dumps_show(replace(show, tracks=[]))
-        texts = [self.text(t) for t in show.tracks]
-        live = {id(t) for t in show.tracks}
-        if len(self._texts) > 2 * len(live) + 16:
-            self._texts = {k: v for k, v in self._texts.items() if k in live}
-        return head + "".join("\n" + t for t in texts)
+#: Per-track text cache of the show writer: a recovery write after an edit rewrites only
+#: the edited track (a few ms on a 1-hour show instead of most of a second).
+TrackTexts = TrackTextCache
 
 
 def write_recovery(show: Show, show_path: Path, *, texts: TrackTexts | None = None) -> Path:
