@@ -159,9 +159,11 @@ async def test_track_selection_mute_solo(show_path: Path) -> None:
         assert app.timeline.track_index == 1
         await pilot.press("m")
         assert app.show.tracks[1].mute
+        muted, serial = state(app), app.editor.serial
         await pilot.press("up", "s")
         assert app.timeline.solo == {"jaw"} and app.timeline.effective_mute(app.show.tracks[1])
-        assert not app.editor.dirty or app.show.tracks[1].mute  # solo is not a show edit
+        # Solo is a view setting, not a show edit: the show and its history are untouched.
+        assert state(app) == muted and app.editor.serial == serial
         await pilot.press("ctrl+z")
         assert not app.show.tracks[1].mute and app.timeline.solo == {"jaw"}
 
