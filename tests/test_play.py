@@ -1,90 +1,46 @@
-"""Playing shows on the virtual Dynamixel bus: frames, rest pose, signals, faults.
+"""``animatronic play`` end to end on the real clock: the command → dynamixel-sdk → a
+pseudo-terminal → the virtual bus in its own process, which records each frame.
 
-Every test runs the real path: the play command (or the Player it uses) → dynamixel-sdk
-→ a pseudo-terminal → the virtual bus in its own process, which records each frame.
+These are the few ``realtime`` tests: what only the whole path shows (options, messages,
+signals, a port that vanishes, the log file). Their assertions hold on a loaded machine:
+a frame the OS made more than a period late is skipped by design, so they check that
+every frame *sent* is the rendered one, in order, and that sent + skipped = all. The
+frame logic itself (timing, lead, skipping, easing, rest, faults) is tested exactly on a
+fake clock in test_player_core.py.
 """
 
 from __future__ import annotations
 
 import csv
+import re
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-import soundfile as sf
 
 from animatronic.cli import main
 from animatronic.servo.sim import VirtualBus
+from playhelp import IDS, REST, find_block, render_ticks, write_show
 
 ROOT = Path(__file__).resolve().parent.parent
-IDS = list(range(1, 10))
 
 
-def write_show(folder: Path, seconds: float = 1.2, *, name: str = "t.show", audio: bool = True, extra: str = "") -> Path:
-    """A keyframe show on every control with a synthetic tone (no speech analysis needed)."""
-    if audio:
-        sr = 16_000
-        t = np.arange(int(seconds * sr)) / sr
-        sf.write(folder / "tone.wav", (0.2 * np.sin(2 * np.pi * 330 * t)).astype(np.float32), sr)
-    audio_table = '[audio]\npath = "tone.wav"\n' if audio else f"duration = {seconds}\n"
-    s = seconds
-    text = f"""
-    format = "animatronic-show/1"
-    rig = "head"
-    rate = 100
-    {audio_table}
-    [channels.e]
-    id = 5
-    zero = 1000
-    direction = -1
-    min = 500
-    max = 3500
-
-    [[tracks]]
-    name = "jaw"
-    control = "jaw"
-    keys = [[0.0, 0.0, "linear"], [{s * 0.3:.3f}, 1.0, "linear"], [{s * 0.6:.3f}, 0.2, "smooth"], [{s:.3f}, 0.7, "smooth"]]
-
-    [[tracks]]
-    name = "nod"
-    control = "nod"
-    keys = [[0.0, 0.0, "smooth"], [{s * 0.5:.3f}, 0.6, "smooth"], [{s:.3f}, -0.4, "smooth"]]
-
-    [[tracks]]
-    name = "turn"
-    control = "turn"
-    keys = [[0.0, 0.1, "smooth"], [{s:.3f}, -0.3, "smooth"]]
-    {extra}
-    """
-    p = folder / name
-    p.write_text(textwrap.dedent(text).lstrip())
-    return p
+def sent_counts(err: str) -> tuple[int, int, int]:
+    """(sent, total, skipped) from the report's first line."""
+    m = re.search(r"frames sent: (\d+) of (\d+)(?:, (\d+) skipped)?", err)
+    assert m, err
+    return int(m[1]), int(m[2]), int(m[3] or 0)
 
 
-def render_ticks(show: Path, tmp: Path) -> np.ndarray:
-    out = tmp / "ticks.csv"
-    assert main(["render", str(show), "-o", str(out), "--units", "ticks", "-q"]) == 0
-    with open(out) as fh:
-        rows = list(csv.reader(fh))
-    assert rows[0] == ["time_s", *"abcdefghi"]
-    return np.array([[int(x) for x in r[1:]] for r in rows[1:]])
-
-
-def find_block(arrived: np.ndarray, block: np.ndarray) -> int:
-    """Index where ``block`` appears as consecutive rows of ``arrived`` (-1: nowhere)."""
-    n = len(block)
-    for i in range(len(arrived) - n + 1):
-        if np.array_equal(arrived[i : i + n], block):
-            return i
-    return -1
-
-
-REST = np.array([2048, 2048, 2048, 2048, 1000, 2048, 2048, 2048, 2048])
+def assert_sent_in_order(arrived: np.ndarray, ticks: np.ndarray, frames: list[int]) -> None:
+    """The rows of ``arrived`` from the first show frame on are ``ticks[frames]`` in order."""
+    block = ticks[frames]
+    start = find_block(arrived, block)
+    assert start >= 0, "the frames sent did not arrive in order with the rendered ticks"
 
 
 @pytest.fixture
@@ -96,31 +52,31 @@ def vb():
 # -- the main job ---------------------------------------------------------------------------
 
 
+@pytest.mark.realtime
 def test_every_frame_arrives_with_the_rendered_goal_positions(vb, tmp_path, capsys):
     show = write_show(tmp_path)
     ticks = render_ticks(show, tmp_path)
     log = tmp_path / "sent.csv"
     assert main(["play", str(show), "--port", vb.port, "--audio-device", "null", "--log", str(log), "-q"]) == 0
     err = capsys.readouterr().err
-    assert f"frames sent: {len(ticks)} of {len(ticks)}, late:" in err
+    sent, total, skipped = sent_counts(err)
+    assert total == len(ticks) and sent + skipped == total and sent >= total // 2
     assert "errors: none" in err and "Traceback" not in err
-
-    t, arrived = vb.goal_frames(IDS)
-    start = find_block(arrived, ticks)
-    assert start >= 0, "the show's frames did not arrive in order with the rendered ticks"
-    assert np.all(np.diff(t) >= 0)
-    # Before: an ease from the rest pose; after: an ease back, ending exactly at rest.
-    assert np.array_equal(arrived[-1], REST)
-    assert len(arrived) > start + len(ticks)
-    # The log has every frame sent, with its values, in show order.
+    # The log has every frame sent, with its values, in show order, never early.
     with open(log) as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == len(ticks)
-    assert [int(r["frame"]) for r in rows] == list(range(len(ticks)))
-    assert np.array_equal(np.array([[int(r[s]) for s in "abcdefghi"] for r in rows]), ticks)
-    assert all(float(r["sent_s"]) >= float(r["due_s"]) - 0.0005 for r in rows)  # never early
+    frames = [int(r["frame"]) for r in rows]
+    assert len(rows) == sent and frames == sorted(set(frames)) and frames[0] == 0 and frames[-1] == total - 1
+    assert np.array_equal(np.array([[int(r[s]) for s in "abcdefghi"] for r in rows]), ticks[frames])
+    assert all(float(r["sent_s"]) >= float(r["due_s"]) - 0.0005 for r in rows)
+    # What the servos received: an ease from rest, those frames in order, an ease back to rest.
+    t, arrived = vb.goal_frames(IDS)
+    assert_sent_in_order(arrived, ticks, frames)
+    assert np.all(np.diff(t) >= 0)
+    assert np.array_equal(arrived[-1], REST)
 
 
+@pytest.mark.realtime
 def test_rest_pose_is_reached_after_the_show(vb, tmp_path):
     show = write_show(tmp_path, 0.6)
     assert main(["play", str(show), "--port", vb.port, "--no-audio", "-q"]) == 0
@@ -135,26 +91,32 @@ def test_rest_pose_is_reached_after_the_show(vb, tmp_path):
     assert all(vb.get(i, "bus_watchdog") == 0 for i in IDS)
 
 
+@pytest.mark.realtime
 def test_torque_off_at_end(vb, tmp_path):
     show = write_show(tmp_path, 0.4)
     assert main(["play", str(show), "--port", vb.port, "--no-audio", "-q", "--torque-off-at-end"]) == 0
     assert all(vb.get(i, "torque_enable") == 0 for i in IDS)
 
 
+@pytest.mark.realtime
 def test_start_and_end_play_only_that_span(vb, tmp_path, capsys):
     show = write_show(tmp_path, 1.2)
     ticks = render_ticks(show, tmp_path)
-    assert main(["play", str(show), "--port", vb.port, "--audio", "null", "--start", "0.5", "--end", "0.9", "-q"]) == 0
-    err = capsys.readouterr().err
-    assert "frames sent: 41 of 41" in err, err
+    log = tmp_path / "sent.csv"
+    assert main(["play", str(show), "--port", vb.port, "--audio", "null", "--start", "0.5", "--end", "0.9",
+                 "--log", str(log), "-q"]) == 0
+    sent, total, skipped = sent_counts(capsys.readouterr().err)
+    assert total == 41 and sent + skipped == 41
+    with open(log) as fh:
+        frames = [int(r["frame"]) for r in csv.DictReader(fh)]
+    assert 50 <= frames[0] and frames[-1] <= 90 and frames[-1] == 90
     _, arrived = vb.goal_frames(IDS)
-    span = ticks[50:91]
-    start = find_block(arrived, span)
-    assert start >= 0
+    assert_sent_in_order(arrived, ticks, frames)
     # Nothing of the show outside the span was sent (ease frames lie between poses).
     assert find_block(arrived, ticks[49:51]) == -1 and find_block(arrived, ticks[90:92]) == -1
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_sends_the_servos_to_rest(vb, tmp_path, sig, status):
     show = write_show(tmp_path, 6.0)
@@ -181,78 +143,7 @@ def test_a_signal_sends_the_servos_to_rest(vb, tmp_path, sig, status):
 # -- faults -----------------------------------------------------------------------------------
 
 
-def _player(show_path: Path, vb: VirtualBus, **kw):
-    from animatronic.pipeline import render_show
-    from animatronic.playback.audio import Transport
-    from animatronic.playback.player import Player, bus_frames
-    from animatronic.render import channels_for
-    from animatronic.servo.dynamixel import DynamixelBus
-    from animatronic.show import load_show
-
-    show, rig = load_show(show_path)
-    frames = render_show(show, rig).frames
-    channels = channels_for(show, rig)
-    bus = DynamixelBus(vb.port)
-    bus.open()
-    fr = bus_frames(show, rig, frames, bus.units)
-    missing = bus.configure(channels, speeds=fr.speeds, watchdog_ms=1000)
-    return Player(Transport(None, device=None), bus, fr, **kw), bus, fr, missing
-
-
-def test_a_servo_removed_mid_show_is_reported_once_and_the_others_go_on(vb, tmp_path):
-    show = write_show(tmp_path, 1.5, audio=False)
-    player, bus, fr, _ = _player(show, vb)
-    before = vb.count()
-    player.start()
-    time.sleep(0.8)
-    vb.remove(5)
-    assert player.wait(20)
-    bus.close()
-    res = player.result
-    assert res.fault is None
-    assert res.events == ["servo 5 (string e) stopped answering; the show goes on without its read-back"]
-    assert res.errors[5].timeouts >= 3 and res.errors[5].missing_since is not None
-    assert all(res.errors[i].total == 0 for i in IDS if i != 5)
-    assert res.frames_sent == len(fr.t)
-    _, arrived = vb.goal_frames(IDS, before)
-    assert find_block(arrived, fr.values) >= 0  # the others got every frame
-    assert "errors: servo 5 (string e): " in "\n".join(res.report_lines(bus))
-
-
-def test_corrupt_status_packets_are_counted_not_fatal(vb, tmp_path):
-    show = write_show(tmp_path, 1.0, audio=False)
-    player, bus, fr, _ = _player(show, vb)
-    vb.corrupt(4)
-    player.start()
-    assert player.wait(20)
-    bus.close()
-    res = player.result
-    assert res.fault is None and res.frames_sent == len(fr.t)
-    assert bus.corrupt_packets > 0
-    assert sum(e.corrupt for e in res.errors.values()) == bus.corrupt_packets
-    assert res.events == []  # a corrupt reply is still an answer
-
-
-def test_ease_in_from_a_far_pose_respects_half_the_speed_limit(tmp_path):
-    far = {i: int(REST[i - 1]) + 600 for i in IDS}
-    with VirtualBus(IDS, positions=far) as vb:
-        show = write_show(tmp_path, 0.5, audio=False)
-        player, bus, fr, _ = _player(show, vb)
-        before = vb.count()
-        player.start()
-        assert player.wait(20)
-        bus.close()
-        _, arrived = vb.goal_frames(IDS, before)
-    res = player.result
-    ease = arrived[: res.sends_before_show]
-    assert len(ease) >= 2
-    assert np.abs(ease[0] - np.array([far[i] for i in IDS])).max() < 60  # starts near where they were
-    assert np.array_equal(ease[-1], fr.values[0])  # ends on the first frame
-    step = np.abs(np.diff(np.vstack([[far[i] for i in IDS], ease]), axis=0)).max(axis=0)
-    limit = 0.5 * fr.speeds / fr.rate * 1.5 + 1  # smoothstep peaks at 1.5 × the mean speed
-    assert np.all(step <= limit)
-
-
+@pytest.mark.realtime
 def test_a_servo_missing_at_start(tmp_path, capsys):
     show = write_show(tmp_path, 0.4, audio=False)
     with VirtualBus(IDS[:-1]) as vb:
@@ -265,6 +156,7 @@ def test_a_servo_missing_at_start(tmp_path, capsys):
         assert "error: servo 9 (string i) did not answer" in capsys.readouterr().err
 
 
+@pytest.mark.realtime
 def test_a_port_that_disappears_ends_the_show_with_status_1(tmp_path):
     show = write_show(tmp_path, 5.0, audio=False)
     vb = VirtualBus(IDS).start()
@@ -294,22 +186,25 @@ def test_a_port_that_does_not_exist(tmp_path, capsys):
     assert not any("Traceback" in line for line in err)
 
 
-def test_an_unknown_audio_device_is_a_usage_error(vb, tmp_path, capsys):
+def test_an_unknown_audio_device_is_a_usage_error(tmp_path, capsys):
     show = write_show(tmp_path, 0.4)
-    assert main(["play", str(show), "--port", vb.port, "--audio-device", "no such card"]) == 2
+    assert main(["play", str(show), "--port", "sim", "--audio-device", "no such card"]) == 2
     assert "no audio device matches 'no such card'" in capsys.readouterr().err
 
 
 # -- the port sim and the servos group -----------------------------------------------------------
 
 
+@pytest.mark.realtime
 def test_play_on_the_default_sim_port(tmp_path, capsys):
     show = write_show(tmp_path, 0.5)
     assert main(["play", str(show), "-q"]) == 0  # bus.port defaults to "sim"
     err = capsys.readouterr().err
-    assert "virtual Dynamixel bus on /dev/pts/" in err and "frames sent: 51 of 51" in err
+    sent, total, skipped = sent_counts(err)
+    assert "virtual Dynamixel bus on /dev/pts/" in err and total == 51 and sent + skipped == 51
 
 
+@pytest.mark.realtime
 def test_servos_scan_on_sim(capsys):
     assert main(["servos", "scan", "--port", "sim"]) == 0
     out = capsys.readouterr().out
@@ -322,6 +217,7 @@ def test_servos_scan_missing_port(tmp_path, capsys):
     assert "not found" in capsys.readouterr().err
 
 
+@pytest.mark.realtime
 def test_servos_sim_serves_a_bus_until_interrupted():
     from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
 
@@ -342,20 +238,3 @@ def test_servos_sim_serves_a_bus_until_interrupted():
     finally:
         proc.kill()
     assert proc.returncode == 0 and "Traceback" not in err
-
-
-def test_rest_at_end_false_holds_the_pose_on_stop(vb, tmp_path):
-    show = write_show(tmp_path, 3.0, audio=False)
-    player, bus, fr, _ = _player(show, vb, rest_at_end=False)
-    before = vb.count()
-    player.start(at=0.5)
-    time.sleep(0.8)
-    player.stop()
-    assert player.wait(5)
-    bus.close()
-    res = player.result
-    assert res.stopped and not res.rested and res.fault is None
-    _, arrived = vb.goal_frames(IDS, before)
-    k, _, _ = res.log.view()
-    assert np.array_equal(arrived[-1], fr.values[k[-1]])  # holds the last frame sent
-    assert not np.array_equal(arrived[-1], REST)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from animatronic.playback.audio import Transport, load_audio
-from animatronic.playback.clock import AudioClock, WallClock
+from animatronic.playback.clock import AudioClock, FakeTimer, WallClock
 from animatronic.playback.player import Player
 
 
@@ -39,6 +39,7 @@ def test_wall_clock():
     assert w.position(51.5) == 3.5 and w.when(3.5) == 51.5
 
 
+@pytest.mark.realtime
 def test_null_device_keeps_real_time_and_can_restart_anywhere():
     sr = 8000
     tr = Transport(np.zeros((sr * 2, 1), np.float32), sr, device="null", record=True)
@@ -76,6 +77,7 @@ def test_default_device_falls_back_to_null_with_a_warning():
         tr.close()
 
 
+@pytest.mark.realtime
 def test_player_without_a_bus_plays_the_audio_to_its_end():
     sr = 8000
     tr = Transport(np.zeros((int(sr * 0.3), 1), np.float32), sr, device="null")
@@ -88,15 +90,28 @@ def test_player_without_a_bus_plays_the_audio_to_its_end():
     tr.close()
 
 
-def test_player_stop_returns_at_once_and_ends():
-    tr = Transport(None, device=None)
-    player = Player(tr)
-    player.start()
-    time.sleep(0.05)
-    t0 = time.monotonic()
-    player.stop()
-    assert time.monotonic() - t0 < 0.01
-    assert player.wait(2) and player.result.stopped
+def test_player_stop_ends_the_play_where_it_is():
+    timer = FakeTimer()
+    tr = Transport(None, device=None, timer=timer)
+    player = Player(tr, timer=timer, realtime=False)
+    timer.after(0.25, player.stop)  # stop() only asks: the sending thread ends on its next turn
+    res = player.run(at=2.0)
+    assert res.stopped and player.done.is_set() and res.fault is None
+    # Polled every 10 ms: it ended on the first turn after the stop, playhead held there.
+    assert timer.now() == pytest.approx(1000.25, abs=0.0101)
+    assert player.position() == pytest.approx(2.25, abs=0.0101)
+
+
+def test_wall_clock_transport_on_a_fake_timer_runs_at_its_rate():
+    timer = FakeTimer(50.0)
+    tr = Transport(None, device=None, timer=timer)
+    tr.start(at=3.0, preroll=0.5)
+    assert tr.when(3.0) == pytest.approx(50.5)
+    timer.advance(2.0)
+    assert tr.position() == pytest.approx(4.5)
+    tr.stop()
+    timer.advance(1.0)
+    assert tr.position() == pytest.approx(4.5) and tr.when(5.0) is None
 
 
 def test_load_audio_errors_name_the_file(tmp_path):

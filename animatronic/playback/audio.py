@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from animatronic.errors import UserError
-from animatronic.playback.clock import AudioClock, WallClock
+from animatronic.playback.clock import MONOTONIC, AudioClock, Timer, WallClock
 
 __all__ = ["Transport", "load_audio", "playback_devices", "NULL", "DEFAULT"]
 
@@ -116,6 +116,8 @@ class Transport:
         holds ahead of the sample being heard).
     record : bool
         Keep every callback's time in :attr:`callback_log` (for the benchmark).
+    timer : Timer
+        The clock of ``device=None`` (default: ``time.monotonic``; tests inject a fake).
 
     Notes
     -----
@@ -133,6 +135,7 @@ class Transport:
         periods: int = 3,
         latency_ms: float | None = None,
         record: bool = False,
+        timer: Timer = MONOTONIC,
     ) -> None:
         if samples is not None and samples.ndim == 1:
             samples = samples[:, None]
@@ -148,7 +151,7 @@ class Transport:
         self.callback_log: list[tuple[float, int]] | None = [] if record else None
         self._device = None
         self._lock = threading.Lock()
-        self._wall = WallClock()
+        self._wall = WallClock(timer)
         self._audio = AudioClock(self.samplerate, self.latency, warmup=periods, log=self.callback_log)
         self._clock: AudioClock | WallClock = self._wall if device is None else self._audio
         self._at = 0.0

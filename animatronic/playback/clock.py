@@ -1,6 +1,7 @@
 """Clocks that say which moment of the show the listener hears now.
 
-Every clock maps ``time.monotonic()`` seconds to show time (seconds on the audio's
+Every clock maps the monotonic seconds of a :class:`Timer` (``time.monotonic()`` unless
+a test or a simulation injects a :class:`FakeTimer`) to show time (seconds on the audio's
 timeline) by an offset, ``position(now) = now + offset``, and back, ``when(t) = t -
 offset``. The sending thread asks :meth:`when` for the monotonic deadline of each frame,
 so it never accumulates rounding from counting periods.
@@ -15,10 +16,84 @@ slow is still followed, and a fast one is followed at once.
 
 from __future__ import annotations
 
+import heapq
+import itertools
+import threading
 import time
+from collections.abc import Callable
 from typing import Protocol
 
-__all__ = ["Clock", "WallClock", "AudioClock"]
+__all__ = ["Timer", "MonotonicTimer", "MONOTONIC", "FakeTimer", "Clock", "WallClock", "AudioClock"]
+
+
+class Timer(Protocol):
+    """Where the player gets "now" and how it waits: the real monotonic clock, or a fake."""
+
+    def now(self) -> float:
+        """Monotonic seconds."""
+
+    def sleep_until(self, deadline: float, *, spin: float = 0.001, stop: threading.Event | None = None) -> bool:
+        """Return at ``deadline`` (or just after); ``False`` if ``stop`` was set first."""
+
+
+class MonotonicTimer:
+    """``time.monotonic()``; waits sleep, then spin the last ``spin`` seconds."""
+
+    @staticmethod
+    def now() -> float:
+        return time.monotonic()
+
+    @staticmethod
+    def sleep_until(deadline: float, *, spin: float = 0.001, stop: threading.Event | None = None) -> bool:
+        from animatronic.playback.sender import wait_until
+
+        return wait_until(deadline, spin=spin, stop=stop)
+
+
+#: The real clock (the default everywhere).
+MONOTONIC = MonotonicTimer()
+
+
+class FakeTimer:
+    """Simulated time for tests and simulations: waiting moves time forward at once.
+
+    Callbacks scheduled with :meth:`at` / :meth:`after` run, in time order, when a wait
+    passes their moment (with :attr:`t` set to it), so "the servo drops off the bus at
+    0.8 s" or "the master's packet arrives at 2.1 s" happen at exactly that fake time,
+    on the waiting thread. A callback may itself :meth:`advance` (a stall of the thread).
+    Not thread-safe: one thread waits, everything else runs inside its callbacks.
+    """
+
+    def __init__(self, start: float = 1000.0) -> None:
+        self.t = float(start)
+        self._events: list[tuple[float, int, Callable[[], None]]] = []
+        self._seq = itertools.count()
+
+    def now(self) -> float:
+        return self.t
+
+    def at(self, t: float, fn: Callable[[], None]) -> None:
+        """Run ``fn()`` when time reaches ``t``."""
+        heapq.heappush(self._events, (float(t), next(self._seq), fn))
+
+    def after(self, dt: float, fn: Callable[[], None]) -> None:
+        self.at(self.t + dt, fn)
+
+    def advance(self, dt: float) -> None:
+        """Let ``dt`` seconds pass (running what falls due)."""
+        self.sleep_until(self.t + dt)
+
+    def sleep_until(self, deadline: float, *, spin: float = 0.0, stop: threading.Event | None = None) -> bool:
+        while self._events and self._events[0][0] <= deadline:
+            if stop is not None and stop.is_set():
+                return False
+            t, _, fn = heapq.heappop(self._events)
+            self.t = max(self.t, t)
+            fn()
+        if stop is not None and stop.is_set() and deadline > self.t:
+            return False
+        self.t = max(self.t, deadline)
+        return True
 
 
 class Clock(Protocol):
@@ -36,12 +111,13 @@ class _OffsetClock:
     """
 
     offset: float | None = None
+    timer: Timer = MONOTONIC
 
     def position(self, now: float | None = None) -> float | None:
         off = self.offset
         if off is None:
             return None
-        return (time.monotonic() if now is None else now) + off
+        return (self.timer.now() if now is None else now) + off
 
     def when(self, t: float) -> float | None:
         off = self.offset
@@ -49,13 +125,14 @@ class _OffsetClock:
 
 
 class WallClock(_OffsetClock):
-    """Show time from the system's monotonic clock (``--no-audio``)."""
+    """Show time from the system's monotonic clock (``--no-audio``), or a :class:`Timer`'s."""
 
-    def __init__(self) -> None:
+    def __init__(self, timer: Timer = MONOTONIC) -> None:
         self.offset = None
+        self.timer = timer
 
     def start(self, at: float = 0.0, now: float | None = None) -> None:
-        self.offset = at - (time.monotonic() if now is None else now)
+        self.offset = at - (self.timer.now() if now is None else now)
 
     def stop(self) -> None:
         self.offset = None

@@ -17,6 +17,13 @@ Nothing slow (rendering, printing, the UI) runs on that thread: it writes number
 preallocated :class:`~animatronic.playback.sender.SendLog` and messages into
 :attr:`Player.events`.
 
+Time
+----
+Every "now" and every wait goes through a :class:`~animatronic.playback.clock.Timer`
+(default: ``time.monotonic``). Tests give a
+:class:`~animatronic.playback.clock.FakeTimer` and call :meth:`Player.run` on their own
+thread: the frame logic then runs in simulated time, exactly and at once.
+
 For the terminal editor
 -----------------------
 ``Player(transport, bus=None)`` plays audio alone; with a bus it drives live servos too.
@@ -33,20 +40,42 @@ import math
 import queue
 import sys
 import threading
-import time
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
 from animatronic.errors import ShowWarning
-from animatronic.playback.audio import Transport
-from animatronic.playback.sender import SendLog, interval_errors, summary_ms, try_realtime, wait_until
+from animatronic.playback.clock import MONOTONIC, Timer
+from animatronic.playback.sender import SendLog, interval_errors, summary_ms, try_realtime
 from animatronic.render import Frames, Units, channels_for, to_units
 from animatronic.rig import Rig
 from animatronic.servo.bus import BusError, PortGone, ServoBus, ServoErrors
 from animatronic.show.model import Channel, Show
 
-__all__ = ["BusFrames", "bus_frames", "Player", "PlayResult", "PlayStatus"]
+__all__ = ["BusFrames", "bus_frames", "Player", "PlayResult", "PlayStatus", "Source"]
+
+
+class Source(Protocol):
+    """The clock a :class:`Player` follows, whoever drives it (see the module docstring).
+
+    :class:`~animatronic.playback.audio.Transport` is one (the audio device's clock, or the
+    system clock without audio); :mod:`animatronic.sync` has others (a MultiSync master's
+    clock as a remote hears it). ``when`` is ``None`` while the clock does not run: before
+    it started, after it stopped (a master that stopped or went silent).
+
+    Optional attributes the player reads when present: ``epoch`` (an int that changes
+    when the clock jumps, so the player finds its frame again), ``samples`` and
+    ``samplerate`` (the audio's length, for playing without a bus).
+    """
+
+    def start(self, at: float = 0.0, *, preroll: float = 0.0) -> None: ...
+
+    def stop(self) -> None: ...
+
+    def when(self, t: float) -> float | None: ...
+
+    def position(self, now: float | None = None) -> float: ...
 
 
 @dataclass
@@ -129,12 +158,25 @@ class PlayResult:
     t_ref: float = 0.0
     #: Frames written before the first show frame (ease-in, holding while audio starts).
     sends_before_show: int = 0
+    #: Show time of the first frame played when the clock was already running at the
+    #: start (a remote joining a master mid-show), else ``None``.
+    joined_at: float | None = None
+    #: Times the clock jumped (a seek, a remote catching up) and the player followed.
+    jumps: int = 0
+    #: The clock stopped before the show's end (the master stopped or went silent).
+    clock_stopped: bool = False
 
     def report_lines(self, bus: ServoBus | None = None) -> list[str]:
         lines = [
             f"frames sent: {self.frames_sent} of {self.frames_total}"
             + (f", {self.skipped} skipped" if self.skipped else "") + f", late: {self.late}",
         ]
+        if self.joined_at is not None:
+            lines.append(f"joined the running clock at {self.joined_at:.2f} s")
+        if self.jumps:
+            lines.append(f"followed {self.jumps} clock jump{'s' if self.jumps != 1 else ''}")
+        if self.clock_stopped:
+            lines.append("the clock stopped before the end of the show")
         j, o = self.jitter_ms, self.offset_ms
         if j and not math.isnan(j["p50"]):
             lines.append(f"interval jitter: p50 {j['p50']:.3f} ms, p99 {j['p99']:.3f} ms, max {j['max']:.3f} ms")
@@ -161,8 +203,9 @@ class Player:
 
     Parameters
     ----------
-    transport : Transport
-        Audio (or the wall clock) — the master clock.
+    transport : Source
+        The clock to follow: a :class:`~animatronic.playback.audio.Transport` (audio, or
+        the wall clock), or a sync source.
     bus : ServoBus, optional
         Configured bus; ``None`` plays audio alone.
     frames : BusFrames, optional
@@ -186,11 +229,16 @@ class Player:
     preroll : float
         Seconds of silence the audio starts with (plus the lead), so the audio clock
         has settled before the first frame is due.
+    timer : Timer
+        "Now" and waiting (default ``time.monotonic``; a FakeTimer in tests).
+    clock_timeout : float or None
+        How long to wait for the clock to run after starting it (an audio device's first
+        callback); ``None`` waits until stopped (a remote waiting for its master).
     """
 
     def __init__(
         self,
-        transport: Transport,
+        transport: Source,
         bus: ServoBus | None = None,
         frames: BusFrames | None = None,
         *,
@@ -202,6 +250,8 @@ class Player:
         spin_ms: float = 1.0,
         realtime: bool = True,
         preroll: float = 0.1,
+        timer: Timer = MONOTONIC,
+        clock_timeout: float | None = 5.0,
     ) -> None:
         if bus is not None and frames is None:
             raise ValueError("a Player with a bus needs frames")
@@ -216,6 +266,8 @@ class Player:
         self.spin = spin_ms / 1000.0
         self.realtime = realtime
         self.preroll = preroll
+        self.timer = timer
+        self.clock_timeout = clock_timeout
         self.events: queue.SimpleQueue[str] = queue.SimpleQueue()
         self.result = PlayResult()
         self.done = threading.Event()
@@ -239,6 +291,16 @@ class Player:
         self._at = float(at)
         self._thread = threading.Thread(target=self._run, name="animatronic-sender", daemon=True)
         self._thread.start()
+
+    def run(self, at: float = 0.0) -> PlayResult:
+        """Play on the calling thread until the end (what :meth:`start` runs on its own
+        thread); with a FakeTimer this is the whole show in simulated time."""
+        if self._thread is not None:
+            raise RuntimeError("a Player plays once; make a new one to play again")
+        self._at = float(at)
+        self._thread = threading.current_thread()
+        self._run()
+        return self.result
 
     def stop(self, *, abort: bool = False) -> None:
         """Ask the show to stop; the servos ease to the rest pose (``abort``: go there at
@@ -317,22 +379,24 @@ class Player:
         self._phase = "playing"
         self.transport.start(self._at)
         end = self.end
-        if end is None and self.transport.samples is not None:
+        if end is None and getattr(self.transport, "samples", None) is not None:
             end = len(self.transport.samples) / self.transport.samplerate
+        timer = self.timer
         while not self._stop.is_set():
             if end is not None and self.transport.position() >= end:
                 break
-            self._stop.wait(0.01)
+            timer.sleep_until(timer.now() + 0.01, spin=0.0, stop=self._stop)
         self.result.stopped = self._stop.is_set()
 
     def _play(self) -> None:
-        bus, fr, res = self.bus, self.frames, self.result
+        bus, fr, res, timer = self.bus, self.frames, self.result, self.timer
         assert bus is not None and fr is not None
         period = 1.0 / fr.rate
         t = fr.t
         values = fr.values
-        # Frames whose moment (minus the lead) is already past at the start are skipped.
-        k = int(np.searchsorted(t, self._at + self.lead - 1e-9))
+        # The clock starts a preroll (≥ the lead) before ``at``: every frame from ``at`` on
+        # is still ahead of its moment minus the lead.
+        k = int(np.searchsorted(t, self._at - 1e-9))
         k_end = len(t) if self.end is None else int(np.searchsorted(t, self.end + 1e-9, side="right"))
         res.frames_total = max(0, k_end - k)  # what this run is due to send (--start/--end)
         if k >= k_end:
@@ -347,32 +411,43 @@ class Player:
         tr = self.transport
         # A little silence first: the first frame is then due after the clock settled.
         tr.start(self._at, preroll=max(0.0, self.lead) + self.preroll)
-        hold = values[k]
-        t_wait = time.monotonic() + 5.0
-        next_hold = 0.0
-        while tr.when(t[k]) is None:  # the first audio callback sets the clock
-            now = time.monotonic()
-            if now > t_wait:
-                raise BusError("the audio device did not start (no callback in 5 s)")
-            if now >= next_hold:  # keep the Bus Watchdog fed while we wait
-                self._send(hold)
-                next_hold = now + period
-            if not wait_until(now + 0.0005, stop=self._stop):
+        if not self._hold_until_clock(values[k], period, t[k]):
+            self._finish_stop()
+            return
+        res.t_ref = tr.when(self._at) or 0.0
+        lead = self.lead
+        when = tr.when
+        # The clock was already running (a remote joining its master mid-show): ease into
+        # the frame that is due when the ease ends, instead of jumping to it.
+        pos = tr.position(timer.now()) + lead
+        if pos > t[k] + 2 * period:
+            k = self._join(pos, k, k_end, period)
+            if k < 0:
                 self._finish_stop()
                 return
-        res.t_ref = tr.when(self._at) or 0.0
 
         self._phase = "playing"
-        lead = self.lead
         late_after = 0.5 * period
         poll_every = max(1, round(fr.rate / self.monitor_hz)) if self.monitor_hz > 0 and bus.can_monitor else 0
         log = self._log
         stop = self._stop
-        when = tr.when
         spin = self.spin
+        epoch = getattr(tr, "epoch", 0)
         while k < k_end and not stop.is_set():
+            now = timer.now()
+            ep = getattr(tr, "epoch", 0)
+            if ep != epoch:
+                # The clock jumped (a seek, a remote catching up): find our frame again.
+                epoch = ep
+                pos = tr.position(now) + lead
+                k_new = min(k_end - 1, max(0, int(np.searchsorted(t, pos + 1e-9, side="right")) - 1))
+                if k_new != k:
+                    res.jumps += 1
+                    k = k_new
             due = when(t[k] - lead)
-            now = time.monotonic()
+            if due is None:  # the clock stopped (the master stopped or was lost)
+                res.clock_stopped = True
+                break
             if now - due > period:
                 # More than a period behind: jump to the newest frame that is due.
                 pos = tr.position(now) + lead
@@ -381,13 +456,21 @@ class Player:
                     res.skipped += k_new - k
                     k = k_new
                     due = when(t[k] - lead)
-            if not wait_until(due, spin=spin, stop=stop):
+                    if due is None:
+                        res.clock_stopped = True
+                        break
+            if not timer.sleep_until(due, spin=spin, stop=stop):
                 break
             due = when(t[k] - lead)  # the clock may have been refined while we slept
-            if due > time.monotonic() + 0.0005:
-                wait_until(due, spin=spin, stop=stop)
+            if due is None:
+                res.clock_stopped = True
+                break
+            if timer.now() - due > period:
+                continue  # overslept (the thread was held up): skip from the top, no burst
+            if due > timer.now() + 0.0005:
+                timer.sleep_until(due, spin=spin, stop=stop)
             bus.send(values[k])
-            sent = time.monotonic()
+            sent = timer.now()
             if log.n == 0:
                 res.sends_before_show = self._sends
             self._sends += 1
@@ -400,37 +483,92 @@ class Player:
             k += 1
             if poll_every and k % poll_every == 0 and k < k_end:
                 nxt = when(t[k] - lead)
-                if nxt - time.monotonic() > 0.004:
-                    for msg in bus.poll(time.monotonic(), nxt - spin - 0.0005):
+                if nxt is not None and nxt - timer.now() > 0.004:
+                    for msg in bus.poll(timer.now(), nxt - spin - 0.0005):
                         self._event(msg)
         res.stopped = stop.is_set()
         tr.stop()
         self._phase = "resting"
         self._rest(period)
 
+    def _hold_until_clock(self, hold: np.ndarray, period: float, t_first: float) -> bool:
+        """Hold the pose ``hold`` (feeding the Bus Watchdog) until the clock runs; ``False``
+        if stopped first. Raises BusError when an audio device never starts."""
+        timer, tr = self.timer, self.transport
+        t_wait = None if self.clock_timeout is None else timer.now() + self.clock_timeout
+        next_hold = 0.0
+        while tr.when(t_first) is None:  # the first audio callback (or sync packet) sets the clock
+            now = timer.now()
+            if t_wait is not None and now > t_wait:
+                raise BusError(f"the clock did not start (the audio device gave no callback in {self.clock_timeout:g} s)")
+            if now >= next_hold:
+                self._send(hold)
+                next_hold = now + period
+            if not timer.sleep_until(now + 0.0005, spin=0.0, stop=self._stop):
+                return False
+        return True
+
+    def _join(self, pos: float, k: int, k_end: int, period: float) -> int:
+        """Ease from the held pose into the frame due when the ease ends; returns that
+        frame's index (``-1`` if stopped on the way)."""
+        fr, tr, res = self.frames, self.transport, self.result
+        start = self._last_sent.astype(float) if self._last_sent is not None else fr.values[k].astype(float)
+        guess = min(k_end - 1, int(np.searchsorted(fr.t, pos + self.ease_min)))
+        d = self._ease_duration(start, fr.values[guess].astype(float))
+        k_j = min(k_end - 1, int(np.searchsorted(fr.t, pos + d + period)))
+        due = tr.when(fr.t[k_j] - self.lead)
+        if due is None:
+            return k_j
+        self._phase = "joining"
+        if not self._ease(start, fr.values[k_j].astype(float), period, until=due):
+            return -1
+        res.joined_at = float(fr.t[k_j])
+        res.frames_total = k_end - k_j
+        return k_j
+
     def _send(self, values: np.ndarray) -> None:
         self.bus.send(values)
         self._sends += 1
         self._last_sent = values
 
-    def _ease(self, start: np.ndarray, target: np.ndarray, period: float) -> bool:
-        """Move from ``start`` (``nan``: unknown, go straight) to ``target`` at half the speed
-        limit, sending a frame every period; ``False`` if stopped on the way."""
-        fr = self.frames
-        a = np.where(np.isnan(start), target, start)
+    def _ease_duration(self, a: np.ndarray, target: np.ndarray) -> float:
+        """Seconds to go from ``a`` to ``target`` at half the speed limit (``ease_min``..10 s)."""
         dist = np.abs(target - a)
         with np.errstate(divide="ignore", invalid="ignore"):
-            need = np.where(dist > 0, dist / (0.5 * fr.speeds), 0.0)
-        duration = float(np.clip(np.nan_to_num(need, nan=0.0, posinf=10.0).max(initial=0.0), self.ease_min, 10.0))
+            need = np.where(dist > 0, dist / (0.5 * self.frames.speeds), 0.0)
+        return float(np.clip(np.nan_to_num(need, nan=0.0, posinf=10.0).max(initial=0.0), self.ease_min, 10.0))
+
+    def _ease(self, start: np.ndarray, target: np.ndarray, period: float, *, until: float | None = None) -> bool:
+        """Move from ``start`` (``nan``: unknown, go straight) to ``target`` at half the speed
+        limit (or by monotonic time ``until``), sending a frame every period; ``False`` if
+        stopped on the way."""
+        fr, timer = self.frames, self.timer
+        a = np.where(np.isnan(start), target, start)
+        t0 = timer.now()
+        duration = self._ease_duration(a, target) if until is None else max(until - t0, period)
         steps = max(1, int(math.ceil(duration / period)))
-        t0 = time.monotonic()
+        step = duration / steps
         integer = np.issubdtype(fr.values.dtype, np.integer)
-        for i in range(1, steps + 1):
-            if self._abort.is_set() or (self._stop.is_set() and self._phase == "easing in"):
-                return False
+
+        def stopped() -> bool:
+            return self._abort.is_set() or (self._stop.is_set() and self._phase in ("easing in", "joining"))
+
+        def send(i: int) -> None:
             v = a + (target - a) * _smoothstep(np.array(i / steps))
             self._send(np.rint(v).astype(np.int64) if integer else v)
-            if not wait_until(t0 + i * period, spin=self.spin):
+
+        if until is not None:
+            # Frames 1..steps-1 one step apart; the caller's own frame lands at ``until``.
+            for i in range(1, steps):
+                if not timer.sleep_until(t0 + i * step, spin=self.spin, stop=self._stop) or stopped():
+                    return False
+                send(i)
+            return not stopped()
+        for i in range(1, steps + 1):
+            if stopped():
+                return False
+            send(i)
+            if not timer.sleep_until(t0 + i * step, spin=self.spin):
                 return False
         return True
 

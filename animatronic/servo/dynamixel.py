@@ -128,6 +128,8 @@ class DynamixelBus(ServoBus):
         self._pack = struct.Struct("<i").pack
         self.corrupt_packets = 0
         self.tx_failures = 0
+        #: Monotonic seconds, the clock of :meth:`poll` deadlines (an injected clock in tests).
+        self.now = time.monotonic
 
     def describe(self) -> str:
         return f"Dynamixel on {self.port} at {self.baud} baud"
@@ -146,6 +148,12 @@ class DynamixelBus(ServoBus):
         if not ok:
             raise BusError(f"{self.port}: the adapter cannot run at {self.baud} baud")
         self._port = port
+
+    def attach(self, port: PortHandler, *, now=time.monotonic) -> None:
+        """Use an SDK port that is already open (:class:`~animatronic.servo.simport.SimPort`:
+        a virtual bus in this process, on an injected clock) instead of opening :attr:`port`."""
+        self._port = port
+        self.now = now
 
     def set_line_baud(self, baud: int) -> None:
         """Switch the adapter to another bit rate (after the servos were told to change)."""
@@ -360,14 +368,14 @@ class DynamixelBus(ServoBus):
             if gr.txPacket() != COMM_SUCCESS:
                 return {}, list(ids), cut
             want = set(ids)
-            fd = port.ser.fileno()
+            wait = getattr(port, "wait_readable", None) or _select_waiter(port.ser.fileno())
             while want - got.keys():
                 # Sleep until bytes arrive instead of letting the SDK spin: a spinning
                 # (possibly real-time) thread would starve whatever has to answer.
                 remaining = (port.packet_timeout - port.getTimeSinceStart()) / 1000.0
-                if deadline is not None and deadline - time.monotonic() < remaining:
-                    remaining, cut = deadline - time.monotonic(), True
-                if port.ser.in_waiting == 0 and (remaining <= 0 or not select.select([fd], [], [], remaining)[0]):
+                if deadline is not None and deadline - self.now() < remaining:
+                    remaining, cut = deadline - self.now(), True
+                if port.ser.in_waiting == 0 and (remaining <= 0 or not wait(remaining)):
                     break
                 cut = False
                 pkt, result = ph.rxPacket(port, False)
@@ -449,6 +457,11 @@ class DynamixelBus(ServoBus):
         except _PORT_ERRORS:
             pass
         self._port = None
+
+
+def _select_waiter(fd: int):
+    """``wait(timeout_s) -> bool``: whether ``fd`` became readable in time."""
+    return lambda timeout: bool(select.select([fd], [], [], timeout)[0])
 
 
 def _reason(exc: BaseException) -> str:
