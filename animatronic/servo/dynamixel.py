@@ -13,6 +13,7 @@ default; set it to 1 ms (:func:`latency_advice`). It does not delay writes.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -20,7 +21,7 @@ import select
 import struct
 import termios
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,9 @@ _PRESENT = ct.item("present_position")
 _MISSES_TO_REPORT = 3
 #: Seconds between retries of a servo that stopped answering.
 _RETRY_S = 2.0
+#: Reply latency allowed while setting up and scanning, where nothing is due on a clock:
+#: a patient wait instead of a "no answer" from a busy machine or a slow adapter.
+_SETUP_LATENCY_MS = 20.0
 
 
 def latency_timer(port: str) -> int | None:
@@ -252,7 +256,25 @@ class DynamixelBus(ServoBus):
                 return int(model)
         return None
 
+    @contextlib.contextmanager
+    def _patient(self) -> Iterator[None]:
+        """Generous reply timeouts for set-up and scans (see ``_SETUP_LATENCY_MS``)."""
+        port = self._port
+        saved = getattr(port, "latency_ms", None)
+        if saved is None:
+            yield
+            return
+        port.latency_ms = max(saved, _SETUP_LATENCY_MS)
+        try:
+            yield
+        finally:
+            port.latency_ms = saved
+
     def scan(self) -> list[ServoInfo]:
+        with self._patient():
+            return self._scan()
+
+    def _scan(self) -> list[ServoInfo]:
         out = []
         for dxl_id, (model, firmware) in sorted(self.ping_all().items()):
             out.append(ServoInfo(
@@ -266,6 +288,10 @@ class DynamixelBus(ServoBus):
     # -- show set-up -----------------------------------------------------------------------
 
     def configure(self, channels: Sequence[Channel], *, speeds: np.ndarray | None = None, watchdog_ms: float = 0.0) -> list[int]:
+        with self._patient():
+            return self._configure(channels, speeds, watchdog_ms)
+
+    def _configure(self, channels: Sequence[Channel], speeds: np.ndarray | None, watchdog_ms: float) -> list[int]:
         self.channels = list(channels)
         self.errors = {ch.id: ServoErrors() for ch in self.channels}
         found = self.ping_all()
