@@ -218,6 +218,7 @@ class Tmux:
 
 
 @pytest.mark.slow
+@pytest.mark.realtime
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="needs tmux (setup.sh installs it)")
 def test_kill_minus_9_then_reopen_offers_the_edits(show_path: Path) -> None:
     exe = Path(sys.executable).with_name("animatronic")
