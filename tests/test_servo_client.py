@@ -66,12 +66,12 @@ def test_read_back_uses_fast_sync_read_and_a_missing_servo_is_reported_once(bus)
     assert list(bus.present()) == [2048, 1000, 3000]
     assert [r.inst for r in vb.records(n)] == [0x8A]
     vb.remove(2)
-    events = [e for _ in range(5) for e in bus.poll(bus.clock())]
+    events = [e for _ in range(5) for e in bus.poll(bus.clock.now())]
     assert events == ["servo 2 (string b) stopped answering; the show goes on without its read-back"]
     assert bus.errors[2].timeouts == 3 and bus.errors[1].total == bus.errors[3].total == 0
     vb.restore(2)
     bus.clock.advance(2.5)  # a lost servo is tried again every 2 s
-    assert bus.poll(bus.clock()) == ["servo 2 (string b) answers again"]
+    assert bus.poll(bus.clock.now()) == ["servo 2 (string b) answers again"]
 
 
 def test_sync_read_without_fast_returns_the_others(bus):
@@ -86,7 +86,7 @@ def test_sync_read_without_fast_returns_the_others(bus):
 def test_corrupt_replies_are_counted_and_still_answers(bus):
     bus.configure([ServoChannel(id=i) for i in (1, 2, 3)])
     bus.virtual.corrupt(3)
-    events = [e for _ in range(12) for e in bus.poll(bus.clock())]
+    events = [e for _ in range(12) for e in bus.poll(bus.clock.now())]
     assert events == [] and bus.corrupt_packets > 0
     assert sum(e.corrupt for e in bus.errors.values()) == bus.corrupt_packets
 

@@ -20,6 +20,7 @@ default; set it to 1 ms (:func:`latency_advice`). It does not delay writes.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -27,7 +28,7 @@ import select
 import struct
 import termios
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -60,6 +61,9 @@ _RETRY_S = 2.0
 FAST_READ_FIRMWARE = 45
 #: Extra reply timeout on a pseudo-terminal (see :class:`DynamixelBus`).
 PTY_SLACK_MS = 100.0
+#: Reply latency allowed while setting up and scanning, where nothing is due on a clock:
+#: a patient wait instead of a "no answer" from a busy machine or a slow adapter.
+_SETUP_LATENCY_MS = 20.0
 
 
 def _is_pty(port: str) -> bool:
@@ -220,7 +224,8 @@ class DynamixelBus(ServoBus):
         self.tx_failures = 0
         #: Whether :meth:`poll` reads back with Fast Sync Read (every 2.0 servo supports it).
         self.fast_read = False
-        self._clock = time.monotonic
+        #: Monotonic seconds, the clock of :meth:`poll` deadlines (an injected clock in tests).
+        self.now = time.monotonic
 
     def describe(self) -> str:
         return f"Dynamixel on {self.port} at {self.baud} baud"
@@ -242,15 +247,30 @@ class DynamixelBus(ServoBus):
             raise BusError(f"{self.port}: the adapter cannot run at {self.baud} baud")
         self._port = port
 
-    def attach(self, port: PortHandler, *, clock=time.monotonic) -> None:
-        """Use an SDK port made elsewhere (the virtual bus's loopback port) instead of
-        :meth:`open`; ``clock`` is the one the port's timeouts run on."""
+    def attach(self, port: PortHandler, *, now=time.monotonic) -> None:
+        """Use an SDK port made elsewhere instead of opening :attr:`port`: the virtual bus
+        in this process (:class:`~animatronic.servo.sim.loopback.LoopbackPort`, also
+        ``servo.simport.SimPort``) on an injected clock; ``now`` is that clock."""
         if not port.is_open and not port.openPort():
             raise BusError(f"cannot open {port.getPortName()}")
         if port.baudrate != self.baud:
             port.setBaudRate(self.baud)
         self._port = port  # type: ignore[assignment]
-        self._clock = clock
+        self.now = now
+
+    @contextlib.contextmanager
+    def _patient(self) -> Iterator[None]:
+        """Generous reply timeouts for set-up and scans (see ``_SETUP_LATENCY_MS``)."""
+        port = self._port
+        saved = getattr(port, "latency_ms", None)
+        if saved is None:
+            yield
+            return
+        port.latency_ms = max(saved, _SETUP_LATENCY_MS)
+        try:
+            yield
+        finally:
+            port.latency_ms = saved
 
     def set_line_baud(self, baud: int) -> None:
         """Switch the adapter to another bit rate (after the servos were told to change)."""
@@ -391,6 +411,10 @@ class DynamixelBus(ServoBus):
         return None
 
     def scan(self) -> list[ServoInfo]:
+        with self._patient():
+            return self._scan()
+
+    def _scan(self) -> list[ServoInfo]:
         out = []
         for dxl_id, (model, firmware) in sorted(self.ping_all().items()):
             tab = self.table(dxl_id)
@@ -406,6 +430,10 @@ class DynamixelBus(ServoBus):
     # -- show set-up -----------------------------------------------------------------------
 
     def configure(self, channels: Sequence[ServoChannel], *, speeds: np.ndarray | None = None, watchdog_ms: float = 0.0) -> list[int]:
+        with self._patient():
+            return self._configure(channels, speeds, watchdog_ms)
+
+    def _configure(self, channels: Sequence[ServoChannel], speeds: np.ndarray | None, watchdog_ms: float) -> list[int]:
         self.channels = list(channels)
         self.errors = {ch.id: ServoErrors() for ch in self.channels}
         found = set(self.ping_all()) if any(ch.protocol == 2 for ch in self.channels) else set()
@@ -518,13 +546,13 @@ class DynamixelBus(ServoBus):
         port = self._port
         remaining = (port.packet_timeout - port.getTimeSinceStart()) / 1000.0
         cut = False
-        if deadline is not None and deadline - self._clock() < remaining:
-            remaining, cut = deadline - self._clock(), True
+        if deadline is not None and deadline - self.now() < remaining:
+            remaining, cut = deadline - self.now(), True
         if port.ser.in_waiting:
             return True, False
         if remaining <= 0:
             return False, cut
-        wait = getattr(port.ser, "wait", None)  # the loopback port waits on its own clock
+        wait = getattr(port, "wait_readable", None)  # an in-process port waits on its own clock
         # Sleep until bytes arrive instead of letting the SDK spin: a spinning (possibly
         # real-time) thread would starve whatever has to answer.
         if not (wait(remaining) if wait else select.select([port.ser.fileno()], [], [], remaining)[0]):
@@ -646,13 +674,13 @@ class DynamixelBus(ServoBus):
         """Present Position of Protocol 1.0 servos, one READ each, while time allows."""
         got: dict[int, bytes] = {}
         for i in ids:
-            if deadline is not None and deadline - self._clock() < 0.002:
+            if deadline is not None and deadline - self.now() < 0.002:
                 break
             it = self.table(i).item("present_position")
             data = self.read_bytes(i, it.address, it.size, tries=1)
             if data is not None:
                 got[i] = data
-        return got, [i for i in ids if i not in got and (deadline is None or self._clock() < deadline)]
+        return got, [i for i in ids if i not in got and (deadline is None or self.now() < deadline)]
 
     def _read_present(self, ids: Sequence[int], deadline: float | None = None) -> tuple[dict[int, int], list[int], bool]:
         """Present Position of ``ids`` (either protocol): ``({id: ticks}, missing, cut)``."""

@@ -83,7 +83,7 @@ class SimBus(DynamixelBus):
             local = LocalBus(make_server(self._config(), now=0.0), self.clock)
             self.virtual = local
             self.port = "loopback"
-            self.attach(local.sdk_port(), clock=self.clock)
+            self.attach(local.sdk_port(), now=self.clock.now)
             return
         try:
             self.virtual = VirtualBus(self.sim_models, positions=self.positions, protocols=self.sim_protocols,
