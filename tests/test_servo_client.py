@@ -268,3 +268,10 @@ def test_frame_budget_counts_the_wire():
     assert frame_budget(0, 9, baud=1_000_000, rate=100, monitor=False).write_ms == pytest.approx((8 + 27) * 0.01)
     assert servos_that_fit(1_000_000, 100) == 68 and servos_that_fit(1_000_000, 100, monitor=False) == 197
     assert servos_that_fit(57_600, 100) == 1 and servos_that_fit(57_600, 100, monitor=False) == 8
+
+
+def test_the_show_knows_the_same_servo_models():
+    from animatronic.servo import controltable as ct
+    from animatronic.show.model import SERVO_MODELS
+
+    assert SERVO_MODELS == {m.name: m.ticks_per_rev for m in ct.MODELS.values()}

@@ -117,3 +117,81 @@ def test_play_warns_when_the_read_back_does_not_fit(simple_show, capsys):
                  "-q", "--end", "0.1"]) == 0
     err = capsys.readouterr().err
     assert "warning: at 57600 baud the read-back of 9 servos (17.88 ms) does not fit between frames (9.76 ms free)" in err
+
+
+@pytest.mark.realtime
+def test_play_drives_a_mixed_bus_with_10_bit_ax_positions(write_show, tmp_path, capsys):
+    """String e (the jaw's) on an AX-12A (Protocol 1.0, 1024 positions over 300°), the rest on XL330s (2.0)."""
+    import csv
+
+    import numpy as np
+
+    show = write_show("""
+        format = "animatronic-show/1"
+        rig = "head"
+        rate = 100
+        duration = 1.0
+
+        [channels.e]
+        id = 5
+        protocol = 1
+        model = "AX-12A"
+        zero = 512
+        direction = -1
+        min = 0
+        max = 1023
+
+        [[tracks]]
+        name = "jaw"
+        control = "jaw"
+        keys = [[0.0, 0.0, "linear"], [0.5, 1.0, "linear"], [1.0, 0.0, "linear"]]
+        """)
+    out = tmp_path / "ticks.csv"
+    assert main(["render", str(show), "-o", str(out), "--units", "ticks", "-q"]) == 0
+    with open(out) as fh:
+        ticks = np.array([[float(x) for x in r[1:]] for r in list(csv.reader(fh))[1:]]).astype(int)
+    e = ticks[:, 4]
+    assert e.max() == 512 and 0 <= e.min() < 512 - 50  # the jaw pulls string e
+    log = tmp_path / "sent.csv"
+    with VirtualBus({**{i: 1200 for i in range(1, 10)}, 5: 12}, positions={5: 512}) as vb:
+        assert main(["play", str(show), "--port", vb.port, "--no-audio", "-q", "--log", str(log)]) == 0
+        recs = [r for r in vb.records() if r.inst == 0x83]
+        one = [r for r in recs if r.protocol == 1]
+        assert one and all(r.params[:2] == bytes([30, 2]) for r in one)  # Goal Position, 2 bytes
+        assert len(one) == len([r for r in recs if r.protocol == 2])  # both kinds every frame
+        _, goals = vb.goal_frames([5])
+    with open(log) as fh:
+        rows = list(csv.DictReader(fh))
+    frame = np.array([int(r["frame"]) for r in rows])
+    assert len(rows) >= 20  # (frames a loaded machine skipped are not sent)
+    assert np.array_equal(np.array([int(float(r["e"])) for r in rows]), e[frame])
+    # What the player logged for string e is what the AX-12A received, in order.
+    received = list(goals[goals[:, 0] >= 0, 0])
+    it = iter(received)
+    assert all(any(v == w for w in it) for v in e[frame])
+
+
+@pytest.mark.realtime
+def test_servos_sim_serves_protocol_1_servos():
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "animatronic", "servos", "sim", "--ids", "1-2", "--model", "AX-12A", "--once"],
+        cwd=Path(__file__).resolve().parent.parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        line = proc.stdout.readline()
+        assert "2 × AX-12A (Protocol 1.0)" in line
+        port, _ = _sdk(line.split()[4].rstrip(":"), 1_000_000)
+        assert PacketHandler(1.0).ping(port, 2)[:2] == (12, COMM_SUCCESS)
+        assert PacketHandler(1.0).read2ByteTxRx(port, 1, 36)[:2] == (512, COMM_SUCCESS)
+        assert PacketHandler(2.0).ping(port, 1)[1] != COMM_SUCCESS
+        port.closePort()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=10)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0 and "Traceback" not in err

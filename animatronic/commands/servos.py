@@ -173,8 +173,12 @@ def _scan(args: argparse.Namespace) -> int:
 def _sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ids", default="1-9", metavar="LIST", help="servo ids, e.g. 1-9 or 1,2,5 (default 1-9)")
     p.add_argument("--model", default="XL330-M288", metavar="NAME",
-                   help="servo model: XL330-M288, XL330-M077, XL430-W250, XM430-W350, XM430-W210")
-    p.add_argument("--position", type=int, default=2048, metavar="TICKS", help="power-up position (default 2048)")
+                   help="servo model (its control table from ROBOTIS's model files): XL330-M288, XL330-M077, "
+                        "XL430-W250, 2XL430-W250, XM430-W350, XM430-W210, XM540-W270, XM540-W150; Protocol 1.0: "
+                        "AX-12A, AX-18A, MX-28, MX-64, MX-106 (default XL330-M288)")
+    p.add_argument("--protocol", type=int, choices=(1, 2), metavar="1|2",
+                   help="Protocol Type of X-series servos (1: they speak Protocol 1.0 with their X-series table)")
+    p.add_argument("--position", type=int, metavar="TICKS", help="power-up position (default: the middle, 2048; 512 on an AX)")
     p.add_argument("--baud", type=int, metavar="N",
                    help="the servos' baud rate; a client at another rate is not heard, as on a real bus (default: any rate is heard)")
     p.add_argument("--once", action="store_true", help="print the port and one snapshot, then keep serving without a live view")
@@ -227,9 +231,18 @@ def _sim(args: argparse.Namespace) -> int:
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: stop.set())
     console = Console(highlight=False)
-    with VirtualBus({i: model.number for i in ids}, positions={i: args.position for i in ids}, baud=args.baud) as vb:
+    if args.protocol == 1 and model.protocol == 2:
+        protocols = {i: 1 for i in ids}
+    elif args.protocol == 2 and model.protocol == 1:
+        raise UserError(f"--protocol: the {model.name} speaks Protocol 1.0 only")
+    else:
+        protocols = {}
+    proto = "1.0" if protocols or model.protocol == 1 else "2.0"
+    positions = {i: args.position for i in ids} if args.position is not None else {}
+    with VirtualBus({i: model.number for i in ids}, positions=positions, protocols=protocols,
+                    baud=args.baud) as vb:
         rate = f" at {args.baud} baud" if args.baud else ""
-        print(f"virtual Dynamixel bus on {vb.port}: {len(ids)} × {model.name}, ids {args.ids}{rate}", flush=True)
+        print(f"virtual Dynamixel bus on {vb.port}: {len(ids)} × {model.name} (Protocol {proto}), ids {args.ids}{rate}", flush=True)
         print(f"play on it with: animatronic play SHOW --port {vb.port}   (Ctrl-C here to stop)", flush=True)
 
         def table() -> Table:

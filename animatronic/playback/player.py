@@ -120,7 +120,7 @@ def servo_channels(channels: list[Channel], units: Units, rest: np.ndarray | Non
         lo, hi, zero = (c.min_us, c.max_us, c.zero_us) if us else (c.min, c.max, c.zero)
         out.append(ServoChannel(
             id=c.id, name=c.string, min=float(lo), max=float(hi), rest=float(zero if rest is None else rest[j]),
-            protocol=int(getattr(c, "protocol", 2)), model=getattr(c, "model", None),
+            protocol=c.protocol, model=c.model,
         ))
     return out
 
@@ -482,8 +482,10 @@ class Player:
             if due is None:
                 res.clock_stopped = True
                 break
-            if timer.now() - due > period:
-                continue  # overslept (the thread was held up): skip from the top, no burst
+            if timer.now() - due > period and k < k_end - 1:
+                # Overslept (the thread was held up): skip from the top, no burst. The last
+                # frame has nothing newer to skip to: it is sent late (else this loops forever).
+                continue
             if due > timer.now() + 0.0005:
                 timer.sleep_until(due, spin=spin, stop=stop)
             bus.send(values[k])

@@ -27,6 +27,7 @@ __all__ = [
     "Bus",
     "Show",
     "TICKS_PER_TURN",
+    "SERVO_MODELS",
 ]
 
 #: Segment easings, applied from a key to the next.
@@ -35,6 +36,13 @@ Easing = Literal["step", "linear", "smooth", "ease-in", "ease-out"]
 
 #: Dynamixel X-series: 4096 positions per turn.
 TICKS_PER_TURN = 4096
+#: Servo models a channel may name, and their positions per turn (AX: 1024 over 300°).
+#: The same models as ``animatronic.servo.controltable.MODELS`` (a test keeps them equal).
+SERVO_MODELS: dict[str, float] = {
+    "XL330-M288": 4096, "XL330-M077": 4096, "XL430-W250": 4096, "2XL430-W250": 4096, "XM430-W350": 4096,
+    "XM430-W210": 4096, "XM540-W270": 4096, "XM540-W150": 4096, "AX-12A": 1024 * 360 / 300,
+    "AX-18A": 1024 * 360 / 300, "MX-28": 4096, "MX-64": 4096, "MX-106": 4096,
+}
 
 
 @dataclass
@@ -115,14 +123,21 @@ class Channel:
     min_us: float = key(500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby servo: shortest pulse")
     max_us: float = key(2500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby servo: longest pulse")
     max_speed_mm_s: float | None = key(None, kind="number", lo=0, lo_open=True, unit="mm/s", help="speed limit on top of the rig's")
+    protocol: int = key(2, kind="int", choices=("2", "1"), help="Dynamixel protocol: 2 (X-series) or 1 (AX-12A/18A, MX with 1.0 firmware); one port may mix them")
+    model: str | None = key(None, kind="string", write="set", choices=tuple(SERVO_MODELS),
+                            help="servo model expected at this id (checked at start; an AX has 1024 positions over 300°)")
 
     #: µs per degree of a typical hobby servo (1000 µs for 90°) when ``us_per_mm`` is unset.
     US_PER_DEG = 1000.0 / 90.0
 
+    def ticks_per_turn(self) -> float:
+        """Positions per turn of the channel's servo (4096; an AX: 1228.8)."""
+        return SERVO_MODELS.get(self.model or "", TICKS_PER_TURN)
+
     def ticks_per_mm_eff(self) -> float:
         if self.ticks_per_mm is not None:
             return self.ticks_per_mm
-        return TICKS_PER_TURN / (2.0 * math.pi * self.spool_radius_mm)
+        return self.ticks_per_turn() / (2.0 * math.pi * self.spool_radius_mm)
 
     def us_per_mm_eff(self) -> float:
         if self.us_per_mm is not None:
@@ -131,7 +146,7 @@ class Channel:
 
     def deg_per_mm(self) -> float:
         if self.ticks_per_mm is not None:
-            return self.ticks_per_mm * 360.0 / TICKS_PER_TURN
+            return self.ticks_per_mm * 360.0 / self.ticks_per_turn()
         return math.degrees(1.0 / self.spool_radius_mm)
 
 
