@@ -43,7 +43,10 @@ WATCHDOG_MS = 1000.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("play", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    from animatronic.commands import play_sync
+
+    p = sub.add_parser("play", help=HELP, description=DESCRIPTION, epilog=play_sync.EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     add_show_argument(p)
     p.add_argument("--port", metavar="PORT", help="sim, a serial port (Dynamixel), or maestro:PATH (default: the show's bus.port)")
     p.add_argument("--baud", type=int, metavar="N", help="Dynamixel baud rate (default: the show's bus.baud, usually 1000000)")
@@ -63,10 +66,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="read back positions this often to notice lost servos (0: never; default 10)")
     p.add_argument("--rate", type=positive_float, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
     p.add_argument("-q", "--quiet", action="store_true", help="no live status line")
+    play_sync.register(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from animatronic.commands import play_sync
     from animatronic.fileio import check_output_path
     from animatronic.pipeline import render_show
     from animatronic.playback.audio import Transport, load_audio
@@ -75,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.servo import EXIT_FAULT, BusError, make_bus
     from animatronic.show import load_show
 
+    play_sync.validate(args)
     show, rig = load_show(args.show)
     log_path = None
     if args.log:
@@ -86,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0
     err = sys.stderr
 
-    if args.no_audio:
+    if args.no_audio or args.sync == "remote":
         transport = Transport(None, device=None)
     elif show.audio_path() is None:
         print("note: the show has no audio; the servos play on the system clock", file=err)
@@ -98,20 +104,29 @@ def run(args: argparse.Namespace) -> int:
         for w in transport.warnings:
             print(f"warning: {w}", file=err)
 
+    try:
+        sync = play_sync.make_source(args, show, transport, result.frames.rate)
+    except BaseException:
+        transport.close()
+        raise
     channels = channels_for(show, rig)
     spec = args.port or show.bus.port
     bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=channels)
     try:
         bus.open()
-    except BusError as exc:
+    except BaseException as exc:
+        sync.close()
         transport.close()
+        if not isinstance(exc, BusError):
+            raise
         print(f"animatronic: error: {exc}", file=err)
         return EXIT_FAULT
     frames = bus_frames(show, rig, result.frames, bus.units)
     print_warnings(result.warnings + frames.warnings)
 
     interrupted: list[int] = []
-    player = Player(transport, bus, frames, lead=lead, end=args.end, monitor_hz=args.monitor_hz)
+    player = Player(sync.source, bus, frames, lead=lead, end=args.end, monitor_hz=args.monitor_hz,
+                    clock_timeout=None if sync.role == "remote" else 5.0)
 
     def on_signal(signum: int, _frame: object) -> None:
         interrupted.append(signum)
@@ -137,6 +152,8 @@ def run(args: argparse.Namespace) -> int:
             return EXIT_FAULT
         audio_desc = "no audio" if transport.device_name is None else f"audio: {transport.backend}"
         print(f"playing {args.show} on {bus.describe()}, {audio_desc}, {frames.rate:g} Hz, lead {lead * 1e3:g} ms", file=err)
+        if sync.description:
+            print(sync.description, file=err)
         player.start(at)
         live = err.isatty() and not args.quiet
         while not player.wait(0.25):
@@ -149,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
         if live:
             err.write("\r\x1b[K")
         res = player.result
-        for line in res.report_lines(bus):
+        for line in res.report_lines(bus) + sync.report_lines():
             print(line, file=err)
         if interrupted:
             print(f"stopped by {signal.Signals(interrupted[0]).name}; servos {'at rest' if res.rested else 'NOT at rest'}", file=err)
@@ -165,6 +182,7 @@ def run(args: argparse.Namespace) -> int:
         if player.started:
             player.stop()
             player.wait(15)
+        sync.close()
         bus.close(torque_off=args.torque_off_at_end)
         transport.close()
         for s, h in old.items():

@@ -407,7 +407,7 @@ class Player:
             self._finish_stop()
             return
 
-        self._phase = "starting audio"
+        self._phase = "starting clock"
         tr = self.transport
         # A little silence first: the first frame is then due after the clock settled.
         tr.start(self._at, preroll=max(0.0, self.lead) + self.preroll)

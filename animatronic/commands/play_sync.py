@@ -1,0 +1,120 @@
+"""``play --sync master|remote``: the MultiSync options of ``play`` and the clock they give."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from animatronic.commands.common import positive_float
+
+EPILOG = """\
+Many figures, one clock (FPP MultiSync, UDP port 32320):
+  --sync master    play as usual and send FPP MultiSync Start/Sync/Stop packets (the
+                   sequence SHOW.fseq and the audio's name), at FPP's rates, to FPP's
+                   multicast group 239.70.80.80 or to --sync-to HOST[:PORT] ...
+  --sync remote    wait for a master's Start/Sync of the same sequence (--sync-name, default
+                   SHOW.fseq; or the show's audio file name) and follow its clock: small
+                   offsets slewed (at most 5 % fast or slow), large ones (> 0.25 s) jumped,
+                   no packet for --sync-timeout s ends the show at rest. A remote plays no
+                   audio (the master does). Joining late eases into the frame now due.
+"""
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("MultiSync (FPP)")
+    g.add_argument("--sync", choices=["master", "remote"], help="be a MultiSync master, or follow one (see below)")
+    g.add_argument("--sync-to", nargs="+", metavar="HOST[:PORT]",
+                   help="master: send to these hosts (default: multicast 239.70.80.80:32320)")
+    g.add_argument("--sync-port", type=int, default=32320, metavar="PORT", help="remote: UDP port to listen on (default 32320)")
+    g.add_argument("--sync-bind", default="0.0.0.0", metavar="ADDR", help="remote: address to listen on (default: all)")
+    g.add_argument("--sync-name", metavar="NAME", help="sequence name sent/followed (default: the show's name + .fseq)")
+    g.add_argument("--sync-timeout", type=positive_float, default=2.0, metavar="S",
+                   help="remote: end at rest after S seconds without a packet (default 2)")
+
+
+@dataclass
+class SyncSetup:
+    """What ``play`` needs from the sync options: the source to play on and the report."""
+
+    source: Any
+    role: str | None = None
+    remote: Any = None
+    master: Any = None
+    closers: list = field(default_factory=list)
+    description: str = ""
+
+    def report_lines(self) -> list[str]:
+        if self.remote is not None:
+            return self.remote.report_lines()
+        if self.master is not None:
+            m = self.master
+            return [f"MultiSync master: sent {m.sent['sync']} syncs, {m.sent['media sync']} media syncs"
+                    + (f", {m.send_errors} send errors" if m.send_errors else "")]
+        return []
+
+    def close(self) -> None:
+        for c in reversed(self.closers):
+            try:
+                c()
+            except Exception:  # noqa: BLE001 - closing must not hide the show's own result
+                pass
+
+
+def validate(args: argparse.Namespace) -> None:
+    """Bad sync options are usage errors (exit 2), found before anything is opened."""
+    from animatronic.errors import UserError
+    from animatronic.sync.net import resolve_targets
+
+    if args.sync is None:
+        for opt in ("sync_to", "sync_name"):
+            if getattr(args, opt):
+                raise UserError(f"--{opt.replace('_', '-')} needs --sync master or remote", where=f"--{opt.replace('_', '-')}")
+        return
+    if not 1 <= args.sync_port <= 65535:
+        raise UserError(f"--sync-port must be 1..65535, got {args.sync_port}", where="--sync-port")
+    if args.sync == "master":
+        args.sync_targets = resolve_targets(args.sync_to)
+    elif args.sync_to:
+        raise UserError("--sync-to is for a master; a remote listens on --sync-port", where="--sync-to")
+
+
+def seq_name(args: argparse.Namespace, show_path: str) -> str:
+    return args.sync_name or (Path(show_path).stem + ".fseq")
+
+
+def make_source(args: argparse.Namespace, show, transport, rate: float) -> SyncSetup:
+    """The clock the player follows: the transport itself, wrapped by a master, or a remote."""
+    if args.sync is None:
+        return SyncSetup(transport)
+    name = seq_name(args, args.show)
+    audio = show.audio_path()
+    media = audio.name if audio is not None else None
+    if args.sync == "master":
+        from animatronic.sync.master import MultiSyncMaster
+        from animatronic.sync.net import sender_socket
+
+        targets = args.sync_targets
+        sock = sender_socket(targets)
+
+        def send(data: bytes) -> None:
+            for addr in targets:
+                sock.sendto(data, addr)
+
+        master = MultiSyncMaster(transport, send, seq_name=name, media_name=media, rate=rate)
+        where = ", ".join(f"{h}:{p}" for h, p in targets)
+        return SyncSetup(master, "master", master=master, closers=[sock.close, master.close],
+                         description=f"MultiSync master of {name!r} to {where}")
+    from animatronic.sync.net import listener_socket
+    from animatronic.sync.remote import Listener, RemoteClock
+
+    names = [name] + ([media] if media else [])
+    remote = RemoteClock(names, rate=rate, timeout=args.sync_timeout)
+    sock, warning = listener_socket(args.sync_port, args.sync_bind)
+    listener = Listener(sock, remote).start()
+    setup = SyncSetup(remote, "remote", remote=remote, closers=[listener.close],
+                      description=f"MultiSync remote following {name!r} on {args.sync_bind}:{args.sync_port}")
+    if warning:
+        setup.description += f" ({warning})"
+    return setup

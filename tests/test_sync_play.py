@@ -1,0 +1,122 @@
+"""``play --sync master|remote`` end to end on loopback: a master and two remotes, each a
+``play`` process on its own virtual bus; frames compared where they land. Short and
+tolerant of load (the 60 s figures, ≤ 2 ms p99, come from bench/sync.py)."""
+
+from __future__ import annotations
+
+import csv
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from animatronic.cli import main
+from animatronic.servo.sim import VirtualBus
+from animatronic.sync.measure import agreement, frame_arrivals
+from playhelp import IDS, REST, render_ticks, write_show
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def play(show, port, log, *extra):
+    return subprocess.Popen(
+        [sys.executable, "-m", "animatronic", "play", str(show), "--port", port, "--no-audio", "-q", "--log", str(log), *extra],
+        cwd=ROOT, stderr=subprocess.PIPE, text=True,
+    )
+
+
+def frames_of(log: Path) -> np.ndarray:
+    with open(log) as fh:
+        return np.array([int(r["frame"]) for r in csv.DictReader(fh)], int)
+
+
+def remote_args(port: int, timeout: float = 2.0) -> list[str]:
+    return ["--sync", "remote", "--sync-port", str(port), "--sync-bind", "127.0.0.1", "--sync-name", "t.fseq",
+            "--sync-timeout", str(timeout)]
+
+
+def wait_for(pred, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while not pred() and time.monotonic() < end:
+        time.sleep(0.05)
+
+
+@pytest.mark.realtime
+def test_two_remotes_follow_the_master_one_joining_late(tmp_path):
+    show = write_show(tmp_path, 4.0, audio=False)
+    ticks = render_ticks(show, tmp_path)
+    ports = [free_port(), free_port()]
+    logs = [tmp_path / f"l{i}.csv" for i in range(3)]
+    with VirtualBus(IDS) as b0, VirtualBus(IDS) as b1, VirtualBus(IDS) as b2:
+        r1 = play(show, b1.port, logs[1], *remote_args(ports[0]))
+        try:
+            wait_for(lambda: b1.count() > 0, 20)  # remote 1 is set up (its ease-in is on the bus)
+            m = play(show, b0.port, logs[0], "--sync", "master", "--sync-to", *(f"127.0.0.1:{p}" for p in ports))
+            wait_for(lambda: b0.count() > 60, 20)  # the master's show is under way
+            time.sleep(1.0)
+            r2 = play(show, b2.port, logs[2], *remote_args(ports[1]))  # ≈ 1.5 s late
+            errs = [p.communicate(timeout=60)[1] for p in (m, r1, r2)]
+        finally:
+            for p in (r1,):
+                p.kill()
+        recs = [b.goal_frames(IDS) for b in (b0, b1, b2)]
+    assert [p.returncode for p in (m, r1, r2)] == [0, 0, 0], errs
+    assert "MultiSync master of 't.fseq' to 127.0.0.1:" in errs[0]
+    arr = [frame_arrivals(t, g, ticks, frames_of(lg)) for (t, g), lg in zip(recs, logs)]
+    a1, a2 = agreement(arr[0], arr[1]), agreement(arr[0], arr[2])
+    assert a1["frames"] >= 350 and a1["p99"] < 20.0, a1  # bench/sync.py: ≈ 1.2 ms at load 9
+    joined = int(np.flatnonzero(~np.isnan(arr[2]))[0])
+    assert 100 < joined < 350 and "joined the running clock at" in errs[2]
+    assert a2["frames"] >= 0.8 * (401 - joined) and a2["p99"] < 20.0, a2
+    assert "offset to the master: mean" in errs[1] and "sync: the master stopped" in errs[1]
+    for (_, g) in recs:
+        assert np.array_equal(g[-1], REST)
+
+
+@pytest.mark.realtime
+def test_a_remote_ends_at_rest_when_the_master_is_killed(tmp_path):
+    show = write_show(tmp_path, 8.0, audio=False)
+    port = free_port()
+    with VirtualBus(IDS) as b0, VirtualBus(IDS) as b1:
+        r = play(show, b1.port, tmp_path / "r.csv", *remote_args(port, timeout=1.0))
+        m = None
+        try:
+            wait_for(lambda: b1.count() > 0, 20)
+            m = play(show, b0.port, tmp_path / "m.csv", "--sync", "master", "--sync-to", f"127.0.0.1:{port}")
+            wait_for(lambda: b0.count() > 150, 20)
+            m.send_signal(signal.SIGKILL)
+            killed = time.monotonic()
+            _, err = r.communicate(timeout=30)
+        finally:
+            r.kill()
+            if m is not None:
+                m.kill()
+        t, g = b1.goal_frames(IDS)
+    assert r.returncode == 0, err
+    assert "sync: no packet from the master for 1 s" in err and "the clock stopped before the end" in err
+    at_rest = np.flatnonzero(np.all(g == REST, axis=1))
+    assert len(at_rest) and at_rest[-1] == len(g) - 1
+    assert t[-1] - killed < 1.0 + 0.5 + 3.0  # the timeout, the ease to rest, and slack for a loaded machine
+    assert len(g) < 700  # it did not play the 8 s show to its end
+
+
+def test_sync_options_that_are_wrong_exit_2(tmp_path, capsys):
+    show = write_show(tmp_path, 0.5, audio=False)
+    assert main(["play", str(show), "--sync", "master", "--sync-to", "no-such-host.invalid"]) == 2
+    err = capsys.readouterr().err
+    assert "--sync-to: 'no-such-host.invalid' does not resolve" in err and "Traceback" not in err
+    assert main(["play", str(show), "--sync", "master", "--sync-to", "127.0.0.1:99999"]) == 2
+    assert "--sync-to: '127.0.0.1:99999': the port must be 1..65535" in capsys.readouterr().err
+    assert main(["play", str(show), "--sync-to", "127.0.0.1"]) == 2
+    assert "needs --sync master or remote" in capsys.readouterr().err
