@@ -67,6 +67,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=positive_float, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
     p.add_argument("-q", "--quiet", action="store_true", help="no live status line")
     play_sync.register(p)
+    p.add_argument("--osc", type=int, metavar="PORT",
+                   help="wait for OSC commands on this UDP port (/animatronic/play, /stop, /seek, /show, status queries; see README)")
+    p.add_argument("--osc-bind", default="0.0.0.0", metavar="ADDR", help="address the OSC port listens on (default: all)")
     p.set_defaults(func=run)
 
 
@@ -74,13 +77,16 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.commands import play_sync
     from animatronic.fileio import check_output_path
     from animatronic.pipeline import render_show
-    from animatronic.playback.audio import Transport, load_audio
     from animatronic.playback.player import Player, bus_frames
     from animatronic.render import channels_for
     from animatronic.servo import EXIT_FAULT, BusError, make_bus
     from animatronic.show import load_show
 
     play_sync.validate(args)
+    if args.osc is not None:
+        from animatronic.commands.play_osc import run_osc
+
+        return run_osc(args)
     show, rig = load_show(args.show)
     log_path = None
     if args.log:
@@ -92,17 +98,7 @@ def run(args: argparse.Namespace) -> int:
     lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0
     err = sys.stderr
 
-    if args.no_audio or args.sync == "remote":
-        transport = Transport(None, device=None)
-    elif show.audio_path() is None:
-        print("note: the show has no audio; the servos play on the system clock", file=err)
-        transport = Transport(None, device=None)
-    else:
-        samples, sr = load_audio(show.audio_path())
-        transport = Transport(samples, sr, device=args.audio_device, latency_ms=args.audio_latency_ms)
-        transport.open()
-        for w in transport.warnings:
-            print(f"warning: {w}", file=err)
+    transport = open_transport(args, show, err)
 
     try:
         sync = play_sync.make_source(args, show, transport, result.frames.rate)
@@ -187,6 +183,23 @@ def run(args: argparse.Namespace) -> int:
         transport.close()
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def open_transport(args: argparse.Namespace, show, err):
+    """The audio transport ``play`` plays on (the system clock without audio or as a remote)."""
+    from animatronic.playback.audio import Transport, load_audio
+
+    if args.no_audio or args.sync == "remote":
+        return Transport(None, device=None)
+    if show.audio_path() is None:
+        print("note: the show has no audio; the servos play on the system clock", file=err)
+        return Transport(None, device=None)
+    samples, sr = load_audio(show.audio_path())
+    transport = Transport(samples, sr, device=args.audio_device, latency_ms=args.audio_latency_ms)
+    transport.open()
+    for w in transport.warnings:
+        print(f"warning: {w}", file=err)
+    return transport
 
 
 def _latency_advice(bus) -> str | None:
