@@ -27,6 +27,7 @@ class Figure:
         self.bus = None
         self.transport = None
         self.player = None
+        self.held = False
         self.pos = 0.0
         self.last_report: list[str] = []
         self.load(args.show)
@@ -86,6 +87,7 @@ class Figure:
                 p.rest_at_end = False
             p.stop()
         p.wait(15)
+        self.held = not p.result.rested
         self.last_report = p.result.report_lines(self.bus)
         self.player = None
 
@@ -112,16 +114,26 @@ class Figure:
         start = min(max(start, 0.0), self.duration)
         self.player = Player(self.transport, self.bus, self.frames, lead=self.lead, monitor_hz=self.args.monitor_hz)
         self.player.start(start)
+        self.pos = start
         return f"playing from {start:.2f} s"
 
     def stop(self) -> str:
+        from animatronic.playback.player import Player
+
+        held = self.player is None and self.held
         self._finish(hold=False)
+        if held:
+            # Paused (servos holding a pose): one frame where they are, then the ease to rest.
+            p = Player(self.transport, self.bus, self.frames, lead=self.lead, monitor_hz=0, end=self.pos + 1.0 / self.frames.rate)
+            p.start(self.pos)
+            p.wait(15)
+        self.held = False
         self.pos = 0.0
         return "stopped at rest"
 
     def pause(self) -> str:
-        if self.player is not None and self.player.running:
-            self.pos = min(max(self.transport.position(), 0.0), self.duration)
+        if self.player is not None and self.player.running and self.transport.when(self.pos) is not None:
+            self.pos = min(max(self.transport.position(), 0.0), self.duration)  # else still easing in: pos is its start
         self._finish(hold=True)
         return f"paused at {self.pos:.2f} s"
 
@@ -167,8 +179,8 @@ def run_osc(args: argparse.Namespace) -> int:
     err = sys.stderr
     if args.sync is not None:
         raise UserError("--osc and --sync do not go together yet: a figure takes its cues from one place", where="--osc")
-    if not 1 <= args.osc <= 65535:
-        raise UserError(f"--osc must be a UDP port 1..65535, got {args.osc}", where="--osc")
+    if not 0 <= args.osc <= 65535:
+        raise UserError(f"--osc must be a UDP port 1..65535 (0: any free port), got {args.osc}", where="--osc")
     try:
         fig = Figure(args, err)
     except BusError as exc:
