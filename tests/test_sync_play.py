@@ -120,3 +120,29 @@ def test_sync_options_that_are_wrong_exit_2(tmp_path, capsys):
     assert "--sync-to: '127.0.0.1:99999': the port must be 1..65535" in capsys.readouterr().err
     assert main(["play", str(show), "--sync-to", "127.0.0.1"]) == 2
     assert "needs --sync master or remote" in capsys.readouterr().err
+
+
+@pytest.mark.realtime
+def test_several_figures_in_one_process_share_one_clock(tmp_path, capsys):
+    with VirtualBus(IDS) as b1, VirtualBus(IDS) as b2:
+        a = write_show(tmp_path, 1.0, audio=False, name="a.show", extra=f'[bus]\nport = "{b1.port}"\n')
+        b = write_show(tmp_path, 0.6, audio=False, name="b.show", extra=f'[bus]\nport = "{b2.port}"\n')
+        assert main(["play", str(a), str(b), "-q"]) == 0
+        err = capsys.readouterr().err
+        recs = [vb.goal_frames(IDS) for vb in (b1, b2)]
+        ticks = [render_ticks(p, tmp_path) for p in (a, b)]
+    assert "playing 2 figures on one clock" in err
+    assert "a.show: frames sent:" in err and "b.show: frames sent:" in err
+    # The same show time lands at the same moment on both buses (one clock, not two): the
+    # first frames from 0.3 s on that both buses received (a frame skipped under load is passed over).
+
+    def arrival(t, g, row):
+        hit = np.flatnonzero(np.all(g == row, axis=1))
+        return t[hit[0]] if len(hit) else None
+
+    pairs = [(arrival(*recs[0], ticks[0][k]), arrival(*recs[1], ticks[1][k])) for k in range(30, 50)]
+    both = [(x, y) for x, y in pairs if x is not None and y is not None]
+    assert len(both) >= 5
+    assert np.median([abs(y - x) for x, y in both]) < 0.01
+    for (_, g) in recs:
+        assert np.array_equal(g[-1], REST)

@@ -48,6 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("play", help=HELP, description=DESCRIPTION, epilog=play_sync.EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_show_argument(p)
+    p.add_argument("more_shows", nargs="*", metavar="SHOW",
+                   help="more figures: each show on its own bus (its [bus] port), all on the first show's clock")
     p.add_argument("--port", metavar="PORT", help="sim, a serial port (Dynamixel), or maestro:PATH (default: the show's bus.port)")
     p.add_argument("--baud", type=int, metavar="N", help="Dynamixel baud rate (default: the show's bus.baud, usually 1000000)")
     audio = p.add_mutually_exclusive_group()
@@ -87,6 +89,10 @@ def run(args: argparse.Namespace) -> int:
         from animatronic.commands.play_osc import run_osc
 
         return run_osc(args)
+    if args.more_shows:
+        from animatronic.commands.play_many import run_many
+
+        return run_many(args)
     show, rig = load_show(args.show)
     log_path = None
     if args.log:

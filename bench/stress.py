@@ -1,0 +1,78 @@
+"""The default test suite, again and again, beside a CPU hog: does it pass on a loaded machine?
+
+Starts ``stress-ng --cpu N`` (default 4) and runs ``python -m pytest -q -p no:cacheprovider
+[ARGS]`` ``--runs`` times in a row (default 20), printing per run: passed/failed counts, the
+duration, the load average; and at the end how many runs passed and the failing tests.
+Stops stress-ng when done (or interrupted).
+
+    .venv/bin/python bench/stress.py                         # 20 × the default suite beside stress-ng --cpu 4
+    .venv/bin/python bench/stress.py --runs 20 -- tests/test_player_core.py tests/test_fseq.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--cpu", type=int, default=4, help="stress-ng --cpu workers (0: none)")
+    ap.add_argument("--stop-on-fail", action="store_true")
+    ap.add_argument("pytest_args", nargs="*")
+    args = ap.parse_args()
+    hog = None
+    if args.cpu:
+        if not shutil.which("stress-ng"):
+            print("bench: stress-ng is not installed (apt-get install stress-ng)", file=sys.stderr)
+            return 2
+        hog = subprocess.Popen(["stress-ng", "--cpu", str(args.cpu), "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    print(f"stress bench: {args.runs} runs of pytest {' '.join(args.pytest_args) or '(default suite)'} beside "
+          f"stress-ng --cpu {args.cpu}; {os.cpu_count()} cores; load before {load()}", flush=True)
+    passed_runs, failures, durations = 0, {}, []
+    try:
+        time.sleep(5 if hog else 0)  # let the hog reach full load
+        for i in range(1, args.runs + 1):
+            t0 = time.monotonic()
+            r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args.pytest_args],
+                               cwd=ROOT, capture_output=True, text=True)
+            dt = time.monotonic() - t0
+            durations.append(dt)
+            tail = [ln for ln in r.stdout.splitlines() if re.search(r"\d+ (passed|failed)", ln)]
+            summary = tail[-1].strip("= ") if tail else f"exit {r.returncode}"
+            failed = re.findall(r"^FAILED (\S+)", r.stdout, re.M) + re.findall(r"^ERROR (\S+)", r.stdout, re.M)
+            for f in failed:
+                failures[f] = failures.get(f, 0) + 1
+            ok = r.returncode == 0
+            passed_runs += ok
+            print(f"run {i:2d}: {'pass' if ok else 'FAIL'}  {summary}  ({dt:.0f} s, load {load()})"
+                  + ("".join(f"\n        {f}" for f in failed)), flush=True)
+            if not ok and args.stop_on_fail:
+                break
+    finally:
+        if hog is not None:
+            hog.terminate()
+            hog.wait(10)
+    n = len(durations)
+    med = sorted(durations)[n // 2] if n else float("nan")
+    print(f"{passed_runs} of {n} runs passed; median {med:.0f} s a run; load after {load()}")
+    for f, c in sorted(failures.items(), key=lambda x: -x[1]):
+        print(f"  failed {c}×: {f}")
+    return 0 if passed_runs == n else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
