@@ -21,7 +21,7 @@ def show_part(rig, res, since=0):
 
 def test_every_frame_lands_when_due_then_the_servos_ease_to_rest(tmp_path):
     rig = sim_rig(write_show(tmp_path, 1.2, audio=False))
-    before = len(rig.server.records)
+    before = rig.server.count()
     res = rig.player().run()
     fr = rig.frames
     assert res.fault is None and not res.stopped and res.rested

@@ -14,10 +14,10 @@ def run_many(args: argparse.Namespace) -> int:
     from animatronic.commands.common import print_warnings
     from animatronic.commands.play import WATCHDOG_MS, open_transport
     from animatronic.pipeline import render_show
-    from animatronic.playback.player import Player, bus_frames
+    from animatronic.playback.player import Player, bus_frames, servo_channels
     from animatronic.playback.shared import SharedSource
     from animatronic.render import channels_for
-    from animatronic.servo import EXIT_FAULT, BusError, make_bus
+    from animatronic.servo import EXIT_FAULT, BusError, make_bus, port_units
     from animatronic.show import load_show
 
     err = sys.stderr
@@ -45,12 +45,12 @@ def run_many(args: argparse.Namespace) -> int:
     try:
         for path, show, rig, result in figures:
             channels = channels_for(show, rig)
-            bus = make_bus(show.bus.port, baud=args.baud or show.bus.baud, channels=channels)
+            bus = make_bus(show.bus.port, baud=args.baud or show.bus.baud, channels=servo_channels(channels, port_units(show.bus.port)))
             bus.open()
             buses.append(bus)
             frames = bus_frames(show, rig, result.frames, bus.units)
             print_warnings(result.warnings + frames.warnings)
-            missing = bus.configure(channels, speeds=frames.speeds, watchdog_ms=WATCHDOG_MS)
+            missing = bus.configure(frames.servos, speeds=frames.speeds, watchdog_ms=WATCHDOG_MS)
             for dxl_id in missing:
                 print(f"warning: {Path(path).name}: {bus.id_name(dxl_id)} did not answer on {bus.port}", file=err)
             lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0

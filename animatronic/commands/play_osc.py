@@ -38,9 +38,9 @@ class Figure:
         from animatronic.commands.common import print_warnings
         from animatronic.commands.play import open_transport
         from animatronic.pipeline import render_show
-        from animatronic.playback.player import bus_frames
+        from animatronic.playback.player import bus_frames, servo_channels
         from animatronic.render import channels_for
-        from animatronic.servo import BusError, make_bus
+        from animatronic.servo import BusError, make_bus, port_units
         from animatronic.show import load_show
 
         args = self.args
@@ -50,7 +50,8 @@ class Figure:
         channels = channels_for(show, rig)
         bus = self.bus
         if bus is None:
-            bus = make_bus(args.port or show.bus.port, baud=args.baud or show.bus.baud, channels=channels)
+            spec = args.port or show.bus.port
+            bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=servo_channels(channels, port_units(spec)))
             try:
                 bus.open()
             except BusError:
@@ -58,7 +59,7 @@ class Figure:
                 raise
         frames = bus_frames(show, rig, result.frames, bus.units)
         print_warnings(result.warnings + frames.warnings)
-        missing = bus.configure(channels, speeds=frames.speeds, watchdog_ms=1000.0)
+        missing = bus.configure(frames.servos, speeds=frames.speeds, watchdog_ms=1000.0)
         for dxl_id in missing:
             print(f"warning: {bus.id_name(dxl_id)} did not answer on {bus.port}; the show goes on without it", file=self.err)
         if self.transport is not None:
