@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 from collections.abc import Sequence
 
 from animatronic import __version__
-from animatronic.errors import EXIT_USAGE, UserError
+from animatronic.errors import EXIT_USAGE, Stopped, UserError
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -47,6 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_USAGE
+    old = _stop_on_signals()
     try:
         return int(args.func(args) or 0)
     except UserError as exc:
@@ -55,9 +57,43 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("animatronic: interrupted", file=sys.stderr)
         return 130
+    except Stopped as exc:
+        _quiet_print(f"animatronic: stopped by {signal.Signals(exc.signum).name}")
+        return 128 + exc.signum
     except BrokenPipeError:
         # Output piped into `head` and closed: not an error worth a traceback.
         try:
             sys.stdout = None  # type: ignore[assignment]
         finally:
             return 0
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _stop_on_signals() -> dict[int, object]:
+    """SIGTERM and SIGHUP unwind the command like Ctrl-C (temporary files removed,
+    ports closed) instead of killing it on the spot. Commands that drive servos install
+    their own handlers on top (rest pose first). A signal that is ignored (``nohup``)
+    stays ignored. Only possible in the main thread (tests may call :func:`main` elsewhere).
+    """
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def stop(signum: int, _frame: object) -> None:
+        raise Stopped(signum)
+
+    old: dict[int, object] = {}
+    for s in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(s) is signal.SIG_DFL:
+            old[s] = signal.signal(s, stop)
+    return old
+
+
+def _quiet_print(text: str) -> None:
+    try:
+        print(text, file=sys.stderr)
+    except (OSError, ValueError):
+        pass  # the terminal is gone (SIGHUP)

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from os import PathLike
 
-__all__ = ["UserError", "ShowWarning", "EXIT_USAGE"]
+__all__ = ["UserError", "ShowWarning", "Stopped", "EXIT_USAGE"]
 
 #: Exit status for bad input (the convention of argparse and most Unix tools).
 EXIT_USAGE = 2
@@ -55,6 +55,19 @@ class UserError(Exception):
         if self.where:
             prefix += f"{self.where}: "
         return prefix + self.message
+
+
+class Stopped(BaseException):
+    """SIGTERM or SIGHUP arrived: unwinds like Ctrl-C, so ``finally`` blocks and the
+    atomic writer's clean-up run, and the CLI exits with 128 + the signal number.
+
+    A BaseException, like KeyboardInterrupt, so that ``except Exception`` does not
+    swallow it.
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,10 @@ renamed over the target (``os.replace`` is atomic on POSIX), and the folder is f
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import os
+import stat
 import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -15,30 +18,152 @@ from typing import IO
 
 from animatronic.errors import UserError
 
-__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "check_output_path"]
+__all__ = [
+    "atomic_write", "atomic_write_bytes", "atomic_write_text", "check_output_path", "check_output_folder",
+    "check_input_file", "read_user_text", "file_sha256",
+]
 
 
-def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path, ...] = ()) -> Path:
-    """Validate an output path before any work is done.
+def file_kind(mode: int) -> str:
+    """A file type in words: ``"a FIFO"``, ``"a character device"``, ..."""
+    for test, name in (
+        (stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return name
+    return "not a regular file"
 
-    Raises :class:`UserError` when the folder does not exist, the path is a folder, or
-    the path is one of the ``protect`` files (for example the show being rendered).
+
+def _os_reason(exc: OSError) -> str:
+    if exc.errno == errno.ELOOP:
+        return "a symlink loop"
+    if exc.errno == errno.ENAMETOOLONG:
+        return "file name too long"
+    return exc.strerror or str(exc)
+
+
+def check_input_file(path: str | os.PathLike[str], *, what: str, max_bytes: int | None = None) -> Path:
+    """A user's input file must be a regular file (not a FIFO, device, folder, loop).
+
+    Opening a FIFO would wait forever for a writer and ``/dev/zero`` never ends, so the
+    kind of file is checked before anything reads it. Returns the path.
+
+    Raises
+    ------
+    UserError
+        Naming the file and what it is instead (``what``: ``"audio file"``, ...).
     """
-    out = Path(path)
+    p = Path(path)
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        if p.is_symlink():
+            raise UserError(f"{what} is a symlink to a file that does not exist", file=p) from None
+        raise UserError(f"{what} not found", file=p) from None
+    except OSError as exc:
+        raise UserError(f"cannot open {what}: {_os_reason(exc)}", file=p) from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = file_kind(st.st_mode)
+        raise UserError(f"is {kind}, expected a {what} (a regular file)", file=p)
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise UserError(f"{what} is {_size(st.st_size)}, more than the limit of {_size(max_bytes)}", file=p)
+    return p
+
+
+def _size(n: int) -> str:
+    return f"{n / 1024 / 1024:.1f} MiB" if n >= 1024 * 1024 else f"{n} bytes"
+
+
+#: Room that the temporary sibling ``.NAME.XXXXXXXX.tmp`` needs beyond the name itself.
+_TMP_EXTRA = len(".") + len(".XXXXXXXX") + len(".tmp")
+
+
+def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path | None, ...] = ()) -> Path:
+    """Validate an output path before any work is done, so a bad one costs nothing.
+
+    Checks that the folder exists and can take a new file (by creating and removing a
+    temporary one: permissions, read-only mounts, ``/proc`` and ``/sys`` all show there),
+    that the name is not too long for the folder's file system (with room for the
+    temporary sibling of the atomic write), that the path is not a folder or a special
+    file (a device, a FIFO: an atomic write would replace it), and that it is not one of
+    the ``protect`` files (for example the show being rendered).
+
+    Raises
+    ------
+    UserError
+        Naming the path and what is wrong with it.
+    """
+    text = os.fspath(path)
+    if not text:
+        raise UserError("output path is empty, expected a file name")
+    out = Path(text)
+    if text.endswith("/"):
+        raise UserError("output path ends with '/', expected a file name", file=out)
     parent = out.parent if str(out.parent) else Path(".")
-    if not parent.exists():
-        raise UserError(f"output folder {str(parent)!r} does not exist", file=out)
-    if not parent.is_dir():
+    try:
+        pst = os.stat(parent)
+    except FileNotFoundError:
+        raise UserError(f"output folder {str(parent)!r} does not exist", file=out) from None
+    except OSError as exc:
+        raise UserError(f"output folder {str(parent)!r}: {_os_reason(exc)}", file=out) from None
+    if not stat.S_ISDIR(pst.st_mode):
         raise UserError(f"{str(parent)!r} is not a folder", file=out)
-    if out.is_dir():
+    try:
+        name_max = os.pathconf(parent, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    size = len(os.fsencode(out.name))
+    if size + _TMP_EXTRA > name_max:
+        raise UserError(f"file name is {size} bytes long; the folder takes at most {name_max - _TMP_EXTRA}", file=out)
+    try:
+        st: os.stat_result | None = os.stat(out)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise UserError(f"cannot write: {_os_reason(exc)}", file=out) from None
+    if st is not None and stat.S_ISDIR(st.st_mode):
         raise UserError("output path is a folder, expected a file name", file=out)
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        raise UserError(f"output path is {file_kind(st.st_mode)}, expected a regular file", file=out)
     for p in protect:
+        if p is None:
+            continue
         try:
             same = out.resolve() == Path(p).resolve()
-        except OSError:
+        except (OSError, RuntimeError):  # RuntimeError: a symlink loop (Python < 3.13)
             same = False
         if same:
             raise UserError(f"refusing to overwrite the input file {str(p)!r}", file=out)
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent)
+    except OSError as exc:
+        raise UserError(f"cannot write in folder {str(parent)!r}: {_os_reason(exc)}", file=out) from None
+    os.close(fd)
+    os.unlink(probe)
+    return out
+
+
+def check_output_folder(path: str | os.PathLike[str]) -> Path:
+    """Validate an output *folder* (which may not exist yet) before any work is done.
+
+    Raises
+    ------
+    UserError
+        The path is a file or a special file, its parent does not exist, or a file cannot
+        be made there.
+    """
+    text = os.fspath(path)
+    if not text:
+        raise UserError("output folder is empty, expected a folder name")
+    out = Path(text)
+    if out.exists():
+        if not out.is_dir():
+            raise UserError("output path exists and is not a folder", file=out)
+        check_output_path(out / "report.json")
+        return out
+    parent = out.parent if str(out.parent) else Path(".")
+    check_output_path(parent / out.name)
     return out
 
 
@@ -46,30 +171,49 @@ def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path, ...]
 def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO]:
     """Open a temporary file beside ``path``; on success it replaces ``path`` atomically.
 
-    On an exception the temporary file is removed and ``path`` is left as it was.
+    On an exception (Ctrl-C and the signals the CLI turns into exits included) the
+    temporary file is removed and ``path`` is left as it was. The temporary file is
+    locked while it is written, so a later save can tell the leftovers of a killed save
+    (unlocked) from another save in progress, and removes them.
+
+    Raises
+    ------
+    UserError
+        The file cannot be created or written (a full disk, a read-only folder).
     """
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    remove_stale_temporaries(target)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise UserError(f"cannot write: {_os_reason(exc)}", file=target) from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        pass  # a file system without locks: the temporary file is still removed on errors
     try:
         with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8", "newline": ""})) as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        if target.exists():
-            # Keep the user's permissions on the file we replace.
-            os.chmod(tmp, target.stat().st_mode & 0o7777)
-        else:
-            # mkstemp makes 0600; a new file gets what open() would give it.
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, target)
-    except BaseException:
+            if target.exists():
+                # Keep the user's permissions on the file we replace.
+                os.chmod(tmp, target.stat().st_mode & 0o7777)
+            else:
+                # mkstemp makes 0600; a new file gets what open() would give it.
+                umask = os.umask(0)
+                os.umask(umask)
+                os.chmod(tmp, 0o666 & ~umask)
+            # Renamed while still open and locked: no other save can take it for a leftover.
+            os.replace(tmp, target)
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        if isinstance(exc, OSError) and not isinstance(exc, BlockingIOError):
+            raise UserError(f"cannot write: {_os_reason(exc)}", file=target) from None
         raise
     try:
         dir_fd = os.open(folder, os.O_RDONLY)
@@ -81,6 +225,44 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO]
         pass
     finally:
         os.close(dir_fd)
+
+
+def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:
+    """Remove the ``.NAME.XXXXXXXX.tmp`` siblings of ``path`` that a killed save left.
+
+    A temporary file that another process is writing is locked (see
+    :func:`atomic_write`) and is left alone. Returns the files removed.
+    """
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    removed: list[Path] = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    prefix = f".{target.name}."
+    for name in names:
+        if not (name.startswith(prefix) and name.endswith(".tmp") and len(name) == len(prefix) + 8 + 4):
+            continue
+        p = folder / name
+        try:
+            fd = os.open(p, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+        except OSError:
+            continue
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue  # a save in progress
+            os.unlink(p)
+            removed.append(p)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+    return removed
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
@@ -114,20 +296,29 @@ def file_sha256(path: str | os.PathLike[str], *, chunk: int = 1 << 20) -> str:
 def read_user_text(path: str | os.PathLike[str], *, what: str, encoding: str = "utf-8") -> str:
     """Read a user's text file (show, rig, regions, labels, ...).
 
+    Only regular files up to :data:`~animatronic.limits.MAX_FILE_BYTES` are read (a FIFO
+    would block, ``/dev/zero`` never ends).
+
     Raises
     ------
     UserError
-        Naming the file: not found, a folder, not text, or unreadable; ``what`` says what
-        kind of file was expected (``"show file"``, ``"rig file"``).
+        Naming the file: not found, a folder or special file, too large, not text, or
+        unreadable; ``what`` says what kind of file was expected (``"show file"``).
     """
-    p = Path(path)
+    from animatronic.limits import MAX_FILE_BYTES
+
+    p = check_input_file(path, what=what, max_bytes=MAX_FILE_BYTES)
     try:
-        return p.read_text(encoding=encoding)
-    except FileNotFoundError:
-        raise UserError(f"{what} not found", file=p) from None
-    except IsADirectoryError:
-        raise UserError(f"is a folder, expected a {what}", file=p) from None
-    except UnicodeDecodeError:
-        raise UserError(f"not a text file (expected a {what})", file=p) from None
+        with open(p, "rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
-        raise UserError(f"cannot read {what}: {exc.strerror}", file=p) from None
+        raise UserError(f"cannot read {what}: {_os_reason(exc)}", file=p) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise UserError(f"{what} is more than the limit of {_size(MAX_FILE_BYTES)}", file=p)
+    try:
+        text = data.decode(encoding)
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise UserError(f"not a text file (expected a {what} in {encoding.upper()}): byte {exc.start}", file=p, line=line) from None
+    # Universal newlines, as read_text gives.
+    return text.replace("\r\n", "\n").replace("\r", "\n")

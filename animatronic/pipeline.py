@@ -29,19 +29,43 @@ def show_duration(show: Show) -> float:
         The audio file is missing or unreadable, or there is nothing to time the show by.
     """
     if show.duration is not None:
-        return show.duration
+        return _within_limit(show, show.duration, "duration", "the show's duration")
     path = show.audio_path()
     if path is not None:
         from animatronic.audio.info import audio_info
 
         try:
-            return audio_info(path).duration
+            d = audio_info(path).duration
         except UserError as exc:
             raise UserError(f"{exc.message}: {exc.file}", file=show.path, where="audio.path") from None
+        return _within_limit(show, d, "audio.path", f"the audio ({path.name})")
     last = show.last_key_time()
     if last <= 0:
         raise UserError("the show has no audio, no duration and no keyframes: nothing to render", file=show.path)
-    return last
+    i, tr = max(enumerate(show.tracks), key=lambda it: it[1].last_key_time())
+    return _within_limit(show, last, f"tracks[{i}].keys[{len(tr.keys) - 1}]", f"the last keyframe (track {tr.name!r})")
+
+
+def _within_limit(show: Show, seconds: float, where: str, what: str) -> float:
+    from animatronic.limits import MAX_DURATION_S
+
+    if seconds > MAX_DURATION_S:
+        raise UserError(f"{what} is at {seconds:g} s; the longest show is {MAX_DURATION_S:g} s ({MAX_DURATION_S / 3600:g} hours)",
+                        file=show.path, where=where)
+    return seconds
+
+
+def check_frames(show: Show, duration: float, rate: float) -> None:
+    """Refuse a render that would hold more than :data:`~animatronic.limits.MAX_FRAMES`
+    frames (a long show at a high rate), before anything is allocated."""
+    from animatronic.limits import MAX_FRAMES
+
+    n = int(duration * rate) + 1
+    if n > MAX_FRAMES:
+        raise UserError(
+            f"{duration:g} s at {rate:g} Hz is {n} frames; the limit is {MAX_FRAMES - 1} "
+            f"(a lower --rate, or a shorter show)", file=show.path,
+        )
 
 
 def audio_warnings(show: Show) -> list[ShowWarning]:
@@ -89,6 +113,7 @@ def render_show(show: Show, rig: Rig, *, rate: float | None = None, check_hash: 
     """
     duration = show_duration(show)
     rate = float(rate or show.rate)
+    check_frames(show, duration, rate)
     t = frame_times(duration, rate)
     gen = generated_values(show, rig, t)
     frames = render(show, rig, duration=duration, rate=rate, generated=gen)

@@ -38,15 +38,139 @@ def format_path(path: KeyPath) -> str:
 
 
 def parse_toml(text: str, *, file: str | Path) -> dict[str, Any]:
-    """Parse TOML text; a syntax error becomes a :class:`UserError` with its line."""
+    """Parse TOML text; a syntax error becomes a :class:`UserError` with its line.
+
+    The document is then checked against the limits of :mod:`animatronic.limits`
+    (nesting depth, integer size, magnitude of numbers, length of strings), so nothing
+    past them reaches the code that reads the values.
+    """
+    from animatronic.limits import MAX_NESTING
+
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         msg = str(exc)
         m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
         line = int(m.group(1)) if m else None
         msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", msg)
+        if line is not None and _at_end(text, line, m):
+            msg += _unclosed(text)
         raise UserError(f"not valid TOML: {msg}", file=file, line=line) from None
+    except RecursionError:
+        line = _first_line(text, re.compile(r"[\[{]\s*[\[{]\s*[\[{]"))
+        raise UserError(f"arrays or tables nested too deeply (the limit is {MAX_NESTING} levels)", file=file, line=line) from None
+    except ValueError as exc:
+        # Python refuses integers of more than 4300 digits (int_max_str_digits).
+        m = re.search(r"(\d+) digits", str(exc))
+        line = _first_line(text, re.compile(r"\d{100,}"))
+        what = f"a number of {m.group(1)} digits" if m else "a number"
+        raise UserError(f"{what} is too long (the limit is {_limit_digits()} digits)", file=file, line=line) from None
+    check_limits(Reader(data, file=file, text=text), data)
+    return data
+
+
+def _limit_digits() -> int:
+    from animatronic.limits import MAX_INT_DIGITS
+
+    return MAX_INT_DIGITS
+
+
+def _first_line(text: str, pattern: re.Pattern[str]) -> int | None:
+    m = pattern.search(text)
+    return text.count("\n", 0, m.start()) + 1 if m else None
+
+
+def _at_end(text: str, line: int, m: re.Match[str] | None) -> bool:
+    """The parser's error is at the end of the text (nothing but blanks after it)."""
+    lines = text.splitlines()
+    return line >= len(lines) or not "".join(lines[line:]).strip()
+
+
+def _unclosed(text: str) -> str:
+    """Say which array or inline table is still open at the end of ``text``."""
+    stack: list[tuple[str, int]] = []
+    quote: str | None = None
+    line = 1
+    i = 0
+    n = len(text)
+    while i < n:
+        c = text[i]
+        if c == "\n":
+            line += 1
+            if quote in ('"', "'"):
+                quote = None
+        elif quote is not None:
+            if quote in ('"""', "'''") and text.startswith(quote, i):
+                quote = None
+                i += 3
+                continue
+            if c == "\\" and quote.startswith('"'):
+                i += 2
+                continue
+            if len(quote) == 1 and c == quote:
+                quote = None
+        elif c == "#":
+            j = text.find("\n", i)
+            i = n if j < 0 else j
+            continue
+        elif text.startswith('"""', i) or text.startswith("'''", i):
+            quote = text[i:i + 3]
+            i += 3
+            continue
+        elif c in "\"'":
+            quote = c
+        elif c in "[{":
+            # A table header [x] / [[x]] at the start of a line closes on its own line.
+            stack.append((c, line))
+        elif c in "]}" and stack:
+            stack.pop()
+        i += 1
+    if quote is not None and len(quote) == 3:
+        return f"; the multi-line string opened at line {_line_of_last(text, quote)} is never closed"
+    if stack:
+        c, at = stack[-1]
+        return f"; the {'array' if c == '[' else 'inline table'} opened at line {at} is never closed"
+    return ""
+
+
+def _line_of_last(text: str, quote: str) -> int:
+    return text.count("\n", 0, text.rfind(quote)) + 1
+
+
+def check_limits(r: "Reader", data: Mapping[str, Any]) -> None:
+    """Refuse values past :mod:`animatronic.limits`: nesting deeper than ``MAX_NESTING``,
+    numbers larger than ``MAX_NUMBER`` (or with more than ``MAX_INT_DIGITS`` digits),
+    strings longer than ``MAX_STRING_CHARS``. Iterative, so depth cannot overflow it."""
+    from animatronic.limits import MAX_NESTING, MAX_NUMBER, MAX_STRING_CHARS
+
+    todo: list[tuple[KeyPath, Any]] = [((), data)]
+    while todo:
+        path, v = todo.pop()
+        if isinstance(v, Mapping) or isinstance(v, list):
+            if len(path) > MAX_NESTING:
+                raise r.error(path, f"nested too deeply (the limit is {MAX_NESTING} levels)")
+            items = v.items() if isinstance(v, Mapping) else enumerate(v)
+            for k, x in items:
+                if isinstance(x, (Mapping, list)) or isinstance(x, (int, float, str)):
+                    todo.append((path + (k,), x))
+        elif isinstance(v, bool):
+            continue
+        elif isinstance(v, int):
+            if abs(v) > MAX_NUMBER:
+                raise r.error(path, f"number {_short_int(v)} is larger than the limit {MAX_NUMBER:g}")
+        elif isinstance(v, float):
+            if math.isfinite(v) and abs(v) > MAX_NUMBER:
+                raise r.error(path, f"number {v!r} is larger than the limit {MAX_NUMBER:g}")
+        elif isinstance(v, str):
+            if len(v) > MAX_STRING_CHARS:
+                raise r.error(path, f"string of {len(v)} characters is longer than the limit of {MAX_STRING_CHARS}")
+        if isinstance(path[-1] if path else None, str) and len(path[-1]) > MAX_STRING_CHARS:
+            raise r.error(path[:-1], f"a key of {len(path[-1])} characters is longer than the limit of {MAX_STRING_CHARS}")
+
+
+def _short_int(v: int) -> str:
+    s = str(v)
+    return s if len(s) <= 20 else f"{s[:8]}…({len(s)} digits)"
 
 
 class Reader:

@@ -128,7 +128,7 @@ def test_subprocess_no_traceback_and_help(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "animatronic", "render", "--help"], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0 and "--units" in r.stdout and "ticks" in r.stdout
     r = subprocess.run([sys.executable, "-m", "animatronic", "render", "x.show", "--rate", "0", "-o", "x.csv"], capture_output=True, text=True, cwd=ROOT)
-    assert r.returncode == 2 and "expected a positive number" in r.stderr
+    assert r.returncode == 2 and "expected a number from 1 to 1000 Hz" in r.stderr
 
 
 def test_keys_after_audio_end_warn(tmp_path: Path, capsys) -> None:

@@ -109,7 +109,9 @@ def open_video(path: str | os.PathLike[str], *, fps: float | None = None) -> Vid
     UserError
         Missing, unreadable or empty video, or one without a frame rate.
     """
-    p = Path(path)
+    from animatronic.fileio import check_input_file
+
+    p = check_input_file(path, what="video")
     cap = _capture(p)
     try:
         ok, frame = cap.read()

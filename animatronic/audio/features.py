@@ -413,6 +413,12 @@ def features_from_file(path: str | os.PathLike[str], *, progress: Progress | Non
     :func:`animatronic.audio.cache.cached_features`."""
     from animatronic.audio.load import check_audio
 
+    from animatronic.audio.load import NonFinite
+
     info = check_audio(path)
-    raw, total, clipped = _raw_features(stream_audio(path, progress=progress))
-    return derive(raw, duration=info.duration, clipped=clipped, samplerate=info.samplerate)
+    repairs = NonFinite()
+    raw, total, clipped = _raw_features(stream_audio(path, progress=progress, repairs=repairs))
+    f = derive(raw, duration=info.duration, clipped=clipped, samplerate=info.samplerate)
+    if (w := repairs.warning()) is not None:
+        f.warnings.insert(0, w)
+    return f

@@ -34,11 +34,9 @@ def audio_info(path: str | os.PathLike[str]) -> AudioInfo:
     """
     import soundfile as sf
 
-    p = Path(path)
-    if not p.exists():
-        raise UserError("audio file not found", file=p)
-    if p.is_dir():
-        raise UserError("is a folder, expected an audio file", file=p)
+    from animatronic.fileio import check_input_file
+
+    p = check_input_file(path, what="audio file")
     if p.stat().st_size == 0:
         raise UserError("audio file is empty", file=p)
     try:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ import numpy as np
 from animatronic.audio.info import AudioInfo, audio_info
 from animatronic.errors import UserError
 
-__all__ = ["ANALYSIS_SR", "MIN_SR", "MAX_SR", "check_audio", "stream_audio", "read_audio", "audio_hash"]
+__all__ = ["ANALYSIS_SR", "MIN_SR", "MAX_SR", "NonFinite", "check_audio", "stream_audio", "read_audio", "audio_hash"]
 
 #: Sample rate of every analysis (Hz).
 ANALYSIS_SR = 16_000
@@ -27,6 +28,43 @@ MIN_SR, MAX_SR = 8_000, 192_000
 Progress = Callable[[float, float], None]
 
 _hash_memo: dict[tuple[str, int, int], str] = {}
+
+
+@dataclass
+class NonFinite:
+    """Samples that were NaN or infinite in the file and were replaced by silence.
+
+    Attributes
+    ----------
+    count : int
+        Sample frames (one per channel set) with a non-finite value.
+    first : int or None
+        Index of the first such frame in the file, at the file's own rate.
+    samplerate : int
+    """
+
+    count: int = 0
+    first: int | None = None
+    samplerate: int = 0
+
+    def add(self, x: np.ndarray, offset: int) -> np.ndarray:
+        """Count and zero the non-finite frames of block ``x`` (shape (m, channels))
+        that starts at frame ``offset``; returns the block (repaired in place)."""
+        bad = ~np.isfinite(x)
+        if bad.any():
+            rows = bad.any(axis=1)
+            if self.first is None:
+                self.first = offset + int(np.argmax(rows))
+            self.count += int(rows.sum())
+            x[bad] = 0.0
+        return x
+
+    def warning(self) -> str | None:
+        if not self.count:
+            return None
+        at = f"{self.first / self.samplerate:.3f} s" if self.samplerate else f"sample {self.first}"
+        return (f"the audio has {self.count} non-finite sample{'s' * (self.count != 1)} (NaN or infinity), "
+                f"the first at {at} (sample {self.first}); they were replaced by silence")
 
 
 def check_audio(path: str | os.PathLike[str]) -> AudioInfo:
@@ -68,11 +106,14 @@ def stream_audio(
     sr: int = ANALYSIS_SR,
     block_s: float = 20.0,
     progress: Progress | None = None,
+    repairs: NonFinite | None = None,
 ) -> Iterator[np.ndarray]:
     """Yield the file as mono float32 blocks at ``sr``.
 
     Channels are averaged; the resampler (soxr) runs as a stream, so block edges are
-    seamless. Blocks are about ``block_s`` seconds long (the last is shorter).
+    seamless. Blocks are about ``block_s`` seconds long (the last is shorter). NaN and
+    infinite samples (a float file can hold them) are replaced by silence and counted in
+    ``repairs``; a file with no finite sample at all is refused.
 
     Yields
     ------
@@ -81,7 +122,8 @@ def stream_audio(
     Raises
     ------
     UserError
-        See :func:`check_audio`; also a file that turns out corrupt while decoding.
+        See :func:`check_audio`; also a file that turns out corrupt while decoding, or
+        one whose samples are all NaN or infinite.
     """
     import soundfile as sf
     import soxr
@@ -91,11 +133,15 @@ def stream_audio(
     native = max(1, int(block_s * info.samplerate))
     rs = None if info.samplerate == sr else soxr.ResampleStream(info.samplerate, sr, 1, dtype="float32", quality="HQ")
     done = 0
+    fixed = repairs if repairs is not None else NonFinite()
+    fixed.samplerate = info.samplerate
     try:
         with sf.SoundFile(str(info.path)) as fh:
             while True:
-                x = fh.read(native, dtype="float32", always_2d=True)
+                x = fixed.add(fh.read(native, dtype="float32", always_2d=True), done)
                 last = len(x) < native
+                if last and fixed.count and fixed.count >= done + len(x):
+                    raise UserError("every sample of the audio file is NaN or infinite", file=info.path)
                 mono = x.mean(axis=1, dtype=np.float32) if x.shape[1] > 1 else x[:, 0]
                 done += len(x)
                 out = mono if rs is None else rs.resample_chunk(mono, last=last)

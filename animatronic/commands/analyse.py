@@ -6,8 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from animatronic.commands.common import nonneg_float, positive_float
+from animatronic.commands.common import number, show_time, video_fps
 from animatronic.errors import UserError
+from animatronic.limits import MAX_DURATION_S
 
 HELP = "measure region motion in a video by optical flow: correlation tables, lag against a show"
 
@@ -40,16 +41,20 @@ def _window(text: str) -> tuple[float, float]:
         a, b = (float(v) for v in text.split(":"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected START:END in seconds such as 2.0:3.5, got {text!r}") from None
-    if not (0 <= a < b) or b == float("inf"):
-        raise argparse.ArgumentTypeError(f"window {text!r}: need 0 <= START < END")
+    if not (0 <= a < b <= MAX_DURATION_S):
+        raise argparse.ArgumentTypeError(f"window {text!r}: need 0 <= START < END <= {MAX_DURATION_S:g} s")
     return a, b
 
 
+#: Smallest frame side that optical flow is computed on (after --scale).
+MIN_FLOW_SIDE = 16
+
+
 def _scale(text: str) -> float:
-    v = positive_float(text)
-    if v > 1:
-        raise argparse.ArgumentTypeError(f"--scale shrinks frames: expected 0 < F <= 1, got {text!r}")
-    return v
+    try:
+        return number(0.01, 1.0)(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"--scale shrinks frames: expected 0.01 <= F <= 1, got {text!r}") from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -68,13 +73,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="component printed and written to correlation.csv (default: vy)")
     p.add_argument("--window", type=_window, action="append", default=[], metavar="START:END",
                    help="also a table over this span in seconds (repeat for several)")
-    p.add_argument("--start", type=nonneg_float, metavar="S", help="analyse from this time (seconds)")
-    p.add_argument("--end", type=nonneg_float, metavar="S", help="analyse up to this time (seconds)")
-    p.add_argument("--show-offset", type=float, default=0.0, metavar="S",
+    p.add_argument("--start", type=show_time, metavar="S", help="analyse from this time (seconds)")
+    p.add_argument("--end", type=show_time, metavar="S", help="analyse up to this time (seconds)")
+    p.add_argument("--show-offset", type=number(-MAX_DURATION_S, MAX_DURATION_S, unit="s"), default=0.0, metavar="S",
                    help="show time at the video's first frame (default: 0)")
-    p.add_argument("--max-lag-ms", type=positive_float, default=1000.0, metavar="MS",
+    p.add_argument("--max-lag-ms", type=number(0, 60_000, lo_open=True, unit="ms"), default=1000.0, metavar="MS",
                    help="largest lag searched either way (default: 1000)")
-    p.add_argument("--fps", type=positive_float, help="frame rate, if the video's header lacks it or is wrong")
+    p.add_argument("--fps", type=video_fps, help="frame rate, if the video's header lacks it or is wrong")
     p.add_argument("--scale", type=_scale, default=1.0, metavar="F",
                    help="compute flow on frames shrunk by F (0 < F <= 1), faster for big videos")
     p.add_argument("--keep-camera-motion", action="store_true", help="do not subtract the background's motion")
@@ -84,13 +89,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _outdir(text: str) -> Path:
-    out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise UserError("output path exists and is not a folder", file=out)
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise UserError(f"folder {str(parent)!r} does not exist", file=out)
-    return out
+    from animatronic.fileio import check_output_folder
+
+    return check_output_folder(text)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -102,6 +103,9 @@ def run(args: argparse.Namespace) -> int:
 
     out = _outdir(args.output)
     info = open_video(args.video, fps=args.fps)
+    if min(info.width, info.height) * args.scale < MIN_FLOW_SIDE:
+        raise UserError(f"--scale {args.scale:g} shrinks the {info.width}x{info.height} frames below "
+                        f"{MIN_FLOW_SIDE} pixels; use at least {MIN_FLOW_SIDE / min(info.width, info.height):.2f}")
     regions, note = load_regions(args.regions).fit_to(info.width, info.height)
     for ws, we in args.window:
         if args.start is not None and we < args.start or args.end is not None and ws > args.end:

@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from animatronic.commands.common import add_show_argument, positive_float
+from animatronic.commands.common import add_show_argument, duration, port, require_terminal
 
 HELP = "edit a show on a terminal timeline (keys and mouse; ? lists every key)"
 
@@ -36,12 +36,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_show_argument(p)
     p.add_argument("--audio", choices=["auto", "null", "none"], default="auto",
                    help="auto: sound card if any, else the null device; null: silent, real time; none: no audio (default: auto)")
-    p.add_argument("--port", metavar="PORT",
+    p.add_argument("--port", type=port, metavar="PORT",
                    help="also drive servos live on this bus while playing ('sim' for the virtual bus); needs animatronic.playback")
     p.add_argument("--gestures", metavar="DIR", type=Path, help="folder of your gesture files (default: ~/.config/animatronic/gestures)")
     p.add_argument("--new", action="store_true", help="create SHOW if it does not exist (with --rig, --duration, --audio-file)")
     p.add_argument("--rig", default="head", help="with --new: built-in rig name or .rig path (default: head)")
-    p.add_argument("--duration", type=positive_float, metavar="S", help="with --new and no audio: length in seconds (default 30)")
+    p.add_argument("--duration", type=duration, metavar="S", help="with --new and no audio: length in seconds (default 30)")
     p.add_argument("--audio-file", metavar="WAV", type=Path, help="with --new: the show's audio")
     p.set_defaults(func=run)
 
@@ -53,6 +53,10 @@ def _create(path: Path, args: argparse.Namespace) -> None:
     from animatronic.show import Show, save_show
 
     check_output_path(path)
+    if args.audio_file is not None:
+        from animatronic.fileio import check_input_file
+
+        check_input_file(args.audio_file, what="audio file")
     load_rig(args.rig, base=path.parent)  # a bad rig name fails before anything is written
     show = Show(rig=args.rig, title=path.stem)
     if args.audio_file is not None:
@@ -75,11 +79,12 @@ def run(args: argparse.Namespace) -> int:
     if not path.exists():
         if not args.new:
             raise UserError("show file not found (use --new to start a new show)", file=path)
+        # Everything that can fail is checked before the new show is written.
+        require_terminal("the editor", file=path)
         _create(path, args)
     show, rig = load_show(path)
     duration = show_duration(show)
-    if not (sys.stdin.isatty() and sys.stdout.isatty()):
-        raise UserError("the editor needs a terminal (stdin and stdout are not a tty)", file=path)
+    require_terminal("the editor", file=path)
     from animatronic.tui import live
 
     bus = None
@@ -90,5 +95,69 @@ def run(args: argparse.Namespace) -> int:
 
     notes = [str(w) for w in audio_warnings(show)]
     app = EditorApp(show, rig, duration=duration, audio_backend=args.audio, gesture_folder=args.gestures, bus=bus, notes=notes)
-    app.run()
-    return 0
+    if bus is None:
+        app.run()
+        return 0
+    return _run_with_servos(app, show, rig, bus)
+
+
+def _run_with_servos(app, show, rig, bus) -> int:
+    """Run the editor with live servos; however it ends (quit, Ctrl-C, SIGTERM, SIGHUP
+    from a closed terminal, a crash) the servos ease to the rest pose, torque stays as
+    configured, and a line says so. The editor's recovery file keeps unsaved edits."""
+    import asyncio
+    import signal
+
+    from animatronic.commands.play import STOP_SIGNALS, HangupSafe
+
+    stopped: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stopped.append(signum)
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:
+            return
+        loop.call_soon_threadsafe(_hang_up, app)
+
+    real_close = bus.close
+    bus.close = lambda **_: None  # the editor closes its transport; the servos rest first
+    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS[1:] if signal.getsignal(s) is not signal.SIG_IGN}
+    try:
+        app.run()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        bus.close = real_close
+        rested = _rest(show, rig, bus)
+        real_close()
+        err = HangupSafe(sys.stderr)
+        why = f"stopped by {signal.Signals(stopped[0]).name}; " if stopped else ""
+        print(f"{why}servos on {bus.port} {'at rest' if rested else 'NOT at rest'}", file=err)
+    return 128 + stopped[0] if stopped else 0
+
+
+def _hang_up(app) -> None:
+    """Keep unsaved edits in the recovery file, then leave the editor."""
+    try:
+        app.flush_recovery()
+    except Exception:  # noqa: BLE001 - leaving matters more than the recovery write
+        pass
+    app.exit()
+
+
+def _rest(show, rig, bus) -> bool:
+    """Ease the servos from where they are to the rest pose, as ``play`` ends."""
+    from animatronic.pipeline import render_show
+    from animatronic.playback.audio import Transport
+    from animatronic.playback.player import Player, bus_frames
+
+    try:
+        frames = bus_frames(show, rig, render_show(show, rig).frames, bus.units)
+        player = Player(Transport(None, device=None), bus, frames)
+        player.stop()  # stopped before it began: it only goes to rest
+        player.start(0.0)
+        player.wait(15)
+        return bool(player.result.rested)
+    except Exception:  # noqa: BLE001 - report, do not mask how the editor ended
+        return False

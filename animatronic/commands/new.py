@@ -35,7 +35,7 @@ or a Rhubarb Lip Sync TSV / Audacity label file.
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from animatronic.commands.common import positive_float
+    from animatronic.commands.common import frame_rate
 
     p = sub.add_parser("new", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("show", metavar="SHOW", help="the show file to write (*.show)")
@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="mouth classes from: features (default) | pocketsphinx | FILE.tsv (Rhubarb) | FILE.txt (Audacity labels)",
     )
     p.add_argument("--title", metavar="TEXT", help="show title (default: from the audio's file name)")
-    p.add_argument("--rate", type=positive_float, default=100.0, metavar="HZ", help="frame rate (default: 100)")
+    p.add_argument("--rate", type=frame_rate, default=100.0, metavar="HZ", help="frame rate (default: 100)")
     p.add_argument("--plot", metavar="OUT.png", help="also draw the tracks under the waveform to a PNG")
     p.add_argument("--force", action="store_true", help="overwrite SHOW if it exists")
     p.add_argument("--no-cache", action="store_true", help="analyse again even if the audio is in the cache")

@@ -7,7 +7,7 @@ import signal
 import sys
 from pathlib import Path
 
-from animatronic.commands.common import add_show_argument, check_span, nonneg_float, positive_float, print_warnings
+from animatronic.commands.common import add_show_argument, baud, check_span, frame_rate, lead_ms, number, port, print_warnings, show_time
 
 HELP = "play a show: audio out and servo frames in sync (Dynamixel, Maestro, or the virtual bus)"
 
@@ -28,8 +28,8 @@ for miniaudio's null device (silent, real time); without a sound card it falls b
 null with a warning. --no-audio plays the servos on the system clock.
 
 Safety: frames are clamped to each channel's limits and speed; the servos ease from
-where they are into the first frame and, at the end, on Ctrl-C or SIGTERM and on any
-fault, ease to the rest pose (a second Ctrl-C goes there at once). Torque stays on
+where they are into the first frame and, at the end, on Ctrl-C, SIGTERM or SIGHUP (the
+terminal or the SSH session closed) and on any fault, ease to the rest pose (a second Ctrl-C goes there at once). Torque stays on
 unless --torque-off-at-end. A servo missing at start is reported and left out (or the
 show stops, with --strict); a servo that stops answering is reported once; a port that
 disappears ends the show (exit status 1).
@@ -41,27 +41,57 @@ errors per servo. --log FILE.csv writes every frame sent with its send time.
 #: A Bus Watchdog that outlasts a hiccup but stops the servos soon after a crash.
 WATCHDOG_MS = 1000.0
 
+#: Signals that end a show like Ctrl-C: ease to rest, torque as configured, the report.
+#: SIGHUP is a closed terminal or a lost SSH session, the common end on a Pi.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class HangupSafe:
+    """A text stream whose writes never raise: after the terminal is gone (EIO) or the
+    pipe closed, the rest of the report is dropped instead of ending the show early."""
+
+    def __init__(self, stream) -> None:
+        self._s = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._s.write(text)
+        except (OSError, ValueError):
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._s.flush()
+        except (OSError, ValueError):
+            pass
+
+    def isatty(self) -> bool:
+        try:
+            return self._s.isatty()
+        except (OSError, ValueError):
+            return False
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("play", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_show_argument(p)
-    p.add_argument("--port", metavar="PORT", help="sim, a serial port (Dynamixel), or maestro:PATH (default: the show's bus.port)")
-    p.add_argument("--baud", type=int, metavar="N", help="Dynamixel baud rate (default: the show's bus.baud, usually 1000000)")
+    p.add_argument("--port", type=port, metavar="PORT", help="sim, a serial port (Dynamixel), or maestro:PATH (default: the show's bus.port)")
+    p.add_argument("--baud", type=baud, metavar="N", help="Dynamixel baud rate (default: the show's bus.baud, usually 1000000)")
     audio = p.add_mutually_exclusive_group()
     audio.add_argument("--audio-device", "--audio", dest="audio_device", metavar="NAME", default="default",
                        help="audio output: 'default', 'null', or a device name (default: default)")
     audio.add_argument("--no-audio", action="store_true", help="no sound: servos on the system clock")
-    p.add_argument("--start", type=nonneg_float, metavar="S", help="start at this show time (s)")
-    p.add_argument("--end", type=nonneg_float, metavar="S", help="stop at this show time (s)")
-    p.add_argument("--lead-ms", type=float, metavar="N", help="servos run N ms ahead of the sound (default: the show's bus.lead_ms)")
-    p.add_argument("--audio-latency-ms", type=nonneg_float, metavar="N",
+    p.add_argument("--start", type=show_time, metavar="S", help="start at this show time (s)")
+    p.add_argument("--end", type=show_time, metavar="S", help="stop at this show time (s)")
+    p.add_argument("--lead-ms", type=lead_ms, metavar="N", help="servos run N ms ahead of the sound (default: the show's bus.lead_ms)")
+    p.add_argument("--audio-latency-ms", type=number(0, 2000, unit="ms"), metavar="N",
                    help="output latency of the audio device (default: what miniaudio buffers, 20 ms)")
     p.add_argument("--log", metavar="FILE.csv", help="write every frame sent, with its send time, to a CSV file")
     p.add_argument("--strict", action="store_true", help="stop (exit 1) if a servo is missing at start")
     p.add_argument("--torque-off-at-end", action="store_true", help="turn torque off after reaching the rest pose")
-    p.add_argument("--monitor-hz", type=nonneg_float, default=10.0, metavar="HZ",
+    p.add_argument("--monitor-hz", type=number(0, 1000, unit="Hz"), default=10.0, metavar="HZ",
                    help="read back positions this often to notice lost servos (0: never; default 10)")
-    p.add_argument("--rate", type=positive_float, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
+    p.add_argument("--rate", type=frame_rate, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
     p.add_argument("-q", "--quiet", action="store_true", help="no live status line")
     p.set_defaults(func=run)
 
@@ -84,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
     check_span(args.start, args.end, result.duration, file=args.show)
     at = args.start or 0.0
     lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0
-    err = sys.stderr
+    # A closed terminal (SIGHUP) makes every write to it fail: the show must still end at rest.
+    err = HangupSafe(sys.stderr)
 
     if args.no_audio:
         transport = Transport(None, device=None)
@@ -92,10 +123,11 @@ def run(args: argparse.Namespace) -> int:
         print("note: the show has no audio; the servos play on the system clock", file=err)
         transport = Transport(None, device=None)
     else:
-        samples, sr = load_audio(show.audio_path())
+        repaired: list[str] = []
+        samples, sr = load_audio(show.audio_path(), warnings=repaired)
         transport = Transport(samples, sr, device=args.audio_device, latency_ms=args.audio_latency_ms)
         transport.open()
-        for w in transport.warnings:
+        for w in repaired + transport.warnings:
             print(f"warning: {w}", file=err)
 
     channels = channels_for(show, rig)
@@ -117,7 +149,8 @@ def run(args: argparse.Namespace) -> int:
         interrupted.append(signum)
         player.stop(abort=len(interrupted) > 1)
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # Under nohup SIGHUP is ignored on purpose: then the show goes on after a logout.
+    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         try:
             missing = bus.configure(channels, speeds=frames.speeds, watchdog_ms=WATCHDOG_MS)

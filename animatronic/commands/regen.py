@@ -39,13 +39,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _parse_value(text: str):
+def _parse_value(text: str, item: str = ""):
+    """A ``--set`` value: one TOML value on one line (a bare word is a string), within
+    the limits of a show file (nesting, number size, string length)."""
     import tomllib
 
+    from animatronic.errors import UserError
+    from animatronic.validate import parse_toml
+
+    item = item or text
+    item = item if len(item) <= 40 else item[:37] + "..."
+    if any(c in text for c in "\n\r\x00"):
+        raise UserError(f"--set {item!r}: the value must be one line (no line breaks)")
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        tomllib.loads(f"v = {text}")
     except tomllib.TOMLDecodeError:
         return text  # a bare word: a string
+    except (RecursionError, ValueError):
+        pass  # too deep, too many digits: parse_toml says so
+    try:
+        data = parse_toml(f"v = {text}", file="--set")
+    except UserError as exc:
+        raise UserError(f"--set {item!r}: {exc.message}") from None
+    if set(data) != {"v"}:
+        raise UserError(f"--set {item!r}: expected one value")
+    return data["v"]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -94,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         key = key.strip()
         if not sep or not key:
             raise UserError(f"--set {item!r}: expected KEY=VALUE, e.g. --set lead_ms=100")
-        value = _parse_value(raw.strip())
+        value = _parse_value(raw.strip(), item)
         hit = False
         for tr in selected:
             spec = GENERATORS.get(tr.generator.kind)

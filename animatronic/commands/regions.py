@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from animatronic.commands.common import number
+
 HELP = "draw a video frame with a pixel grid and the regions, to place region boxes"
 
 DESCRIPTION = """\
@@ -19,9 +21,9 @@ box = [x, y, width, height] (x to the right, y down, from the top-left corner).
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("regions", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("video", metavar="VIDEO", help="the video")
-    p.add_argument("--frame", type=int, default=0, metavar="N", help="frame number, from 0 (default: 0)")
+    p.add_argument("--frame", type=number(0, 10**9, integer=True), default=0, metavar="N", help="frame number, from 0 (default: 0)")
     p.add_argument("--regions", metavar="R.toml", help="regions file to draw")
-    p.add_argument("--grid", type=int, default=0, metavar="PX",
+    p.add_argument("--grid", type=number(4, 10_000, integer=True), default=None, metavar="PX",
                    help="grid spacing in pixels (default: about 16 lines across)")
     p.add_argument("-o", "--output", required=True, metavar="frame.png", help="PNG file to write")
     p.set_defaults(func=run)

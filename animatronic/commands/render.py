@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from animatronic.commands.common import add_show_argument, check_span, nonneg_float, positive_float, print_warnings
+from animatronic.commands.common import add_show_argument, check_span, frame_rate, print_warnings, show_time
 
 HELP = "render a show offline to a servo CSV (one column per string)"
 
@@ -30,9 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_show_argument(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="CSV file to write ('-' for stdout)")
     p.add_argument("--units", choices=["mm", "ticks", "us", "deg"], default="mm", help="column units (default: mm)")
-    p.add_argument("--rate", type=positive_float, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
-    p.add_argument("--start", type=nonneg_float, metavar="S", help="first time to write, in seconds")
-    p.add_argument("--end", type=nonneg_float, metavar="S", help="last time to write, in seconds")
+    p.add_argument("--rate", type=frame_rate, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
+    p.add_argument("--start", type=show_time, metavar="S", help="first time to write, in seconds")
+    p.add_argument("--end", type=show_time, metavar="S", help="last time to write, in seconds")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=run)
 

@@ -45,9 +45,11 @@ class Subcommand:
 
 def add_port_arguments(p: argparse.ArgumentParser, *, default: str | None = None) -> None:
     """The ``--port`` and ``--baud`` options every subcommand shares."""
-    p.add_argument("--port", required=default is None, default=default, metavar="PORT",
+    from animatronic.commands.common import baud, port
+
+    p.add_argument("--port", type=port, required=default is None, default=default, metavar="PORT",
                    help="sim, a serial port (Dynamixel, e.g. /dev/ttyUSB0) or maestro:PATH")
-    p.add_argument("--baud", type=int, default=1_000_000, metavar="N", help="Dynamixel baud rate (default 1000000)")
+    p.add_argument("--baud", type=baud, default=1_000_000, metavar="N", help="Dynamixel baud rate (default 1000000)")
 
 
 def open_dynamixel(args: argparse.Namespace, *, what: str, sim_positions: dict[int, int] | None = None, strings=None):
@@ -175,8 +177,10 @@ def _sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ids", default="1-9", metavar="LIST", help="servo ids, e.g. 1-9 or 1,2,5 (default 1-9)")
     p.add_argument("--model", default="XL330-M288", metavar="NAME",
                    help="servo model: XL330-M288, XL330-M077, XL430-W250, XM430-W350, XM430-W210")
-    p.add_argument("--position", type=int, default=2048, metavar="TICKS", help="power-up position (default 2048)")
-    p.add_argument("--baud", type=int, metavar="N",
+    from animatronic.commands.common import baud, number
+
+    p.add_argument("--position", type=number(0, 4095, integer=True), default=2048, metavar="TICKS", help="power-up position (default 2048)")
+    p.add_argument("--baud", type=baud, metavar="N",
                    help="the servos' baud rate; a client at another rate is not heard, as on a real bus (default: any rate is heard)")
     p.add_argument("--once", action="store_true", help="print the port and one snapshot, then keep serving without a live view")
 
@@ -186,18 +190,22 @@ def parse_ids(text: str) -> list[int]:
     from animatronic.errors import UserError
 
     ids: list[int] = []
+    shown = text if len(text) <= 40 else text[:37] + "..."
     try:
         for part in text.split(","):
             if "-" in part:
-                a, b = part.split("-", 1)
-                ids += list(range(int(a), int(b) + 1))
+                a, _, b = part.partition("-")
+                lo, hi = int(a), int(b)
+                if not (0 <= lo <= 252 and 0 <= hi <= 252):
+                    raise UserError(f"--ids: Dynamixel ids are 0..252, got {shown!r}")
+                ids += list(range(lo, hi + 1))
             elif part.strip():
                 ids.append(int(part))
     except ValueError:
-        raise UserError(f"--ids: expected numbers like 1-9 or 1,2,5, got {text!r}") from None
+        raise UserError(f"--ids: expected numbers like 1-9 or 1,2,5, got {shown!r}") from None
     bad = [i for i in ids if not 0 <= i <= 252]
     if bad or not ids:
-        raise UserError(f"--ids: Dynamixel ids are 0..252, got {text!r}")
+        raise UserError(f"--ids: Dynamixel ids are 0..252, got {shown!r}")
     return sorted(set(ids))
 
 
@@ -258,13 +266,13 @@ def _sim(args: argparse.Namespace) -> int:
 
 
 def _monitor_arguments(p: argparse.ArgumentParser) -> None:
-    from animatronic.commands.common import positive_float
+    from animatronic.commands.common import number
 
     add_port_arguments(p)
     p.add_argument("--ids", metavar="LIST", help="servo ids to watch, e.g. 1-9 or 1,2,5 (default: every servo that answers a ping)")
     p.add_argument("--once", action="store_true",
                    help="print one table and exit (status 1 if a servo did not answer or reports a hardware error)")
-    p.add_argument("--hz", type=positive_float, default=5.0, metavar="HZ", help="refreshes per second of the live table (default 5)")
+    p.add_argument("--hz", type=number(0, 100, lo_open=True, unit="Hz"), default=5.0, metavar="HZ", help="refreshes per second of the live table (default 5)")
 
 
 def _monitor(args: argparse.Namespace) -> int:
@@ -373,16 +381,16 @@ def _set_baud(args: argparse.Namespace) -> int:
 
 
 def _calibrate_arguments(p: argparse.ArgumentParser) -> None:
-    from animatronic.commands.common import positive_float
+    from animatronic.commands.common import baud, number, port
 
     p.add_argument("show", metavar="SHOW", help="the show file (*.show) whose [channels.X] get the calibration")
-    p.add_argument("--port", metavar="PORT",
+    p.add_argument("--port", type=port, metavar="PORT",
                    help="sim (a virtual figure to try it on) or a serial port such as /dev/ttyUSB0 (default: the show's bus.port)")
-    p.add_argument("--baud", type=int, metavar="N", help="Dynamixel baud rate (default: the show's bus.baud, usually 1000000)")
+    p.add_argument("--baud", type=baud, metavar="N", help="Dynamixel baud rate (default: the show's bus.baud, usually 1000000)")
     p.add_argument("--string", metavar="LIST", help="only these strings, e.g. e or a,b (default: every string of the rig, in order)")
-    p.add_argument("--sweep-s", type=positive_float, default=1.5, metavar="S", help="seconds per leg of the confirming sweep (default 1.5)")
-    p.add_argument("--fine", type=int, default=4, metavar="TICKS", help="ticks per ←/→ jog (default 4, about 0.06 mm on a 10 mm spool)")
-    p.add_argument("--coarse", type=int, default=64, metavar="TICKS", help="ticks per ↑/↓ jog (default 64, about 1 mm)")
+    p.add_argument("--sweep-s", type=number(0.1, 600, unit="s"), default=1.5, metavar="S", help="seconds per leg of the confirming sweep (default 1.5)")
+    p.add_argument("--fine", type=number(1, 4096, integer=True), default=4, metavar="TICKS", help="ticks per ←/→ jog (default 4, about 0.06 mm on a 10 mm spool)")
+    p.add_argument("--coarse", type=number(1, 4096, integer=True), default=64, metavar="TICKS", help="ticks per ↑/↓ jog (default 64, about 1 mm)")
     p.add_argument("--torque-off-at-end", action="store_true", help="turn each servo's torque off once it is back at rest")
 
 
@@ -436,10 +444,15 @@ def _calibrate(args: argparse.Namespace) -> int:
     from animatronic.show.file import loads_show
     from animatronic.tui.calibrate import CalibrateApp
 
+    from animatronic.commands.common import require_terminal
+    from animatronic.commands.play import STOP_SIGNALS, HangupSafe
+
     path = Path(args.show)
     text = read_user_text(path, what="show file")
     show, rig = loads_show(text, file=path)
     strings = _pick_strings(args.string, rig)
+    # A full-screen program: without a terminal it would draw into the pipe and wait.
+    require_terminal("servos calibrate", file=path)
     channels = {ch.string: ch for ch in channels_for(show, rig)}
     args.port = args.port or show.bus.port
     args.baud = args.baud or show.bus.baud
@@ -453,14 +466,17 @@ def _calibrate(args: argparse.Namespace) -> int:
         return _fault(exc)
     app = CalibrateApp(rig, bus, strings, channels, show_name=path.name, leg_s=args.sweep_s,
                        fine=max(1, args.fine), coarse=max(1, args.coarse), torque_off_at_end=args.torque_off_at_end)
-    old = {s: signal.signal(s, lambda *_: app.request_abort()) for s in (signal.SIGINT, signal.SIGTERM)}
+    # Ctrl-C, SIGTERM and SIGHUP (the terminal closed) all end it the same way: the
+    # servo back to rest, torque as configured, the show unchanged, the report.
+    old = {s: signal.signal(s, lambda *_: app.request_abort()) for s in STOP_SIGNALS
+           if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         result = app.run()
     finally:
         for s, h in old.items():
             signal.signal(s, h)
         bus.close()
-    return finish_calibration(show, text, result)
+    return finish_calibration(show, text, result, out=HangupSafe(sys.stderr))
 
 
 SUBCOMMANDS: list[Subcommand] = [

@@ -6,8 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from animatronic.commands.common import add_show_argument, nonneg_float, positive_float, print_warnings
+from animatronic.commands.common import add_show_argument, number, print_warnings, seed, video_fps
 from animatronic.errors import UserError
+from animatronic.limits import MAX_DELAY_MS
 
 HELP = "render a synthetic front view of the head moving as the show commands"
 
@@ -47,15 +48,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_show_argument(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT.mp4", help="video file to write (.mp4, .avi, .mkv)")
-    p.add_argument("--fps", type=positive_float, default=30.0, help="frames per second (default: 30)")
+    p.add_argument("--fps", type=video_fps, default=30.0, help="frames per second (default: 30)")
     p.add_argument("--size", type=_size, default=(640, 480), metavar="WxH", help="frame size (default: 640x480)")
-    p.add_argument("--delay-ms", type=float, default=0.0, metavar="MS",
+    p.add_argument("--delay-ms", type=number(-MAX_DELAY_MS, MAX_DELAY_MS, unit="ms"), default=0.0, metavar="MS",
                    help="motion trails the show by this many milliseconds (default: 0)")
-    p.add_argument("--gain", type=positive_float, default=1.0,
+    p.add_argument("--gain", type=number(0, 100, lo_open=True), default=1.0,
                    help="exaggerate the motion (default: 1, true scale for a 150 mm head)")
-    p.add_argument("--shake", type=nonneg_float, default=0.0, metavar="PX",
+    p.add_argument("--shake", type=number(0, 100, unit="px"), default=0.0, metavar="PX",
                    help="camera shake: jitter the whole picture by this many pixels (standard deviation)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the textures and the shake (default: 0)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the textures and the shake (default: 0)")
     p.add_argument("--audio", action="store_true", help="mux the show's audio into the video (needs ffmpeg)")
     p.add_argument("--regions-out", metavar="R.toml", help="where to write the regions (default: OUT.regions.toml)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
@@ -71,7 +72,14 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.show import load_show
     from animatronic.simulate import simulate_video
 
+    from animatronic.simulate import HEAD_STRINGS
+
     show, rig = load_show(args.show)
+    if sorted(rig.strings) != list(HEAD_STRINGS):
+        raise UserError(
+            f"simulate draws the head rig only (strings a–i, as in the paper); rig {rig.name!r} has strings "
+            f"{', '.join(rig.strings)}", file=args.show, where="rig",
+        )
     protect = tuple(p for p in (Path(args.show), show.audio_path()) if p is not None)
     out = check_output_path(args.output, protect=protect)
     fourcc_for(out)

@@ -34,8 +34,9 @@ NULL = "null"
 DEFAULT = "default"
 
 
-def load_audio(path: str | os.PathLike[str]) -> tuple[np.ndarray, int]:
-    """Read a whole audio file for playback.
+def load_audio(path: str | os.PathLike[str], *, warnings: list[str] | None = None) -> tuple[np.ndarray, int]:
+    """Read a whole audio file for playback (NaN and infinite samples become silence,
+    with a line in ``warnings``).
 
     Returns
     -------
@@ -50,13 +51,19 @@ def load_audio(path: str | os.PathLike[str]) -> tuple[np.ndarray, int]:
     """
     import soundfile as sf
 
-    p = Path(path)
-    if not p.exists():
-        raise UserError("audio file not found", file=p)
+    from animatronic.fileio import check_input_file
+
+    p = check_input_file(path, what="audio file")
     try:
         data, sr = sf.read(str(p), dtype="float32", always_2d=True)
     except (sf.LibsndfileError, RuntimeError, OSError) as exc:
         raise UserError(f"cannot read audio ({exc}); supported: wav, flac, ogg, aiff", file=p) from None
+    from animatronic.audio.load import NonFinite
+
+    repairs = NonFinite(samplerate=int(sr))
+    data = repairs.add(data, 0)
+    if repairs.count and warnings is not None:
+        warnings.append(repairs.warning() or "")
     if data.shape[1] > 2:
         data = np.stack([data[:, 0::2].mean(axis=1), data[:, 1::2].mean(axis=1)], axis=1).astype(np.float32)
     return np.ascontiguousarray(data), int(sr)

@@ -1,0 +1,654 @@
+"""A corpus of hostile inputs for every command: the promise of issue 12.
+
+Bad input never gives a traceback: one line naming the file and the place, exit status 2,
+nothing written; every playback exit at rest. :func:`build` writes the fixture files into
+a folder and returns the cases; :func:`run_case` runs one in a fresh process (so hangs,
+signals and special files are real) and says what went wrong, if anything.
+
+Used by ``tests/test_hostile.py`` (a fast in-process subset, and the subprocess cases) and
+by ``bench/hostile.py`` (the whole corpus, counts per kind of failure).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: Kinds of failure, in the order the bench prints them.
+FAILURES = ("traceback", "hang", "exit", "partial", "not-at-rest", "message")
+
+
+@dataclass
+class Case:
+    """One run of the command line.
+
+    Attributes
+    ----------
+    name : str
+        ``group/what``: unique, used as the test id.
+    argv : list of str
+        Arguments after ``animatronic``.
+    expect : set of int
+        Exit statuses that keep the promise (2 for bad input).
+    outputs : list of Path
+        Files that must not exist afterwards when the exit status is not 0.
+    mentions : str or None
+        Text the error line must contain (the file name, a key path).
+    signal : (float, int) or None
+        Send this signal after this many seconds (after the 'playing' line, for play).
+    rest : bool
+        The run drives servos: its report must say they ended at rest.
+    subprocess_only : bool
+        Cannot run in-process (hangs, signals, terminals).
+    timeout : float
+        Seconds before the run counts as a hang.
+    """
+
+    name: str
+    argv: list[str]
+    expect: set[int] = field(default_factory=lambda: {2})
+    outputs: list[Path] = field(default_factory=list)
+    mentions: str | None = None
+    signal: tuple[float, int] | None = None
+    rest: bool = False
+    subprocess_only: bool = False
+    timeout: float = 60.0
+    stdin_tty: bool = False
+
+
+@dataclass
+class Outcome:
+    case: Case
+    status: int | None
+    stderr: str
+    seconds: float
+    failures: list[str]
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+
+# -- fixture files --------------------------------------------------------------------
+
+OK_SHOW = """\
+format = "animatronic-show/1"
+title = "ok"
+rig = "head"
+rate = 100
+
+[bus]
+port = "sim"
+baud = 1000000
+lead_ms = 0.0
+
+[channels.e]
+id = 5
+zero = 2048
+direction = 1
+spool_radius_mm = 10.0
+min = 1024
+max = 3072
+
+[[tracks]]
+name = "jaw"
+control = "jaw"
+keys = [
+  [0.0, 0.0, "linear"],
+  [0.5, 1.0, "linear"],
+  [1.0, 0.0, "linear"],
+]
+"""
+
+#: Fields of OK_SHOW and the hostile values to put there (TOML text).
+BIG = "9" * 400
+HUGE = "9" * 5000
+NUMBER_MUTATIONS: dict[str, list[str]] = {
+    "rate": [BIG, HUGE, "1e308", "-1", "0", "nan", "inf", "1e9", '"100"', "true", "[100]"],
+    "duration": [BIG, "1e7", "1e300", "0", "-5", "nan", "inf", "1e-300"],
+    "baud": [BIG, "9223372036854775807", "18446744073709551616", "12345", "0", "-1", "1e6", "1.5"],
+    "lead_ms": [BIG, "nan", "1e12", "-1e12"],
+    "id": [BIG, "-1", "253", "1e3", "5.5", "9223372036854775808"],
+    "zero": [BIG, "1e308", "-1e308", "nan"],
+    "spool_radius_mm": [BIG, "1e-300", "1e-320", "1e308", "0", "-1"],
+    "key_t": [BIG, "1e6", "1e7", "1e300", "-0.0", "nan"],
+    "key_v": [BIG, "1e308", "-1e308", "nan", "inf"],
+    "gain": [BIG, "1e308", "-1e308", "1e-320", "nan", HUGE],
+}
+
+
+def show_with(field_name: str, value: str) -> str:
+    """OK_SHOW with one number replaced by ``value`` (TOML text)."""
+    text = OK_SHOW
+    if field_name == "rate":
+        return text.replace("rate = 100", f"rate = {value}")
+    if field_name == "duration":
+        return text.replace("rate = 100", f"rate = 100\nduration = {value}")
+    if field_name in ("baud", "lead_ms"):
+        return text.replace(f"{field_name} = {'1000000' if field_name == 'baud' else '0.0'}", f"{field_name} = {value}", 1)
+    if field_name == "id":
+        return text.replace("id = 5", f"id = {value}")
+    if field_name == "zero":
+        return text.replace("zero = 2048", f"zero = {value}")
+    if field_name == "spool_radius_mm":
+        return text.replace("spool_radius_mm = 10.0", f"spool_radius_mm = {value}")
+    if field_name == "key_t":
+        return text.replace('[1.0, 0.0, "linear"]', f'[{value}, 0.0, "linear"]')
+    if field_name == "key_v":
+        return text.replace('[0.5, 1.0, "linear"]', f'[0.5, {value}, "linear"]')
+    if field_name == "gain":
+        return text.replace('control = "jaw"', f'control = "jaw"\ngain = {value}')
+    raise KeyError(field_name)
+
+
+def nested(depth: int, kind: str) -> str:
+    if kind == "array":
+        return "[" * depth + "1" + "]" * depth
+    return "{ a = " * depth + "1" + " }" * depth
+
+
+def _speechlike(sr: int = 16000, seconds: float = 1.5) -> np.ndarray:
+    """Voiced bursts (a 140 Hz pulse train through two formant-ish bands) with pauses."""
+    t = np.arange(int(sr * seconds)) / sr
+    f0 = 140 * (1 + 0.05 * np.sin(2 * np.pi * 1.3 * t))
+    phase = 2 * np.pi * np.cumsum(f0) / sr
+    voice = sum(np.sin(k * phase) / k for k in range(1, 25))
+    env = np.clip(np.sin(2 * np.pi * 2.0 * t), 0, None) ** 0.5
+    return (0.3 * voice * env / np.max(np.abs(voice))).astype(np.float32)
+
+
+def write_fixtures(folder: Path) -> dict[str, Path]:
+    """Write every input the corpus needs into ``folder``; return them by name."""
+    import soundfile as sf
+
+    folder.mkdir(parents=True, exist_ok=True)
+    f: dict[str, Path] = {}
+
+    def put(name: str, text: str) -> Path:
+        p = folder / name
+        p.write_text(text, encoding="utf-8")
+        f[name] = p
+        return p
+
+    put("ok.show", OK_SHOW)
+    voice = _speechlike()
+    f["voice.wav"] = folder / "voice.wav"
+    sf.write(f["voice.wav"], voice, 16000)
+    put("voiced.show", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "voice.wav"'))
+    bad = voice.copy()
+    bad[1000:1010] = np.nan
+    bad[5000] = np.inf
+    f["nan.wav"] = folder / "nan.wav"
+    sf.write(f["nan.wav"], bad, 16000, subtype="FLOAT")
+    allnan = np.full(16000, np.nan, np.float32)
+    f["allnan.wav"] = folder / "allnan.wav"
+    sf.write(f["allnan.wav"], allnan, 16000, subtype="FLOAT")
+    put("nanaudio.show", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "nan.wav"'))
+    put("bunny.show", OK_SHOW.replace('rig = "head"', f'rig = "{ROOT / "shows" / "bunny.rig"}"')
+        .replace('control = "jaw"', 'string = "a"').split("[channels.e]")[0]
+        + '[[tracks]]\nname = "a"\nstring = "a"\nkeys = [[0.0, 0.0], [1.0, 1.0]]\n')
+    put("regions.toml", (ROOT / "shows" / "head.regions.toml").read_text(encoding="utf-8"))
+    put("labels.txt", "0.0\t0.5\tAA1\n0.5\t1.0\tM\n")
+
+    # Special files.
+    fifo = folder / "fifo"
+    if not fifo.exists():
+        os.mkfifo(fifo)
+    f["fifo"] = fifo
+    loop = folder / "loop.wav"
+    if not loop.is_symlink():
+        os.symlink(loop.name, loop)
+    f["loop.wav"] = loop
+    dangling = folder / "dangling.show"
+    if not dangling.is_symlink():
+        os.symlink("nowhere.show", dangling)
+    f["dangling.show"] = dangling
+    (folder / "adir.show").mkdir(exist_ok=True)
+    f["adir.show"] = folder / "adir.show"
+    put("fifo_rig.show", OK_SHOW.replace('rig = "head"', f'rig = "{fifo}"'))
+    put("zero_rig.show", OK_SHOW.replace('rig = "head"', 'rig = "/dev/zero"'))
+    put("loop_audio.show", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "loop.wav"'))
+    put("fifo_audio.show", OK_SHOW.replace('rate = 100', f'rate = 100\n\n[audio]\npath = "{fifo}"'))
+    put("zero_audio.show", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "/dev/zero"'))
+    put("dir_audio.show", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "adir.show"'))
+
+    # Video: a short simulated head with its regions (made once).
+    video = folder / "head.avi"
+    if not video.exists():
+        from animatronic.cli import main
+
+        main(["simulate", str(f["ok.show"]), "-o", str(video), "--fps", "10", "--size", "128x96", "-q"])
+    f["head.avi"] = video
+    gen = folder / "gen.show"
+    if not gen.exists():
+        from animatronic.cli import main
+
+        main(["new", str(gen), "--audio", str(f["voice.wav"]), "-q"])
+    f["gen.show"] = gen
+    f["head.regions.toml"] = folder / "head.regions.toml"
+    return f
+
+
+# -- the cases --------------------------------------------------------------------------
+
+
+def build(folder: Path) -> list[Case]:
+    """Write the fixtures into ``folder`` and return every case."""
+    fx = write_fixtures(folder)
+    out = folder / "out"
+    out.mkdir(exist_ok=True)
+    cases: list[Case] = []
+    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _audio, _signals):
+        cases.extend(maker(folder, fx, out))
+    names = [c.name for c in cases]
+    assert len(names) == len(set(names)), "duplicate case names"
+    return cases
+
+
+def _show_content(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    d = folder / "shows"
+    d.mkdir(exist_ok=True)
+
+    def show(name: str, text: str, *, commands=("check",), expect=None) -> Iterator[Case]:
+        p = d / f"{name}.show"
+        p.write_text(text, encoding="utf-8")
+        for cmd in commands:
+            argv = [cmd, str(p)]
+            outputs: list[Path] = []
+            if cmd == "render":
+                o = out / f"{name}.csv"
+                argv += ["-o", str(o)]
+                outputs = [o]
+            yield Case(f"show/{name}/{cmd}", argv, expect=expect or {2}, outputs=outputs, mentions=p.name)
+
+    for fld, values in NUMBER_MUTATIONS.items():
+        for i, v in enumerate(values):
+            cmds = ("check", "render") if i < 3 else ("check",)
+            yield from show(f"{fld}-{i}", show_with(fld, v), commands=cmds)
+    for kind in ("array", "table"):
+        for depth in (100, 3000):
+            text = OK_SHOW.replace('control = "jaw"', f'control = "jaw"\n[tracks.generator]\nkind = "jaw"\nx = {nested(depth, kind)}')
+            yield from show(f"nest-{kind}-{depth}", text)
+            yield from show(f"nest-title-{kind}-{depth}", OK_SHOW.replace('title = "ok"', f"title = {nested(depth, kind)}"))
+    # Sizes.
+    yield from show("title-10mb", OK_SHOW.replace('title = "ok"', 'title = "' + "x" * 10_000_000 + '"'), commands=("info", "check"))
+    yield from show("comment-30mb", OK_SHOW + ("#" + "y" * 999 + "\n") * 30_000)
+    yield from show("tracks-20000", OK_SHOW + "".join(f'\n[[tracks]]\nname = "t{i}"\ncontrol = "nod"\n' for i in range(20_000)))
+    keys = ",\n".join(f"[{i * 0.001:.3f}, 0.5]" for i in range(1, 300_001))
+    yield from show("keys-300k", OK_SHOW.replace('control = "jaw"', 'control = "jaw"\n').replace("[[tracks]]", "[[tracks]]", 1)
+                    + f'\n[[tracks]]\nname = "many"\ncontrol = "brow"\nkeys = [\n[0.0, 0.0],\n{keys}\n]\n')
+    longname = "n" * 5_000_000
+    yield from show("name-5mb", OK_SHOW.replace('name = "jaw"', f'name = "{longname}"'))
+    # Syntax and structure.
+    yield from show("open-array", OK_SHOW.rstrip().rstrip("]").rstrip() + "\n")
+    yield from show("open-array-2", OK_SHOW + '\n[[tracks]]\nname = "x"\ncontrol = "nod"\nkeys = [\n  [0.0, 0.0],\n')
+    yield from show("open-string", OK_SHOW.replace('title = "ok"', 'title = "ok'))
+    yield from show("open-table", OK_SHOW + "\n[bus\n")
+    yield from show("no-format", OK_SHOW.replace('format = "animatronic-show/1"\n', ""))
+    yield from show("format-int", OK_SHOW.replace('format = "animatronic-show/1"', "format = 1"))
+    yield from show("format-2", OK_SHOW.replace("show/1", "show/2"))
+    yield from show("empty", "")
+    yield from show("bom", "\ufeff" + OK_SHOW, expect={0, 2})
+    yield from show("crlf", OK_SHOW.replace("\n", "\r\n"), expect={0})
+    yield from show("nul", OK_SHOW.replace('title = "ok"', 'title = "o\x00k"'))
+    yield from show("ctrl-title", OK_SHOW.replace('title = "ok"', 'title = "\\u001b[2J\\u001b[31mred"'), commands=("info",), expect={0, 2})
+    p = d / "latin1.show"
+    p.write_bytes(OK_SHOW.replace('"ok"', '"\xe9t\xe9"').encode("latin-1"))
+    yield Case("show/latin1/check", ["check", str(p)], mentions=p.name)
+    p = d / "binary.show"
+    p.write_bytes(bytes(range(256)) * 64)
+    yield Case("show/binary/check", ["check", str(p)], mentions=p.name)
+    yield from show("keys-table", OK_SHOW.replace('keys = [', 'keys = { a = 1 }\nxkeys = ['))
+    yield from show("key-4", OK_SHOW.replace('[0.5, 1.0, "linear"]', '[0.5, 1.0, "linear", 1]'))
+    yield from show("key-ease-int", OK_SHOW.replace('[0.5, 1.0, "linear"]', '[0.5, 1.0, 7]'))
+    yield from show("key-str-time", OK_SHOW.replace('[0.5, 1.0, "linear"]', '["0.5", 1.0]'))
+    yield from show("key-date", OK_SHOW.replace('[0.5, 1.0, "linear"]', '[1979-05-27, 1.0]'))
+    yield from show("tracks-table", OK_SHOW.replace("[[tracks]]", "[tracks]"))
+    yield from show("channels-array", OK_SHOW.replace("[channels.e]", "[[channels]]"))
+    yield from show("channel-unknown", OK_SHOW.replace("[channels.e]", "[channels.z]"))
+    yield from show("rig-int", OK_SHOW.replace('rig = "head"', "rig = 5"))
+    yield from show("rig-etc", OK_SHOW.replace('rig = "head"', 'rig = "/etc/passwd"'))
+    yield from show("rig-missing", OK_SHOW.replace('rig = "head"', 'rig = "nope.rig"'))
+    yield from show("rig-dir", OK_SHOW.replace('rig = "head"', f'rig = "{folder}/"'))
+    yield from show("audio-missing", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "nope.wav"'), commands=("check", "info"))
+    yield from show("audio-text", OK_SHOW.replace('rate = 100', f'rate = 100\n\n[audio]\npath = "{fx["ok.show"]}"'), commands=("check", "info"))
+    yield from show("generator-unknown", OK_SHOW.replace('control = "jaw"', 'control = "jaw"\n[tracks.generator]\nkind = "jawz"'))
+    yield from show("gen-lead-big", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "../voice.wav"')
+                    .replace('control = "jaw"', f'control = "jaw"\n[tracks.generator]\nkind = "jaw"\nlead_ms = {BIG}'))
+    yield from show("gen-lead-1e300", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "../voice.wav"')
+                    .replace('control = "jaw"', 'control = "jaw"\n[tracks.generator]\nkind = "jaw"\nlead_ms = 1e300'))
+    yield from show("gen-seed-neg", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "../voice.wav"')
+                    .replace('control = "jaw"', 'control = "tilt"\n[tracks.generator]\nkind = "tilt"\nseed = -1')
+                    .replace('[0.5, 1.0, "linear"]', '[0.5, 0.1, "linear"]'), expect={0, 2})
+    yield from show("gen-seed-huge", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "../voice.wav"')
+                    .replace('control = "jaw"', 'control = "tilt"\n[tracks.generator]\nkind = "tilt"\nseed = 99999999999999999999')
+                    .replace('[0.5, 1.0, "linear"]', '[0.5, 0.1, "linear"]'))
+    yield from show("gen-period-tiny", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "../voice.wav"')
+                    .replace('control = "jaw"', 'control = "breath"\n[tracks.generator]\nkind = "breath"\nperiod_s = 1e-300'), expect={0, 2})
+    yield from show("gen-phonemes-fifo", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "../voice.wav"')
+                    .replace('control = "jaw"', f'control = "jaw"\n[tracks.generator]\nkind = "jaw"\nphonemes = "{fx["fifo"]}"'))
+    yield from show("ticks-overflow", OK_SHOW.replace("min = 1024\nmax = 3072", "min = -1e308\nmax = 1e308")
+                    .replace("spool_radius_mm = 10.0", "spool_radius_mm = 1e-300"), commands=("check", "render"), expect={0, 2})
+    yield from show("us-huge", OK_SHOW.replace("spool_radius_mm = 10.0", "us_per_mm = 1e308"), commands=("check", "render"), expect={0, 2})
+
+
+def _special_files(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    fifo, zero, loop, adir = str(fx["fifo"]), "/dev/zero", str(fx["loop.wav"]), str(fx["adir.show"])
+    specials = {"fifo": fifo, "zero": zero, "loop": loop, "dir": adir, "dangling": str(fx["dangling.show"]),
+                "null": "/dev/null", "proc": "/proc/self/status"}
+    for kind, path in specials.items():
+        sub = True  # a FIFO hangs an in-process run: all of these run in their own process
+        yield Case(f"special/{kind}/show-check", ["check", path], subprocess_only=sub, timeout=20)
+        yield Case(f"special/{kind}/show-render", ["render", path, "-o", str(out / f"sp-{kind}.csv")],
+                   outputs=[out / f"sp-{kind}.csv"], subprocess_only=sub, timeout=20)
+        yield Case(f"special/{kind}/rig", ["rig", path], subprocess_only=sub, timeout=20)
+        yield Case(f"special/{kind}/features-audio", ["features", path, "-o", str(out / f"spf-{kind}.csv")],
+                   outputs=[out / f"spf-{kind}.csv"], subprocess_only=sub, timeout=20)
+        yield Case(f"special/{kind}/new-audio", ["new", str(out / f"spn-{kind}.show"), "--audio", path],
+                   outputs=[out / f"spn-{kind}.show"], subprocess_only=sub, timeout=20)
+        yield Case(f"special/{kind}/phonemes", ["new", str(out / f"spp-{kind}.show"), "--audio", str(fx["voice.wav"]),
+                                                "--phonemes", path], outputs=[out / f"spp-{kind}.show"], subprocess_only=sub, timeout=30)
+        yield Case(f"special/{kind}/regions", ["regions", str(fx["head.avi"]), "--regions", path, "-o", str(out / f"spr-{kind}.png")],
+                   outputs=[out / f"spr-{kind}.png"], subprocess_only=sub, timeout=20)
+        yield Case(f"special/{kind}/video", ["regions", path, "-o", str(out / f"spv-{kind}.png")],
+                   outputs=[out / f"spv-{kind}.png"], subprocess_only=sub, timeout=20)
+        yield Case(f"special/{kind}/analyse-regions", ["analyse", str(fx["head.avi"]), "--regions", path, "-o", str(out / f"spa-{kind}")],
+                   outputs=[out / f"spa-{kind}"], subprocess_only=sub, timeout=20)
+        yield Case(f"special/{kind}/calibrate", ["servos", "calibrate", path, "--port", "sim"], subprocess_only=sub, timeout=20)
+    for name in ("fifo_rig", "zero_rig", "loop_audio", "fifo_audio", "zero_audio", "dir_audio"):
+        p = str(fx[f"{name}.show"])
+        yield Case(f"special/{name}/check", ["check", p], subprocess_only=True, timeout=20, mentions=Path(p).name)
+        yield Case(f"special/{name}/info", ["info", p], subprocess_only=True, timeout=20, mentions=Path(p).name)
+    yield Case("special/loop_audio/play", ["play", str(fx["loop_audio.show"]), "--audio-device", "null", "--port", "sim"],
+               subprocess_only=True, timeout=20)
+    yield Case("special/regen-audio-loop", ["regen", str(fx["gen.show"]), "--audio", loop, "-n"], subprocess_only=True, timeout=20)
+    yield Case("special/regen-audio-fifo", ["regen", str(fx["gen.show"]), "--audio", fifo, "-n"], subprocess_only=True, timeout=20)
+    yield Case("special/edit-gestures-fifo", ["edit", str(fx["ok.show"]), "--gestures", fifo], subprocess_only=True, timeout=20)
+    yield Case("special/edit-audio-file-fifo", ["edit", str(out / "e-new.show"), "--new", "--audio-file", fifo],
+               outputs=[out / "e-new.show"], subprocess_only=True, timeout=20)
+
+
+def _output_paths(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    ok, wav, video, regions = str(fx["ok.show"]), str(fx["voice.wav"]), str(fx["head.avi"]), str(fx["regions.toml"])
+    long = str(out / ("L" * 300 + ".csv"))
+    bad = {
+        "nodir": str(out / "nodir" / "x.out"),
+        "proc": "/proc/version",
+        "proc-new": "/proc/animatronic-x.out",
+        "sys": "/sys/kernel/animatronic-x.out",
+        "long": long,
+        "folder": str(out),
+        "under-file": ok + "/x.out",
+        "devnull": "/dev/null",
+        "devfull": "/dev/full",
+        "empty": "",
+    }
+    for kind, o in bad.items():
+        exp = {2}
+        yield Case(f"out/{kind}/render", ["render", ok, "-o", o], expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/features", ["features", wav, "-o", o], expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/features-plot", ["features", wav, "-o", str(out / f"fp-{kind}.csv"), "--plot", o],
+                   outputs=[out / f"fp-{kind}.csv"], expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/new", ["new", o, "--audio", wav], expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/new-plot", ["new", str(out / f"np-{kind}.show"), "--audio", wav, "--plot", o],
+                   outputs=[out / f"np-{kind}.show"], expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/regen-plot", ["regen", str(fx["gen.show"]), "-n", "--plot", o], expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/simulate", ["simulate", ok, "-o", o, "--size", "64x64", "--fps", "5"], expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/simulate-regions", ["simulate", ok, "-o", str(out / f"sr-{kind}.avi"), "--size", "64x64",
+                                                    "--fps", "5", "--regions-out", o], outputs=[out / f"sr-{kind}.avi"],
+                   expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/regions", ["regions", video, "-o", o], expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/play-log", ["play", ok, "--port", "sim", "--no-audio", "--end", "0.1", "--log", o],
+                   expect=exp, subprocess_only=True)
+        if kind not in ("folder",):
+            yield Case(f"out/{kind}/analyse", ["analyse", video, "--regions", str(fx["head.regions.toml"]), "-o", o, "--no-plots"],
+                       expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/edit-new", ["edit", o, "--new"], expect=exp, subprocess_only=True)
+    yield Case("out/analyse-exists-file", ["analyse", video, "--regions", regions, "-o", ok], subprocess_only=True)
+    yield Case("out/render-self", ["render", ok, "-o", ok], subprocess_only=True)
+    yield Case("out/simulate-regions-is-show", ["simulate", ok, "-o", str(out / "x.avi"), "--regions-out", ok],
+               outputs=[out / "x.avi"], subprocess_only=True)
+
+
+def _cli_numbers(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    ok, wav, video, rg = str(fx["ok.show"]), str(fx["voice.wav"]), str(fx["head.avi"]), str(fx["head.regions.toml"])
+    play = ["play", ok, "--port", "sim", "--audio-device", "null", "--end", "0.2", "-q"]
+    table: list[tuple[str, list[str], str, list[str]]] = [
+        ("render", ["render", ok, "-o", str(out / "n.csv")], "--rate", ["1e9", "1e308", "nan", "inf", "0", "-1", BIG, "1e-300", "abc"]),
+        ("render", ["render", ok, "-o", str(out / "n.csv")], "--start", ["nan", "1e308", "-1", "inf", BIG]),
+        ("render", ["render", ok, "-o", str(out / "n.csv")], "--end", ["nan", "-1", "1e308", "0"]),
+        ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64"], "--fps", ["1e9", "nan", "inf", "0", "1e-9", BIG]),
+        ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64", "--fps", "5"], "--delay-ms",
+         ["nan", "inf", "1e12", "-1e12", BIG]),
+        ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64", "--fps", "5"], "--seed", ["-1", BIG, "1.5", "2**40"]),
+        ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64", "--fps", "5"], "--gain", ["1e308", "nan", BIG]),
+        ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64", "--fps", "5"], "--shake", ["1e308", "nan", "1e9"]),
+        ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--fps", "5"], "--size", ["99999999x99999999", "64x", "0x0", "-64x-64", f"{BIG}x64"]),
+        ("play", play, "--lead-ms", ["nan", "inf", "1e12", "-1e12", BIG]),
+        ("play", play, "--baud", ["0", "12345", "-1", BIG, "9223372036854775808"]),
+        ("play", play, "--rate", ["1e9", "nan", "1e-300"]),
+        ("play", play, "--start", ["nan", "1e308"]),
+        ("play", play, "--audio-latency-ms", ["nan", "1e12", BIG]),
+        ("play", play, "--monitor-hz", ["nan", "1e12", "-1"]),
+        ("play", play, "--port", [str(out), "/dev/null", "/etc/passwd", "maestro:" + str(out), "maestro:", ""]),
+        ("analyse", ["analyse", video, "--regions", rg, "-o", str(out / "an"), "--no-plots", "-q"], "--show-offset",
+         ["nan", "inf", "1e308", BIG]),
+        ("analyse", ["analyse", video, "--regions", rg, "-o", str(out / "an"), "--no-plots", "-q"], "--scale",
+         ["1e-9", "0", "2", "nan", "1e-300"]),
+        ("analyse", ["analyse", video, "--regions", rg, "-o", str(out / "an"), "--no-plots", "-q"], "--fps",
+         ["1e9", "1e-9", "nan", BIG]),
+        ("analyse", ["analyse", video, "--regions", rg, "-o", str(out / "an"), "--no-plots", "-q"], "--max-lag-ms",
+         ["1e308", "1e-300", "nan"]),
+        ("analyse", ["analyse", video, "--regions", rg, "-o", str(out / "an"), "--no-plots", "-q"], "--window",
+         ["nan:1", "1:nan", "5:1", "1e308:1e309", "a:b", ":"]),
+        ("analyse", ["analyse", video, "--regions", rg, "-o", str(out / "an"), "--no-plots", "-q"], "--start", ["nan", "1e308"]),
+        ("regions", ["regions", video, "-o", str(out / "g.png")], "--grid", ["0", "-5", "1", BIG, "1e3"]),
+        ("regions", ["regions", video, "-o", str(out / "g.png")], "--frame", ["-1", "99999", BIG]),
+        ("new", ["new", str(out / "nn.show"), "--audio", wav], "--rate", ["1e9", "nan", "1e-300", BIG]),
+        ("edit", ["edit", str(out / "en.show"), "--new"], "--duration", ["1e9", "nan", BIG, "1e-300"]),
+        ("servos-calibrate", ["servos", "calibrate", ok, "--port", "sim"], "--baud", ["0", "12345", BIG]),
+        ("servos-calibrate", ["servos", "calibrate", ok, "--port", "sim"], "--fine", ["-5", BIG]),
+        ("servos-calibrate", ["servos", "calibrate", ok, "--port", "sim"], "--sweep-s", ["1e308", "nan"]),
+        ("servos-scan", ["servos", "scan"], "--port", [str(out), "/dev/null", "", "maestro:/nonexistent"]),
+        ("servos-scan", ["servos", "scan", "--port", "sim"], "--baud", ["0", "12345", BIG, "-1"]),
+        ("servos-monitor", ["servos", "monitor", "--port", "sim", "--once"], "--hz", ["nan", "1e308"]),
+        ("servos-monitor", ["servos", "monitor", "--port", "sim", "--once"], "--ids", ["0-99999999", "1-" + BIG, "-5", "a"]),
+        ("servos-set-id", ["servos", "set-id", "--port", "sim", "1"], "", [BIG, "-1", "253", "nan"]),
+        ("servos-set-baud", ["servos", "set-baud", "--port", "sim", "--id", "1"], "", [BIG, "0", "12345", "-1", "nan"]),
+        ("servos-sim", ["servos", "sim", "--once"], "--position", [BIG, "-99999", "99999"]),
+        ("servos-sim", ["servos", "sim", "--once"], "--ids", ["0-99999999", "1-" + BIG]),
+    ]
+    for cmd, base, opt, values in table:
+        for i, v in enumerate(values):
+            argv = base + ([opt, v] if opt else [v])
+            outputs = [Path(a) for a in base if a.startswith(str(out))]
+            sub = cmd.startswith(("play", "servos", "edit"))
+            yield Case(f"opt/{cmd}{opt}/{i}", argv, outputs=outputs, subprocess_only=sub, timeout=30)
+
+
+def _messages(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    yield Case("msg/simulate-bunny", ["simulate", str(fx["bunny.show"]), "-o", str(out / "b.avi")], mentions="bunny.show",
+               outputs=[out / "b.avi"])
+    yield Case("msg/regen-set-newline", ["regen", str(fx["gen.show"]), "-n", "--set", "lead_ms=1\n[evil]\nx=1"])
+    yield Case("msg/regen-set-nested", ["regen", str(fx["gen.show"]), "-n", "--set", "openness=" + nested(3000, "table")])
+    yield Case("msg/regen-set-big", ["regen", str(fx["gen.show"]), "-n", "--set", "lead_ms=" + BIG])
+    yield Case("msg/regen-set-huge", ["regen", str(fx["gen.show"]), "-n", "--set", "lead_ms=" + HUGE])
+    rg = folder / "outside.regions.toml"
+    rg.write_text('[regions.M]\nbox = [100000, 5, 10, 10]\n', encoding="utf-8")
+    yield Case("msg/regions-outside", ["analyse", str(fx["head.avi"]), "--regions", str(rg), "-o", str(out / "ro"), "--no-plots"],
+               mentions="regions.M.box", outputs=[out / "ro"])
+    rg2 = folder / "big.regions.toml"
+    rg2.write_text(f'[regions.M]\nbox = [{BIG}, 5, 10, 10]\n', encoding="utf-8")
+    yield Case("msg/regions-bignum", ["regions", str(fx["head.avi"]), "--regions", str(rg2), "-o", str(out / "rb.png")],
+               outputs=[out / "rb.png"], mentions="big.regions.toml")
+    rg3 = folder / "size.regions.toml"
+    rg3.write_text(f'size = [1, {BIG}]\n[regions.M]\nbox = [1, 5, 10, 10]\n', encoding="utf-8")
+    yield Case("msg/regions-size-bignum", ["regions", str(fx["head.avi"]), "--regions", str(rg3), "-o", str(out / "rs.png")],
+               outputs=[out / "rs.png"], mentions="size.regions.toml")
+    rig = folder / "big.rig"
+    rig.write_text(f'format = "animatronic-rig/1"\n[strings.a]\ntravel_mm = {BIG}\nstiffness_n_per_mm = 1\nmax_force_n = 1\nmax_speed_mm_s = 1\n')
+    yield Case("msg/rig-bignum", ["rig", str(rig)], mentions="big.rig")
+    rig2 = folder / "nest.rig"
+    rig2.write_text('format = "animatronic-rig/1"\ndescription = ' + nested(3000, "array") + '\n')
+    yield Case("msg/rig-nested", ["rig", str(rig2)], mentions="nest.rig")
+    lab = folder / "bad-labels.txt"
+    lab.write_text(f"0.0\t{BIG}\tAA1\n", encoding="utf-8")
+    yield Case("msg/labels-bignum", ["features", str(fx["voice.wav"]), "-o", str(out / "lb.csv"), "--phonemes", str(lab)],
+               outputs=[out / "lb.csv"])
+    lab2 = folder / "nan-labels.txt"
+    lab2.write_text("nan\tinf\tAA1\n", encoding="utf-8")
+    yield Case("msg/labels-nan", ["features", str(fx["voice.wav"]), "-o", str(out / "ln.csv"), "--phonemes", str(lab2)],
+               outputs=[out / "ln.csv"])
+    yield Case("msg/calibrate-no-tty", ["servos", "calibrate", str(fx["ok.show"]), "--port", "sim"], subprocess_only=True, timeout=20)
+    yield Case("msg/edit-no-tty", ["edit", str(fx["ok.show"])], subprocess_only=True, timeout=20)
+
+
+def _audio(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    for name in ("nan.wav", "allnan.wav"):
+        a = str(fx[name])
+        stem = name.split(".")[0]
+        exp = {0, 2} if name == "nan.wav" else {2}  # repaired with a warning, or refused
+        yield Case(f"audio/{stem}/features", ["features", a, "-o", str(out / f"{stem}.csv"), "--no-cache"], expect=exp)
+        yield Case(f"audio/{stem}/new", ["new", str(out / f"{stem}.show"), "--audio", a, "--no-cache"], expect=exp)
+    yield Case("audio/nan/play", ["play", str(fx["nanaudio.show"]), "--audio-device", "null", "--port", "sim", "--end", "0.2", "-q"],
+               expect={0, 2}, subprocess_only=True, rest=True)
+    yield Case("audio/nan/info", ["info", str(fx["nanaudio.show"])], expect={0, 2})
+
+
+def _signals(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    ok = str(fx["ok.show"])
+    long = folder / "long.show"
+    long.write_text(OK_SHOW.replace('rate = 100', "rate = 100\nduration = 30"), encoding="utf-8")
+    for sig, code in ((signal.SIGHUP, 129), (signal.SIGTERM, 143), (signal.SIGINT, 130)):
+        yield Case(f"signal/play-{sig.name}", ["play", str(long), "--port", "sim", "--audio-device", "null"],
+                   expect={code}, signal=(1.5, int(sig)), rest=True, subprocess_only=True, timeout=30)
+    yield Case("signal/play-noaudio-SIGHUP", ["play", str(long), "--port", "sim", "--no-audio"],
+               expect={129}, signal=(1.5, int(signal.SIGHUP)), rest=True, subprocess_only=True, timeout=30)
+    del ok
+
+
+# -- running --------------------------------------------------------------------------
+
+
+def run_case(case: Case, *, cwd: Path | None = None, env: dict[str, str] | None = None) -> Outcome:
+    """Run ``case`` in a fresh process and judge it."""
+    for o in case.outputs:
+        _remove(o)
+    cmd = [sys.executable, "-m", "animatronic", *case.argv]
+    t0 = time.monotonic()
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            cwd=cwd, env=env, start_new_session=True)
+    status: int | None
+    try:
+        if case.signal is not None:
+            delay, signum = case.signal
+            _wait_playing(proc, delay, case.timeout)
+            os.kill(proc.pid, signum)
+        _, err = proc.communicate(timeout=case.timeout)
+        status = proc.returncode
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        _, err = proc.communicate()
+        status = None
+    seconds = time.monotonic() - t0
+    text = err.decode("utf-8", "replace") if isinstance(err, bytes) else (err or "")
+    if case.signal is not None:
+        text = getattr(proc, "_early", "") + text
+    return Outcome(case, status, text, seconds, judge(case, status, text))
+
+
+def _wait_playing(proc: subprocess.Popen, delay: float, timeout: float) -> None:
+    """Read stderr until the 'playing' line, then wait ``delay`` s (keeps what was read)."""
+    import select
+
+    buf = b""
+    end = time.monotonic() + timeout
+    assert proc.stderr is not None
+    fd = proc.stderr.fileno()
+    while b"playing " not in buf and time.monotonic() < end and proc.poll() is None:
+        r, _, _ = select.select([fd], [], [], 0.2)
+        if r:
+            chunk = os.read(fd, 65536)
+            if not chunk:
+                break
+            buf += chunk
+    time.sleep(delay)
+    proc._early = buf.decode("utf-8", "replace")  # type: ignore[attr-defined]
+
+
+def judge(case: Case, status: int | None, stderr: str) -> list[str]:
+    """What broke the promise in one run (empty: nothing)."""
+    failures: list[str] = []
+    if status is None:
+        return ["hang"]
+    if "Traceback (most recent call last)" in stderr:
+        failures.append("traceback")
+    if status not in case.expect:
+        failures.append("exit")
+    if status != 0:
+        for o in case.outputs:
+            if o.exists() or (o.parent.exists() and any(o.parent.glob(f".{o.name}.*.tmp"))):
+                failures.append("partial")
+                break
+    if case.rest:
+        if "NOT at rest" in stderr or ("stopped by" in stderr and "at rest" not in stderr):
+            failures.append("not-at-rest")
+        elif case.signal is not None and "at rest" not in stderr:
+            failures.append("not-at-rest")
+    if status == 2 and "traceback" not in failures:
+        errors = [ln for ln in stderr.splitlines() if ln.startswith("animatronic: error:") or ln.startswith("usage:")]
+        if not errors:
+            failures.append("message")
+        elif case.mentions and case.mentions not in stderr:
+            failures.append("message")
+    return failures
+
+
+def _remove(p: Path) -> None:
+    import shutil
+
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    elif p.exists() or p.is_symlink():
+        p.unlink()
+    if p.parent.exists():
+        for tmp in p.parent.glob(f".{p.name}.*.tmp"):
+            tmp.unlink()
+
+
+def run_in_process(case: Case, main: Callable[[list[str]], int], capsys) -> tuple[int | None, str]:
+    """Run ``case`` through ``main`` in this process; an exception is a traceback."""
+    import traceback
+
+    for o in case.outputs:
+        _remove(o)
+    try:
+        status = main(list(case.argv))
+    except SystemExit as exc:
+        status = exc.code if isinstance(exc.code, int) else 2
+    except BaseException:  # noqa: BLE001 - exactly what the promise forbids
+        err = capsys.readouterr().err
+        return 1, err + "Traceback (most recent call last)\n" + traceback.format_exc()
+    return status, capsys.readouterr().err
+
+
+def summarise(outcomes: list[Outcome]) -> dict[str, int]:
+    counts = {k: 0 for k in FAILURES}
+    for o in outcomes:
+        for f in set(o.failures):
+            counts[f] += 1
+    return counts
+
+
+del math
