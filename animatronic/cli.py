@@ -24,8 +24,21 @@ __all__ = ["main", "build_parser", "COMMANDS"]
 COMMANDS: list[str] = ["new", "regen", "features", "edit", "play", "servos", "info", "check", "render", "rig", "simulate", "analyse", "regions"]
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with the promise's one-line errors: ``animatronic: error: render:
+    argument --rate: ... (see 'animatronic render --help')`` and exit status 2.
+    Subcommand parsers are of this class too (argparse copies the class)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        sub = self.prog.removeprefix("animatronic").strip()
+        where = f"{sub}: " if sub else ""
+        hint = f"animatronic {sub} --help" if sub else "animatronic --help"
+        _quiet_print(f"animatronic: error: {where}{message} (see '{hint}')")
+        raise SystemExit(EXIT_USAGE)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="animatronic",
         description=(
             "Audio-animatronics sequencing for string-driven robots: turn a voice recording "
@@ -44,7 +57,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        if exc.code == EXIT_USAGE:  # a bad option: the one line is out, say the status
+            return EXIT_USAGE
+        raise  # --help, --version
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_USAGE

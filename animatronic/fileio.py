@@ -157,14 +157,30 @@ def check_output_folder(path: str | os.PathLike[str]) -> Path:
     if not text:
         raise UserError("output folder is empty, expected a folder name")
     out = Path(text)
-    if out.exists():
-        if not out.is_dir():
+    try:
+        st: os.stat_result | None = os.stat(out)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise UserError(f"cannot make this folder: {_os_reason(exc)}", file=out) from None
+    if st is not None:
+        if not stat.S_ISDIR(st.st_mode):
             raise UserError("output path exists and is not a folder", file=out)
         check_output_path(out / "report.json")
         return out
     parent = out.parent if str(out.parent) else Path(".")
     check_output_path(parent / out.name)
     return out
+
+
+def exists(path: str | os.PathLike[str]) -> bool:
+    """``Path.exists`` that says False instead of raising for a name too long or a
+    symlink loop (the checks that follow say what is wrong)."""
+    try:
+        os.stat(path)
+    except (OSError, ValueError):
+        return False
+    return True
 
 
 @contextmanager

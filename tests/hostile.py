@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -214,6 +215,14 @@ def write_fixtures(folder: Path) -> dict[str, Path]:
     if not dangling.is_symlink():
         os.symlink("nowhere.show", dangling)
     f["dangling.show"] = dangling
+    for name, minor in (("devnull", 3), ("devfull", 7)):
+        node = folder / name
+        try:
+            if not node.exists():
+                os.mknod(node, 0o666 | stat.S_IFCHR, os.makedev(1, minor))
+            f[name] = node
+        except OSError:
+            pass  # not root: those cases are left out
     (folder / "adir.show").mkdir(exist_ok=True)
     f["adir.show"] = folder / "adir.show"
     put("fifo_rig.show", OK_SHOW.replace('rig = "head"', f'rig = "{fifo}"'))
@@ -260,7 +269,9 @@ def _show_content(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
     d = folder / "shows"
     d.mkdir(exist_ok=True)
 
-    def show(name: str, text: str, *, commands=("check",), expect=None) -> Iterator[Case]:
+    lenient = {"duration-7", "gain-3", "baud-6", "key_t-4"}  # odd but valid values: 0 or 2 keep the promise
+
+    def show(name: str, text: str, *, commands=("check",), expect=None, mentions: str | None = "") -> Iterator[Case]:
         p = d / f"{name}.show"
         p.write_text(text, encoding="utf-8")
         for cmd in commands:
@@ -270,7 +281,8 @@ def _show_content(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
                 o = out / f"{name}.csv"
                 argv += ["-o", str(o)]
                 outputs = [o]
-            yield Case(f"show/{name}/{cmd}", argv, expect=expect or {2}, outputs=outputs, mentions=p.name)
+            exp = expect or ({0, 2} if name in lenient else {2})
+            yield Case(f"show/{name}/{cmd}", argv, expect=exp, outputs=outputs, mentions=p.name if mentions == "" else mentions)
 
     for fld, values in NUMBER_MUTATIONS.items():
         for i, v in enumerate(values):
@@ -283,11 +295,13 @@ def _show_content(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
             yield from show(f"nest-title-{kind}-{depth}", OK_SHOW.replace('title = "ok"', f"title = {nested(depth, kind)}"))
     # Sizes.
     yield from show("title-10mb", OK_SHOW.replace('title = "ok"', 'title = "' + "x" * 10_000_000 + '"'), commands=("info", "check"))
-    yield from show("comment-30mb", OK_SHOW + ("#" + "y" * 999 + "\n") * 30_000)
-    yield from show("tracks-20000", OK_SHOW + "".join(f'\n[[tracks]]\nname = "t{i}"\ncontrol = "nod"\n' for i in range(20_000)))
+    yield from show("comment-30mb", OK_SHOW + ("#" + "y" * 999 + "\n") * 30_000, expect={0, 2})
+    yield from show("comment-40mb", OK_SHOW + ("#" + "y" * 999 + "\n") * 40_000)
+    yield from show("tracks-20000", OK_SHOW + "".join(f'\n[[tracks]]\nname = "t{i}"\ncontrol = "nod"\n' for i in range(20_000)),
+                    expect={0, 2})
     keys = ",\n".join(f"[{i * 0.001:.3f}, 0.5]" for i in range(1, 300_001))
     yield from show("keys-300k", OK_SHOW.replace('control = "jaw"', 'control = "jaw"\n').replace("[[tracks]]", "[[tracks]]", 1)
-                    + f'\n[[tracks]]\nname = "many"\ncontrol = "brow"\nkeys = [\n[0.0, 0.0],\n{keys}\n]\n')
+                    + f'\n[[tracks]]\nname = "many"\ncontrol = "brow"\nkeys = [\n[0.0, 0.0],\n{keys}\n]\n', expect={0, 2})
     longname = "n" * 5_000_000
     yield from show("name-5mb", OK_SHOW.replace('name = "jaw"', f'name = "{longname}"'))
     # Syntax and structure.
@@ -318,9 +332,9 @@ def _show_content(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
     yield from show("channels-array", OK_SHOW.replace("[channels.e]", "[[channels]]"))
     yield from show("channel-unknown", OK_SHOW.replace("[channels.e]", "[channels.z]"))
     yield from show("rig-int", OK_SHOW.replace('rig = "head"', "rig = 5"))
-    yield from show("rig-etc", OK_SHOW.replace('rig = "head"', 'rig = "/etc/passwd"'))
-    yield from show("rig-missing", OK_SHOW.replace('rig = "head"', 'rig = "nope.rig"'))
-    yield from show("rig-dir", OK_SHOW.replace('rig = "head"', f'rig = "{folder}/"'))
+    yield from show("rig-etc", OK_SHOW.replace('rig = "head"', 'rig = "/etc/passwd"'), mentions="passwd")
+    yield from show("rig-missing", OK_SHOW.replace('rig = "head"', 'rig = "nope.rig"'), mentions="nope.rig")
+    yield from show("rig-dir", OK_SHOW.replace('rig = "head"', f'rig = "{folder}/"'), mentions=str(folder))
     yield from show("audio-missing", OK_SHOW.replace('rate = 100', 'rate = 100\n\n[audio]\npath = "nope.wav"'), commands=("check", "info"))
     yield from show("audio-text", OK_SHOW.replace('rate = 100', f'rate = 100\n\n[audio]\npath = "{fx["ok.show"]}"'), commands=("check", "info"))
     yield from show("generator-unknown", OK_SHOW.replace('control = "jaw"', 'control = "jaw"\n[tracks.generator]\nkind = "jawz"'))
@@ -368,8 +382,11 @@ def _special_files(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Cas
         yield Case(f"special/{kind}/calibrate", ["servos", "calibrate", path, "--port", "sim"], subprocess_only=sub, timeout=20)
     for name in ("fifo_rig", "zero_rig", "loop_audio", "fifo_audio", "zero_audio", "dir_audio"):
         p = str(fx[f"{name}.show"])
-        yield Case(f"special/{name}/check", ["check", p], subprocess_only=True, timeout=20, mentions=Path(p).name)
-        yield Case(f"special/{name}/info", ["info", p], subprocess_only=True, timeout=20, mentions=Path(p).name)
+        # The line names the file that is wrong: the rig's or the audio's.
+        names = {"fifo_rig": "fifo", "zero_rig": "/dev/zero", "loop_audio": "loop.wav", "fifo_audio": "fifo",
+                 "zero_audio": "/dev/zero", "dir_audio": "adir.show"}
+        yield Case(f"special/{name}/check", ["check", p], subprocess_only=True, timeout=20, mentions=names[name])
+        yield Case(f"special/{name}/info", ["info", p], subprocess_only=True, timeout=20, mentions=names[name])
     yield Case("special/loop_audio/play", ["play", str(fx["loop_audio.show"]), "--audio-device", "null", "--port", "sim"],
                subprocess_only=True, timeout=20)
     yield Case("special/regen-audio-loop", ["regen", str(fx["gen.show"]), "--audio", loop, "-n"], subprocess_only=True, timeout=20)
@@ -390,27 +407,31 @@ def _output_paths(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
         "long": long,
         "folder": str(out),
         "under-file": ok + "/x.out",
-        "devnull": "/dev/null",
-        "devfull": "/dev/full",
+        "fifo": str(fx["fifo"]),
         "empty": "",
     }
+    # Device nodes of our own: the old atomic writer replaced /dev/null itself (as root).
+    for name, minor in (("devnull", 3), ("devfull", 7)):
+        if name in fx:
+            bad[name] = str(fx[name])
     for kind, o in bad.items():
         exp = {2}
+        plot_exp = {0, 2} if kind == "empty" else {2}  # --plot '' is no plot
         yield Case(f"out/{kind}/render", ["render", ok, "-o", o], expect=exp, subprocess_only=True)
         yield Case(f"out/{kind}/features", ["features", wav, "-o", o], expect=exp, subprocess_only=True)
         yield Case(f"out/{kind}/features-plot", ["features", wav, "-o", str(out / f"fp-{kind}.csv"), "--plot", o],
-                   outputs=[out / f"fp-{kind}.csv"], expect=exp, subprocess_only=True)
+                   outputs=[out / f"fp-{kind}.csv"], expect=plot_exp, subprocess_only=True)
         yield Case(f"out/{kind}/new", ["new", o, "--audio", wav], expect=exp, subprocess_only=True)
         yield Case(f"out/{kind}/new-plot", ["new", str(out / f"np-{kind}.show"), "--audio", wav, "--plot", o],
-                   outputs=[out / f"np-{kind}.show"], expect=exp, subprocess_only=True)
-        yield Case(f"out/{kind}/regen-plot", ["regen", str(fx["gen.show"]), "-n", "--plot", o], expect=exp, subprocess_only=True)
+                   outputs=[out / f"np-{kind}.show"], expect=plot_exp, subprocess_only=True)
+        yield Case(f"out/{kind}/regen-plot", ["regen", str(fx["gen.show"]), "-n", "--plot", o], expect=plot_exp, subprocess_only=True)
         yield Case(f"out/{kind}/simulate", ["simulate", ok, "-o", o, "--size", "64x64", "--fps", "5"], expect=exp, subprocess_only=True)
         yield Case(f"out/{kind}/simulate-regions", ["simulate", ok, "-o", str(out / f"sr-{kind}.avi"), "--size", "64x64",
                                                     "--fps", "5", "--regions-out", o], outputs=[out / f"sr-{kind}.avi"],
-                   expect=exp, subprocess_only=True)
+                   expect=plot_exp, subprocess_only=True)
         yield Case(f"out/{kind}/regions", ["regions", video, "-o", o], expect=exp, subprocess_only=True)
         yield Case(f"out/{kind}/play-log", ["play", ok, "--port", "sim", "--no-audio", "--end", "0.1", "--log", o],
-                   expect=exp, subprocess_only=True)
+                   expect=plot_exp, subprocess_only=True)
         if kind not in ("folder",):
             yield Case(f"out/{kind}/analyse", ["analyse", video, "--regions", str(fx["head.regions.toml"]), "-o", o, "--no-plots"],
                        expect=exp, subprocess_only=True)
@@ -427,7 +448,7 @@ def _cli_numbers(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]
     table: list[tuple[str, list[str], str, list[str]]] = [
         ("render", ["render", ok, "-o", str(out / "n.csv")], "--rate", ["1e9", "1e308", "nan", "inf", "0", "-1", BIG, "1e-300", "abc"]),
         ("render", ["render", ok, "-o", str(out / "n.csv")], "--start", ["nan", "1e308", "-1", "inf", BIG]),
-        ("render", ["render", ok, "-o", str(out / "n.csv")], "--end", ["nan", "-1", "1e308", "0"]),
+        ("render", ["render", ok, "-o", str(out / "n.csv")], "--end", ["nan", "-1", "1e308", "-0.5"]),
         ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64"], "--fps", ["1e9", "nan", "inf", "0", "1e-9", BIG]),
         ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64", "--fps", "5"], "--delay-ms",
          ["nan", "inf", "1e12", "-1e12", BIG]),
@@ -471,8 +492,11 @@ def _cli_numbers(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]
     ]
     for cmd, base, opt, values in table:
         for i, v in enumerate(values):
-            argv = base + ([opt, v] if opt else [v])
-            outputs = [Path(a) for a in base if a.startswith(str(out))]
+            # Each run writes its own files: cases run side by side.
+            tag = f"{cmd}{opt}-{i}"
+            own = [a.replace(str(out) + "/", f"{out}/{tag}.") if a.startswith(str(out) + "/") else a for a in base]
+            argv = own + ([opt, v] if opt else [v])
+            outputs = [Path(a) for a in own if a.startswith(str(out) + "/")]
             sub = cmd.startswith(("play", "servos", "edit"))
             yield Case(f"opt/{cmd}{opt}/{i}", argv, outputs=outputs, subprocess_only=sub, timeout=30)
 

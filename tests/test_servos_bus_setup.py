@@ -177,7 +177,7 @@ def test_set_id_command(vb, capsys):
     (["set-id", "--port", "sim", "30", "31"], "no servo answers at id 30"),
     (["set-baud", "--port", "sim", "--id", "1", "12345"], "cannot run at 12345"),
     (["set-baud", "--port", "sim", "--id", "999", "57600"], "--id: servo ids are 0..252"),
-    (["set-baud", "--port", "maestro:/dev/null", "--id", "1", "57600"], "needs Dynamixel servos"),
+    (["set-baud", "--port", "maestro:/dev/ttyACM-none", "--id", "1", "57600"], "needs Dynamixel servos"),
     (["monitor", "--port", "sim", "--baud", "1234"], "--baud: Dynamixel X-series servos cannot run at 1234"),
     (["monitor", "--port", "sim", "--ids", "1-x"], "--ids: expected numbers"),
 ])
@@ -204,7 +204,8 @@ def test_every_subcommand_explains_itself(sub, capsys):
 
 
 @pytest.mark.parametrize("argv", [["set-id", "1", "2"], ["set-baud", "--id", "1", "57600"], ["monitor", "--once"]])
-def test_a_port_that_will_not_open_is_one_line_and_exit_1(argv, capsys):
-    assert main(["servos", *argv, "--port", "/dev/null"]) == 1  # exists, but is no serial port
+def test_a_port_that_is_no_serial_port_is_one_line_and_exit_2(argv, capsys):
+    # /dev/null exists but is no serial port: bad input (issue 12), refused before opening.
+    assert main(["servos", *argv, "--port", "/dev/null"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "cannot open /dev/null" in err and "Traceback" not in err
+    assert err.count("\n") == 0 and "/dev/null is a character device but not a serial port" in err and "Traceback" not in err

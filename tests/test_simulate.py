@@ -159,6 +159,4 @@ def test_simulate_refuses_a_rig_it_cannot_draw(write_show, tmp_path, capsys):
 @pytest.mark.parametrize("size", ["640", "63x480", "641x480"])
 def test_bad_size_is_a_usage_error(write_show, tmp_path, size):
     show = _show(write_show, _track("jaw", WOBBLE))
-    with pytest.raises(SystemExit) as exc:
-        main(["simulate", str(show), "-o", str(tmp_path / "v.mp4"), "--size", size])
-    assert exc.value.code == 2
+    assert main(["simulate", str(show), "-o", str(tmp_path / "v.mp4"), "--size", size]) == 2

@@ -111,7 +111,7 @@ def open_video(path: str | os.PathLike[str], *, fps: float | None = None) -> Vid
     """
     from animatronic.fileio import check_input_file
 
-    p = check_input_file(path, what="video")
+    p = check_input_file(path, what="video file")
     cap = _capture(p)
     try:
         ok, frame = cap.read()

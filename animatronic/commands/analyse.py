@@ -77,7 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--end", type=show_time, metavar="S", help="analyse up to this time (seconds)")
     p.add_argument("--show-offset", type=number(-MAX_DURATION_S, MAX_DURATION_S, unit="s"), default=0.0, metavar="S",
                    help="show time at the video's first frame (default: 0)")
-    p.add_argument("--max-lag-ms", type=number(0, 60_000, lo_open=True, unit="ms"), default=1000.0, metavar="MS",
+    p.add_argument("--max-lag-ms", type=number(1, 60_000, unit="ms"), default=1000.0, metavar="MS",
                    help="largest lag searched either way (default: 1000)")
     p.add_argument("--fps", type=video_fps, help="frame rate, if the video's header lacks it or is wrong")
     p.add_argument("--scale", type=_scale, default=1.0, metavar="F",

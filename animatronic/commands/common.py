@@ -128,7 +128,7 @@ def baud(text: str) -> int:
         v = -1
     if v not in BAUD_CODES.values():
         raise argparse.ArgumentTypeError(
-            f"Dynamixel X-series servos cannot run at {_short(text)} baud; choose one of {', '.join(map(str, BAUD_CODES.values()))}"
+            f"Dynamixel X-series servos cannot run at {_short(text).strip(chr(39))} baud; choose one of {', '.join(map(str, BAUD_CODES.values()))}"
         )
     return int(v)
 

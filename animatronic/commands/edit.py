@@ -75,8 +75,10 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.pipeline import audio_warnings, show_duration
     from animatronic.show import load_show
 
+    from animatronic.fileio import exists
+
     path = Path(args.show)
-    if not path.exists():
+    if not exists(path) and not path.is_symlink():
         if not args.new:
             raise UserError("show file not found (use --new to start a new show)", file=path)
         # Everything that can fail is checked before the new show is written.

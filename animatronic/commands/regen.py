@@ -80,6 +80,10 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.show import load_show, save_show
 
     show, rig = load_show(args.show)
+    if args.plot:
+        from animatronic.fileio import check_output_path
+
+        check_output_path(args.plot, protect=(Path(args.show), show.audio_path()))
     generated = [tr for tr in show.tracks if tr.generator is not None]
     if not generated:
         raise UserError("the show has no generated tracks (nothing to regenerate); 'animatronic new' makes one", file=args.show)

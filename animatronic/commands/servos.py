@@ -446,13 +446,12 @@ def _calibrate(args: argparse.Namespace) -> int:
 
     from animatronic.commands.common import require_terminal
     from animatronic.commands.play import STOP_SIGNALS, HangupSafe
+    from animatronic.errors import UserError
 
     path = Path(args.show)
     text = read_user_text(path, what="show file")
     show, rig = loads_show(text, file=path)
     strings = _pick_strings(args.string, rig)
-    # A full-screen program: without a terminal it would draw into the pipe and wait.
-    require_terminal("servos calibrate", file=path)
     channels = {ch.string: ch for ch in channels_for(show, rig)}
     args.port = args.port or show.bus.port
     args.baud = args.baud or show.bus.baud
@@ -464,6 +463,12 @@ def _calibrate(args: argparse.Namespace) -> int:
         bus = open_dynamixel(args, what="calibrate", sim_positions=positions, strings=figure)
     except BusError as exc:
         return _fault(exc)
+    try:
+        # A full-screen program: without a terminal it would draw into the pipe and wait.
+        require_terminal("servos calibrate", file=path)
+    except UserError:
+        bus.close()
+        raise
     app = CalibrateApp(rig, bus, strings, channels, show_name=path.name, leg_s=args.sweep_s,
                        fine=max(1, args.fine), coarse=max(1, args.coarse), torque_off_at_end=args.torque_off_at_end)
     # Ctrl-C, SIGTERM and SIGHUP (the terminal closed) all end it the same way: the
