@@ -13,6 +13,7 @@ default; set it to 1 ms (:func:`latency_advice`). It does not delay writes.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -20,7 +21,7 @@ import select
 import struct
 import termios
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,9 @@ _PRESENT = ct.item("present_position")
 _MISSES_TO_REPORT = 3
 #: Seconds between retries of a servo that stopped answering.
 _RETRY_S = 2.0
+#: Reply latency allowed while setting up and scanning, where nothing is due on a clock:
+#: a patient wait instead of a "no answer" from a busy machine or a slow adapter.
+_SETUP_LATENCY_MS = 20.0
 
 
 def latency_timer(port: str) -> int | None:
@@ -128,6 +132,8 @@ class DynamixelBus(ServoBus):
         self._pack = struct.Struct("<i").pack
         self.corrupt_packets = 0
         self.tx_failures = 0
+        #: Monotonic seconds, the clock of :meth:`poll` deadlines (an injected clock in tests).
+        self.now = time.monotonic
 
     def describe(self) -> str:
         return f"Dynamixel on {self.port} at {self.baud} baud"
@@ -146,6 +152,12 @@ class DynamixelBus(ServoBus):
         if not ok:
             raise BusError(f"{self.port}: the adapter cannot run at {self.baud} baud")
         self._port = port
+
+    def attach(self, port: PortHandler, *, now=time.monotonic) -> None:
+        """Use an SDK port that is already open (:class:`~animatronic.servo.simport.SimPort`:
+        a virtual bus in this process, on an injected clock) instead of opening :attr:`port`."""
+        self._port = port
+        self.now = now
 
     def set_line_baud(self, baud: int) -> None:
         """Switch the adapter to another bit rate (after the servos were told to change)."""
@@ -244,7 +256,25 @@ class DynamixelBus(ServoBus):
                 return int(model)
         return None
 
+    @contextlib.contextmanager
+    def _patient(self) -> Iterator[None]:
+        """Generous reply timeouts for set-up and scans (see ``_SETUP_LATENCY_MS``)."""
+        port = self._port
+        saved = getattr(port, "latency_ms", None)
+        if saved is None:
+            yield
+            return
+        port.latency_ms = max(saved, _SETUP_LATENCY_MS)
+        try:
+            yield
+        finally:
+            port.latency_ms = saved
+
     def scan(self) -> list[ServoInfo]:
+        with self._patient():
+            return self._scan()
+
+    def _scan(self) -> list[ServoInfo]:
         out = []
         for dxl_id, (model, firmware) in sorted(self.ping_all().items()):
             out.append(ServoInfo(
@@ -258,6 +288,10 @@ class DynamixelBus(ServoBus):
     # -- show set-up -----------------------------------------------------------------------
 
     def configure(self, channels: Sequence[Channel], *, speeds: np.ndarray | None = None, watchdog_ms: float = 0.0) -> list[int]:
+        with self._patient():
+            return self._configure(channels, speeds, watchdog_ms)
+
+    def _configure(self, channels: Sequence[Channel], speeds: np.ndarray | None, watchdog_ms: float) -> list[int]:
         self.channels = list(channels)
         self.errors = {ch.id: ServoErrors() for ch in self.channels}
         found = self.ping_all()
@@ -360,14 +394,14 @@ class DynamixelBus(ServoBus):
             if gr.txPacket() != COMM_SUCCESS:
                 return {}, list(ids), cut
             want = set(ids)
-            fd = port.ser.fileno()
+            wait = getattr(port, "wait_readable", None) or _select_waiter(port.ser.fileno())
             while want - got.keys():
                 # Sleep until bytes arrive instead of letting the SDK spin: a spinning
                 # (possibly real-time) thread would starve whatever has to answer.
                 remaining = (port.packet_timeout - port.getTimeSinceStart()) / 1000.0
-                if deadline is not None and deadline - time.monotonic() < remaining:
-                    remaining, cut = deadline - time.monotonic(), True
-                if port.ser.in_waiting == 0 and (remaining <= 0 or not select.select([fd], [], [], remaining)[0]):
+                if deadline is not None and deadline - self.now() < remaining:
+                    remaining, cut = deadline - self.now(), True
+                if port.ser.in_waiting == 0 and (remaining <= 0 or not wait(remaining)):
                     break
                 cut = False
                 pkt, result = ph.rxPacket(port, False)
@@ -449,6 +483,11 @@ class DynamixelBus(ServoBus):
         except _PORT_ERRORS:
             pass
         self._port = None
+
+
+def _select_waiter(fd: int):
+    """``wait(timeout_s) -> bool``: whether ``fd`` became readable in time."""
+    return lambda timeout: bool(select.select([fd], [], [], timeout)[0])
 
 
 def _reason(exc: BaseException) -> str:
