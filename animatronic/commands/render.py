@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     fseq.add_argument("--fseq-version", type=int, choices=[1, 2], default=2, help="FSEQ version (default 2; 1 for old players)")
     fseq.add_argument("--compression", choices=["zstd", "none"], default="zstd", help="v2 channel data compression (default zstd)")
     fseq.add_argument("--fseq-bits", type=int, choices=[8, 16], default=16, help="bits per string (default 16: two channels, big-endian)")
-    fseq.add_argument("--start-channel", type=number(1, 0xFFFFFF, integer=True), default=1, metavar="N",
+    fseq.add_argument("--start-channel", type=int, default=1, metavar="N",
                       help="FPP channel (1-based) of the first string (default 1; v2 writes a sparse range)")
     p.add_argument("--rate", type=frame_rate, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
     p.add_argument("--start", type=show_time, metavar="S", help="first time to write, in seconds")
