@@ -100,9 +100,9 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.fileio import check_output_path
     from animatronic.pipeline import render_show
     from animatronic.playback.audio import Transport, load_audio
-    from animatronic.playback.player import Player, bus_frames
+    from animatronic.playback.player import Player, bus_frames, servo_channels
     from animatronic.render import channels_for
-    from animatronic.servo import EXIT_FAULT, BusError, make_bus
+    from animatronic.servo import EXIT_FAULT, BusError, make_bus, port_units
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
 
     channels = channels_for(show, rig)
     spec = args.port or show.bus.port
-    bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=channels)
+    bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=servo_channels(channels, port_units(spec)))
     try:
         bus.open()
     except BusError as exc:
@@ -153,13 +153,14 @@ def run(args: argparse.Namespace) -> int:
     old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         try:
-            missing = bus.configure(channels, speeds=frames.speeds, watchdog_ms=WATCHDOG_MS)
+            missing = bus.configure(frames.servos, speeds=frames.speeds, watchdog_ms=WATCHDOG_MS)
         except BusError as exc:
             print(f"animatronic: error: {exc}", file=err)
             return EXIT_FAULT
         advice = _latency_advice(bus)
         if advice:
             print(f"tip: {advice}", file=err)
+        _check_budget(bus, frames.rate, args.monitor_hz, err)
         for dxl_id in missing:
             print(f"{'error' if args.strict else 'warning'}: {bus.id_name(dxl_id)} did not answer on {bus.port}"
                   + ("" if args.strict else "; the show goes on without it"), file=err)
@@ -202,6 +203,27 @@ def run(args: argparse.Namespace) -> int:
         transport.close()
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def _check_budget(bus, rate: float, monitor_hz: float, err) -> None:
+    """Refuse a show whose frames cannot cross the wire in time; warn when the read-back
+    that notices lost servos does not fit between frames."""
+    from animatronic.errors import UserError
+
+    budget = getattr(bus, "budget", None)
+    if budget is None or not bus.active.any():
+        return
+    b = budget(rate, monitor=monitor_hz > 0)
+    n = int(bus.active.sum())
+    if not b.fits:
+        raise UserError(
+            f"one frame for {n} servos takes {b.write_ms:.2f} ms on the wire at {bus.baud} baud, longer than the "
+            f"{b.period_ms:.2f} ms between frames at {rate:g} Hz; raise the servos' baud rate "
+            f"(animatronic servos set-baud) or lower --rate", where="--rate")
+    if monitor_hz > 0 and not b.read_fits:
+        print(f"warning: at {bus.baud} baud the read-back of {n} servos ({b.read_ms:.2f} ms) does not fit between "
+              f"frames ({b.period_ms - b.write_ms:.2f} ms free); a lost servo may go unnoticed (--monitor-hz 0 "
+              f"turns the read-back off, a higher baud rate makes room)", file=err)
 
 
 def _latency_advice(bus) -> str | None:
