@@ -117,7 +117,7 @@ def test_start_and_end_play_only_that_span(vb, tmp_path, capsys):
 
 
 @pytest.mark.realtime
-@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143), (signal.SIGHUP, 129)])
 def test_a_signal_sends_the_servos_to_rest(vb, tmp_path, sig, status):
     show = write_show(tmp_path, 6.0)
     proc = subprocess.Popen(
