@@ -16,7 +16,7 @@ from animatronic.show import Show, load_show
 
 __all__ = [
     "add_show_argument", "open_show", "print_warnings", "number", "show_time", "frame_rate", "lead_ms", "seed",
-    "duration", "video_fps", "baud", "port", "require_terminal", "positive_float", "nonneg_float", "check_span",
+    "duration", "video_fps", "udp_port", "baud", "port", "require_terminal", "positive_float", "nonneg_float", "check_span",
 ]
 
 
@@ -112,6 +112,8 @@ seed = number(0, MAX_SEED, integer=True)
 duration = number(0.0, MAX_DURATION_S, lo_open=True, unit="s")
 #: A video frame rate (``simulate --fps``, ``analyse --fps``).
 video_fps = number(1.0, MAX_VIDEO_FPS, unit="frames/s")
+#: A UDP port (``play --osc``, ``--sync-port``).
+udp_port = number(1, 65535, integer=True)
 
 # Kept for the commands that still name them; both are bounded now.
 positive_float = number(0.0, MAX_NUMBER, lo_open=True)

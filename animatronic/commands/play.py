@@ -7,7 +7,9 @@ import signal
 import sys
 from pathlib import Path
 
-from animatronic.commands.common import add_show_argument, baud, check_span, frame_rate, lead_ms, number, port, print_warnings, show_time
+from animatronic.commands.common import (
+    add_show_argument, baud, check_span, frame_rate, lead_ms, number, port, print_warnings, show_time, udp_port,
+)
 
 HELP = "play a show: audio out and servo frames in sync (Dynamixel, Maestro, or the virtual bus)"
 
@@ -73,8 +75,13 @@ class HangupSafe:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("play", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    from animatronic.commands import play_sync
+
+    p = sub.add_parser("play", help=HELP, description=DESCRIPTION, epilog=play_sync.EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     add_show_argument(p)
+    p.add_argument("more_shows", nargs="*", metavar="SHOW",
+                   help="more figures: each show on its own bus (its [bus] port), all on the first show's clock")
     p.add_argument("--port", type=port, metavar="PORT", help="sim, a serial port (Dynamixel), or maestro:PATH (default: the show's bus.port)")
     p.add_argument("--baud", type=baud, metavar="N", help="Dynamixel baud rate (default: the show's bus.baud, usually 1000000)")
     audio = p.add_mutually_exclusive_group()
@@ -93,18 +100,31 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="read back positions this often to notice lost servos (0: never; default 10)")
     p.add_argument("--rate", type=frame_rate, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
     p.add_argument("-q", "--quiet", action="store_true", help="no live status line")
+    play_sync.register(p)
+    p.add_argument("--osc", type=udp_port, metavar="PORT",
+                   help="wait for OSC commands on this UDP port (/animatronic/play, /stop, /seek, /show, status queries; see README)")
+    p.add_argument("--osc-bind", default="0.0.0.0", metavar="ADDR", help="address the OSC port listens on (default: all)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from animatronic.commands import play_sync
     from animatronic.fileio import check_output_path
     from animatronic.pipeline import render_show
-    from animatronic.playback.audio import Transport, load_audio
     from animatronic.playback.player import Player, bus_frames, servo_channels
     from animatronic.render import channels_for
     from animatronic.servo import EXIT_FAULT, BusError, make_bus, port_units
     from animatronic.show import load_show
 
+    play_sync.validate(args)
+    if args.osc is not None:
+        from animatronic.commands.play_osc import run_osc
+
+        return run_osc(args)
+    if args.more_shows:
+        from animatronic.commands.play_many import run_many
+
+        return run_many(args)
     show, rig = load_show(args.show)
     log_path = None
     if args.log:
@@ -117,33 +137,31 @@ def run(args: argparse.Namespace) -> int:
     # A closed terminal (SIGHUP) makes every write to it fail: the show must still end at rest.
     err = HangupSafe(sys.stderr)
 
-    if args.no_audio:
-        transport = Transport(None, device=None)
-    elif show.audio_path() is None:
-        print("note: the show has no audio; the servos play on the system clock", file=err)
-        transport = Transport(None, device=None)
-    else:
-        repaired: list[str] = []
-        samples, sr = load_audio(show.audio_path(), warnings=repaired)
-        transport = Transport(samples, sr, device=args.audio_device, latency_ms=args.audio_latency_ms)
-        transport.open()
-        for w in repaired + transport.warnings:
-            print(f"warning: {w}", file=err)
+    transport = open_transport(args, show, err)
 
+    try:
+        sync = play_sync.make_source(args, show, transport, result.frames.rate)
+    except BaseException:
+        transport.close()
+        raise
     channels = channels_for(show, rig)
     spec = args.port or show.bus.port
     bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=servo_channels(channels, port_units(spec)))
     try:
         bus.open()
-    except BusError as exc:
+    except BaseException as exc:
+        sync.close()
         transport.close()
+        if not isinstance(exc, BusError):
+            raise
         print(f"animatronic: error: {exc}", file=err)
         return EXIT_FAULT
     frames = bus_frames(show, rig, result.frames, bus.units)
     print_warnings(result.warnings + frames.warnings)
 
     interrupted: list[int] = []
-    player = Player(transport, bus, frames, lead=lead, end=args.end, monitor_hz=args.monitor_hz)
+    player = Player(sync.source, bus, frames, lead=lead, end=args.end, monitor_hz=args.monitor_hz,
+                    clock_timeout=None if sync.role == "remote" else 5.0)
 
     def on_signal(signum: int, _frame: object) -> None:
         interrupted.append(signum)
@@ -171,6 +189,8 @@ def run(args: argparse.Namespace) -> int:
             return EXIT_FAULT
         audio_desc = "no audio" if transport.device_name is None else f"audio: {transport.backend}"
         print(f"playing {args.show} on {bus.describe()}, {audio_desc}, {frames.rate:g} Hz, lead {lead * 1e3:g} ms", file=err)
+        if sync.description:
+            print(sync.description, file=err)
         player.start(at)
         live = err.isatty() and not args.quiet
         while not player.wait(0.25):
@@ -183,7 +203,7 @@ def run(args: argparse.Namespace) -> int:
         if live:
             err.write("\r\x1b[K")
         res = player.result
-        for line in res.report_lines(bus):
+        for line in res.report_lines(bus) + sync.report_lines():
             print(line, file=err)
         if interrupted:
             print(f"stopped by {signal.Signals(interrupted[0]).name}; servos {'at rest' if res.rested else 'NOT at rest'}", file=err)
@@ -199,10 +219,29 @@ def run(args: argparse.Namespace) -> int:
         if player.started:
             player.stop()
             player.wait(15)
+        sync.close()
         bus.close(torque_off=args.torque_off_at_end)
         transport.close()
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def open_transport(args: argparse.Namespace, show, err):
+    """The audio transport ``play`` plays on (the system clock without audio or as a remote)."""
+    from animatronic.playback.audio import Transport, load_audio
+
+    if args.no_audio or args.sync == "remote":
+        return Transport(None, device=None)
+    if show.audio_path() is None:
+        print("note: the show has no audio; the servos play on the system clock", file=err)
+        return Transport(None, device=None)
+    repaired: list[str] = []  # NaN/inf samples replaced by silence
+    samples, sr = load_audio(show.audio_path(), warnings=repaired)
+    transport = Transport(samples, sr, device=args.audio_device, latency_ms=args.audio_latency_ms)
+    transport.open()
+    for w in repaired + transport.warnings:
+        print(f"warning: {w}", file=err)
+    return transport
 
 
 def _check_budget(bus, rate: float, monitor_hz: float, err) -> None:
