@@ -112,8 +112,8 @@ seed = number(0, MAX_SEED, integer=True)
 duration = number(0.0, MAX_DURATION_S, lo_open=True, unit="s")
 #: A video frame rate (``simulate --fps``, ``analyse --fps``).
 video_fps = number(1.0, MAX_VIDEO_FPS, unit="frames/s")
-#: A UDP port (``play --osc``, ``--sync-port``).
-udp_port = number(1, 65535, integer=True)
+#: A UDP port (``play --osc``, ``--sync-port``; 0: any free port).
+udp_port = number(0, 65535, integer=True)
 
 # Kept for the commands that still name them; both are bounded now.
 positive_float = number(0.0, MAX_NUMBER, lo_open=True)
