@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from animatronic.commands.common import positive_float
+from animatronic.commands.common import number, udp_port
 
 EPILOG = """\
 Many figures, one clock (FPP MultiSync, UDP port 32320):
@@ -27,10 +27,10 @@ def register(p: argparse.ArgumentParser) -> None:
     g.add_argument("--sync", choices=["master", "remote"], help="be a MultiSync master, or follow one (see below)")
     g.add_argument("--sync-to", nargs="+", metavar="HOST[:PORT]",
                    help="master: send to these hosts (default: multicast 239.70.80.80:32320)")
-    g.add_argument("--sync-port", type=int, default=32320, metavar="PORT", help="remote: UDP port to listen on (default 32320)")
+    g.add_argument("--sync-port", type=udp_port, default=32320, metavar="PORT", help="remote: UDP port to listen on (default 32320)")
     g.add_argument("--sync-bind", default="0.0.0.0", metavar="ADDR", help="remote: address to listen on (default: all)")
     g.add_argument("--sync-name", metavar="NAME", help="sequence name sent/followed (default: the show's name + .fseq)")
-    g.add_argument("--sync-timeout", type=positive_float, default=2.0, metavar="S",
+    g.add_argument("--sync-timeout", type=number(0, 3600, lo_open=True, unit="s"), default=2.0, metavar="S",
                    help="remote: end at rest after S seconds without a packet (default 2)")
 
 
