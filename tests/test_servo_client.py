@@ -275,3 +275,20 @@ def test_the_show_knows_the_same_servo_models():
     from animatronic.show.model import SERVO_MODELS
 
     assert SERVO_MODELS == {m.name: m.ticks_per_rev for m in ct.MODELS.values()}
+
+
+def test_the_end_of_a_late_fast_reply_before_the_next_one_is_skipped(bus):
+    """A busy machine can deliver the rest of a Fast Sync Read reply (cut short by the next
+    frame) just before the next reply: its parts must neither pass for new values nor make
+    the servos after them count as missing."""
+    from animatronic.servo.protocol import make_packet
+    from animatronic.servo.sim import SimServer, SimServo
+    from animatronic.servo.sim.server import Reply
+
+    bus.configure([ServoChannel(id=i) for i in (1, 2, 3)])
+    old = SimServer([SimServo(i, position=100 * i) for i in (1, 2, 3)], wire=False)
+    (late,) = old.receive(make_packet(0xFE, 0x8A, bytes([132, 0, 4, 0, 1, 2, 3])), 0.0)
+    serial = bus.sdk[0].ser
+    serial._pending.appendleft(Reply(bus.clock.now() + 1e-6, late.data[:8 + 2 * 8]))  # two parts of three
+    got, missing = bus.sync_read([1, 2, 3], 132, 4, fast=True)
+    assert missing == [] and {i: int.from_bytes(d, "little") for i, d in got.items()} == {1: 2048, 2: 1000, 3: 3000}

@@ -638,37 +638,56 @@ class DynamixelBus(ServoBus):
     def _read_fast(self, want: set[int], length: int, got: dict[int, bytes], deadline: float | None) -> bool:
         """Read the one status packet of a Fast Sync Read into ``got``: each servo's part
         (``error, id, data, CRC``) counts once its CRC (over the packet up to there)
-        checks, so the parts before a missing servo are kept. Returns whether it was cut
-        short by ``deadline``."""
+        checks, so the parts before a missing servo are kept. Returns whether the read
+        says nothing of the servos still missing (cut short by ``deadline``, or a broken
+        reply)."""
         port = self._port
         buf = bytearray()
-        cut = False
         part = length + 4
+        head = b"\xff\xff\xfd\x00\xfe"
         while True:
-            start = buf.find(b"\xff\xff\xfd\x00\xfe")
+            start = buf.find(head)
             if start > 0:
                 del buf[:start]
             if len(buf) >= 8 and buf[7] != 0x55:
                 del buf[:1]
                 continue
             if len(buf) >= 8:
-                total = 7 + (buf[5] | buf[6] << 8)
-                off = 8 + len(got) * part
-                while off + part <= len(buf):
-                    seg = buf[off : off + part]
-                    if crc16(buf[: off + part - 2]) != (seg[-2] | seg[-1] << 8) or seg[1] not in want:
-                        self._count_corrupt(seg[1] if seg[1] in self.errors else None)
-                        return cut
-                    got[seg[1]] = bytes(seg[2 : 2 + length])
-                    if seg[0] & 0x80 and seg[1] in self.errors:
-                        self.errors[seg[1]].hardware += 1
-                    off += part
-                if len(buf) >= total or not want - got.keys():
-                    return cut
+                verdict = self._fast_parts(buf, want, part, length, got)
+                if verdict == "again":
+                    continue
+                if verdict == "broken":
+                    return True
+                if len(buf) >= 7 + (buf[5] | buf[6] << 8) or not want - got.keys():
+                    return False
             ready, cut = self._wait(deadline)
             if not ready:
                 return cut
             buf += port.ser.read(port.ser.in_waiting or 1)
+
+    def _fast_parts(self, buf: bytearray, want: set[int], part: int, length: int, got: dict[int, bytes]) -> str:
+        """Take the parts of ``buf`` (a fast status packet from its header) not yet in
+        ``got``: ``"ok"``, ``"again"`` (it began with the end of a late reply to an earlier
+        read: dropped, ``got`` cleared) or ``"broken"``."""
+        head = buf[:5]
+        off = 8 + len(got) * part
+        while off + part <= len(buf):
+            seg = buf[off : off + part]
+            if crc16(buf[: off + part - 2]) != (seg[-2] | seg[-1] << 8) or seg[1] not in want:
+                nxt = buf.find(head, 1)
+                if 0 < nxt <= off + part:
+                    # The end of a late reply to an earlier read came first (a busy
+                    # machine): start again at the packet that follows it.
+                    del buf[:nxt]
+                    got.clear()
+                    return "again"
+                self._count_corrupt(seg[1] if seg[1] in self.errors else None)
+                return "broken"
+            got[seg[1]] = bytes(seg[2 : 2 + length])
+            if seg[0] & 0x80 and seg[1] in self.errors:
+                self.errors[seg[1]].hardware += 1
+            off += part
+        return "ok"
 
     def _read_each(self, ids: Sequence[int], deadline: float | None) -> tuple[dict[int, bytes], list[int]]:
         """Present Position of Protocol 1.0 servos, one READ each, while time allows."""
