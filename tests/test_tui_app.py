@@ -97,7 +97,7 @@ async def test_opens_and_draws_tracks_and_waveform(show_path: Path) -> None:
     async with app.run_test(size=SIZE) as pilot:
         await settle(pilot)
         tl = app.query_one(Timeline)
-        assert tl.envelope is not None and tl.envelope.duration == 4.0
+        assert app.state.envelope is not None and app.state.envelope.duration == 4.0
         lines = [tl.render_line(y).text for y in range(tl.top + 2 * ROW_H)]
         assert lines[0][GUTTER:].startswith("▼")  # playhead at 0 on the ruler
         assert any(c in "⣿⣶⣤" for c in lines[1][GUTTER:])  # waveform
@@ -113,11 +113,11 @@ async def test_add_key_at_playhead_then_undo_redo(show_path: Path) -> None:
         await settle(pilot)
         before = state(app)
         await pilot.press("shift+right")  # 10 cells at 20 cells/s
-        assert app.timeline.playhead == pytest.approx(0.5)
+        assert app.state.playhead == pytest.approx(0.5)
         await pilot.press("k")
         ks = keys_of(app, 0)
         assert len(ks) == 4 and ks[1][0] == 0.5 and 0.3 < ks[1][1] < 0.5
-        assert app.timeline.key_index == 1 and "modified" in app.sub_title
+        assert app.state.key == 1 and "modified" in app.sub_title
         after = state(app)
         await pilot.press("ctrl+z")
         assert state(app) == before and "modified" not in app.sub_title
@@ -131,7 +131,7 @@ async def test_select_next_key_delete_move_nudge_ease(show_path: Path) -> None:
     async with app.run_test(size=SIZE) as pilot:
         await settle(pilot)
         await pilot.press("full_stop")  # the next key after the playhead: jaw's second (1.0 s)
-        assert app.timeline.key_index == 1 and app.timeline.playhead == 1.0
+        assert app.state.key == 1 and app.state.playhead == 1.0
         await pilot.press("ctrl+right", "greater_than_sign")  # two cells later: +0.1 s
         assert keys_of(app, 0)[1][:2] == (1.1, 0.8)
         await pilot.press("less_than_sign")
@@ -156,16 +156,16 @@ async def test_track_selection_mute_solo(show_path: Path) -> None:
     async with app.run_test(size=SIZE) as pilot:
         await settle(pilot)
         await pilot.press("down")
-        assert app.timeline.track_index == 1
+        assert app.state.track == 1
         await pilot.press("m")
         assert app.show.tracks[1].mute
         muted, serial = state(app), app.editor.serial
         await pilot.press("up", "s")
-        assert app.timeline.solo == {"jaw"} and app.timeline.effective_mute(app.show.tracks[1])
+        assert app.state.solo == {"jaw"} and app.state.effective_mute(app.show.tracks[1])
         # Solo is a view setting, not a show edit: the show and its history are untouched.
         assert state(app) == muted and app.editor.serial == serial
         await pilot.press("ctrl+z")
-        assert not app.show.tracks[1].mute and app.timeline.solo == {"jaw"}
+        assert not app.show.tracks[1].mute and app.state.solo == {"jaw"}
 
 
 @aio
@@ -184,7 +184,7 @@ async def test_add_and_remove_track(show_path: Path) -> None:
         await pilot.press("enter")
         await pilot.pause()
         assert [t.name for t in app.show.tracks] == ["jaw", "turn", "nod"]
-        assert app.show.tracks[1].control == "turn" and app.timeline.track_index == 1
+        assert app.show.tracks[1].control == "turn" and app.state.track == 1
         await pilot.press("k")  # a key on the new track
         assert keys_of(app, 1) == [(0.0, 0.0, "smooth")]
         await pilot.press("X")
@@ -215,23 +215,23 @@ async def test_insert_builtin_gesture_and_save_and_reuse_own(show_path: Path) ->
         assert nod[3][1] == 1.0  # 0.5 held + 0.5, clamped to the nod range
         # Mark 1.5–3.0 s and save it as a gesture.
         await pilot.press("comma")  # the key before the playhead
-        assert app.timeline.playhead == 1.5
+        assert app.state.playhead == 1.5
         await pilot.press("i", *["shift+right"] * 3, "o")
-        assert (app.timeline.mark_in, app.timeline.mark_out) == (1.5, 3.0)
+        assert (app.state.mark_in, app.state.mark_out) == (1.5, 3.0)
         await pilot.press("G")
         assert isinstance(app.screen, NameScreen)
         await pilot.press(*"double", "enter")
         await pilot.pause()
         path = show_path.parent / "gestures" / "double.gesture"
-        assert path.exists() and app.gestures[0].name == "double"
-        assert set(app.gestures[0].parts) == {"jaw", "nod"}  # jaw has a key at 2.0 s
+        assert path.exists() and app.gestures[-1].name == "double" and app.gestures[0].name == "nod"
+        assert set(app.gestures[-1].parts) == {"jaw", "nod"}  # jaw has a key at 2.0 s
         # Reuse: the palette action inserts it on an empty new track.
         app.editor.add_track("nod 2", control="nod", index=0)
-        app.timeline.track_index = 0
-        app._after_change()
+        app.state.edited()
+        app.state.track = 0
         await pilot.press("end")
-        app.timeline.set_playhead(0.0)
-        await app.run_action("insert_named_gesture('double')")
+        app.state.playhead = 0.0
+        await app.run_action("insert_named_gesture('double')", app.state)
         await pilot.pause()
         assert [k[:2] for k in keys_of(app, 0)] == [(0.0, 0.0), (0.5, 0.0), (0.75, 0.5), (1.0, -0.15), (1.25, 0.4), (1.5, 0.0)]
 
@@ -245,7 +245,7 @@ async def test_mouse_drag_moves_a_key_in_one_undo_step(show_path: Path) -> None:
         # jaw key 1 at 1.0 s = cell 20, value 0.8 → dot row round(0.2 × 11) = 2, line 0.
         x, y = GUTTER + 20, tl.top + 0
         await pilot.mouse_down(Timeline, offset=(x, y))
-        assert tl.key_index == 1
+        assert app.state.key == 1
         await pilot.hover(Timeline, offset=(x + 4, y + 1))
         await pilot.hover(Timeline, offset=(x + 6, y + 1))
         await pilot.mouse_up(Timeline, offset=(x + 6, y + 1))
@@ -264,18 +264,20 @@ async def test_click_on_ruler_seeks_and_zoom(show_path: Path) -> None:
     async with app.run_test(size=SIZE) as pilot:
         await settle(pilot)
         await pilot.click(Timeline, offset=(GUTTER + 30, 0))
-        assert app.timeline.playhead == 1.5 and app.transport.position() == 1.5
+        assert app.state.playhead == 1.5 and app.transport.position() == 1.5
         await pilot.press("plus")
-        assert app.timeline.cps == 30.0
+        assert app.state.cps == 30.0
         assert app.timeline.cell_of(1.5) == 30  # the playhead stays put on screen
-        await pilot.press("minus", "minus")
-        assert app.timeline.cps == pytest.approx(30 * 0.6667 * 0.6667)
+        await pilot.press("minus")
+        assert app.state.cps == pytest.approx(30 * 0.6667)
+        await pilot.press("minus", "minus")  # never past the whole show (issue 11, bug 9)
+        assert app.state.cps == app.state.fit_cps() == pytest.approx(app.timeline.view_width / 4.0)
         await pilot.press("f")
-        assert app.timeline.cps * 4.0 == pytest.approx(app.timeline.view_width)
+        assert app.state.cps * 4.0 == pytest.approx(app.timeline.view_width)
         await pilot.press("end")
-        assert app.timeline.playhead == 4.0
+        assert app.state.playhead == 4.0
         await pilot.press("home")
-        assert app.timeline.playhead == 0.0
+        assert app.state.playhead == 0.0
 
 
 @aio
@@ -287,14 +289,14 @@ async def test_play_follows_the_audio_clock(show_path: Path) -> None:
         await pilot.press("space")  # (Pilot waits for an idle process; playback keeps it busy)
         assert app.transport.playing
         await pilot.pause(0.3)
-        ph, pos, wall = app.timeline.playhead, app.transport.position(), time.monotonic() - t0
+        ph, pos, wall = app.state.playhead, app.transport.position(), time.monotonic() - t0
         # The playhead shows the audio clock (one tick behind at most), which runs at the
         # wall clock's rate less the device's buffer lead.
         assert 0.2 < ph <= wall + 0.03 and abs(ph - pos) < 0.05
         await pilot.press("space")
         p = app.transport.position()
         await pilot.pause(0.2)
-        assert not app.transport.playing and app.transport.position() == p == app.timeline.playhead
+        assert not app.transport.playing and app.transport.position() == p == app.state.playhead
         assert app.playhead_updates >= 10
 
 
@@ -354,7 +356,7 @@ async def test_inspector_edits_generator_parameters(show_path: Path) -> None:
     async with app.run_test(size=SIZE) as pilot:
         await settle(pilot)
         tl = app.timeline
-        first = tl.generated.get("auto jaw")
+        first = app.state.generated.get("auto jaw")
         await pilot.press("down", "down")
         from textual.widgets import Input
 
@@ -374,17 +376,17 @@ async def test_inspector_edits_generator_parameters(show_path: Path) -> None:
         await settle(pilot)
         await pilot.pause(0.2)
         await settle(pilot)
-        made_for, values = tl.generated["auto jaw"]
+        made_for, values = app.state.generated["auto jaw"].made_for, app.state.generated["auto jaw"].values
         assert made_for.generator.params == {"attack_ms": 300.0, "release_ms": 400}
         # Regenerated: slower attack/release, so a different, smoother curve …
-        assert first is not None and not np.allclose(first[1], values)
-        assert np.abs(np.diff(values)).max() < np.abs(np.diff(first[1])).max()
+        assert first is not None and not np.allclose(first.values, values)
+        assert np.abs(np.diff(values)).max() < np.abs(np.diff(first.values)).max()
         # … and the very values the renderer uses.
         from animatronic.pipeline import render_show
 
         frames = render_show(dataclasses.replace(app.show, tracks=[app.show.tracks[2]]), app.editor.rig).frames
         assert np.allclose(frames.controls["jaw"], np.clip(values, 0, 1))
-        assert tl.mouth is not None and len(tl.mouth.codes) > 0
+        assert app.state.mouth is not None and len(app.state.mouth.codes) > 0
         await pilot.press("ctrl+z", "ctrl+z")
         assert app.show.tracks[2].generator.params == {"attack_ms": 15.0}
 
@@ -488,7 +490,9 @@ async def test_help_lists_every_binding(show_path: Path) -> None:
 
         table = app.screen.query_one(DataTable)
         rows = [table.get_row_at(i) for i in range(table.row_count)]
-        actions = {b.action for b in app.BINDINGS}
+        from animatronic.tui.main_screen import MainScreen
+
+        actions = {b.action for b in [*MainScreen.BINDINGS, *app.BINDINGS]}
         assert table.row_count == len(actions) + 1
         assert ["k", "Add a keyframe at the playhead"] in [list(map(str, r)) for r in rows]
         await pilot.press("escape")
@@ -502,10 +506,10 @@ async def test_playback_goes_on_under_a_dialog(show_path: Path) -> None:
         await settle(pilot)
         await pilot.press("space", "question_mark")
         assert isinstance(app.screen, HelpScreen)
-        p0 = app.timeline.playhead
+        p0 = app.state.playhead
         await pilot.pause(0.3)
         # The playhead (on the screen below) keeps following the audio.
-        assert app.timeline.playhead > p0 or app.timeline.playhead == 4.0
+        assert app.state.playhead > p0 or app.state.playhead == 4.0
         await pilot.press("escape")
         assert not isinstance(app.screen, HelpScreen)
 
@@ -515,7 +519,7 @@ async def test_command_palette_runs_actions(show_path: Path) -> None:
     app = make_app(show_path)
     async with app.run_test(size=SIZE) as pilot:
         await settle(pilot)
-        app.timeline.set_playhead(0.25)
+        app.state.playhead = 0.25
         await pilot.press("ctrl+p")
         await pilot.press(*"add a key")
         await pilot.pause(0.5)

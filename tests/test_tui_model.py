@@ -289,7 +289,9 @@ def test_capture_save_load_and_reuse_a_gesture(editor: ShowEditor, tmp_path: Pat
     back = load_gesture(path)
     assert back.parts == g.parts and back.name == "my wiggle"
     lib, errors = gesture_library(editor.rig, folder)
-    assert lib[0].name == "my wiggle" and not errors
+    # Built-ins first, in their own order: a gesture of your own never changes what
+    # "g enter" inserts (issue 11, bug 9); yours follow, the clipboard last.
+    assert [g.name for g in lib] == ["nod", "shake", "tilt", "glare", "talk", "breathe", "my wiggle"] and not errors
     # Reused in another show: inserting it at 0.5 s on the same curve puts back the keys.
     other, rig = load_show(write_show(SHOW, name="other.show"))
     ed2 = ShowEditor(other, rig)

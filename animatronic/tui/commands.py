@@ -24,12 +24,14 @@ class EditorCommands(Provider):
         return out
 
     async def discover(self) -> Hits:
+        app = cast("EditorApp", self.app)
         for name, action, help_text in self._commands():
-            yield DiscoveryHit(name, partial(self.app.run_action, action), help=help_text)
+            yield DiscoveryHit(name, partial(app.run_editor_action, action), help=help_text)
 
     async def search(self, query: str) -> Hits:
+        app = cast("EditorApp", self.app)
         matcher = self.matcher(query)
         for name, action, help_text in self._commands():
             score = matcher.match(name)
             if score > 0:
-                yield Hit(score, matcher.highlight(name), partial(self.app.run_action, action), help=help_text)
+                yield Hit(score, matcher.highlight(name), partial(app.run_editor_action, action), help=help_text)

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from animatronic.curves import segment_coefficients
+from animatronic.show.model import Track
 
 __all__ = ["KeyCurve", "span_envelope", "key_envelope", "grid_envelope", "braille_rows", "ruler_step", "format_time", "ruler_text"]
 
@@ -78,6 +79,11 @@ class KeyCurve:
         self.inv = np.zeros(n + 1)
         if n > 1:
             self.inv[1:n] = 1.0 / np.diff(self.t)
+
+    @classmethod
+    def of(cls, track: Track) -> KeyCurve:
+        """The keyframe curve of a track."""
+        return cls(*track.key_arrays())
 
     def __len__(self) -> int:
         return len(self.t)

@@ -40,6 +40,7 @@ __all__ = [
     "clone_track",
     "MIN_KEY_GAP",
     "span_base",
+    "copy_keys",
 ]
 
 #: Keys are kept at least this far apart (s): the saved time resolution.
@@ -320,22 +321,101 @@ class ShowEditor:
         return self.move_key(ti, ki, t=k.t + dt if dt else None, v=k.v + dv if dv else None)
 
     def set_ease(self, ti: int, ki: int | None, ease: str) -> None:
-        if ease not in EASINGS:
-            raise EditError(f"unknown easing {ease!r}; expected one of {', '.join(EASINGS)}")
         ti = self._track_index(ti)
-        tr0 = self.show.tracks[ti]
-        ki = self._key_index(tr0, ki)
-        with self.transaction(f"easing {ease} on {tr0.name!r}") as tx:
-            tx.track(ti).keys[ki].ease = ease  # type: ignore[assignment]
+        self.set_ease_keys(ti, [self._key_index(self.show.tracks[ti], ki)], ease)
 
     def cycle_ease(self, ti: int, ki: int | None) -> str:
         """Give a key the next easing in :data:`EASINGS`; returns it."""
         ti = self._track_index(ti)
+        ki = self._key_index(self.show.tracks[ti], ki)
+        return self.cycle_ease_keys(ti, [ki], ki)
+
+    # -- several keys at once -------------------------------------------------------------
+
+    def _key_indices(self, tr: Track, kis: Sequence[int]) -> list[int]:
+        out = sorted({int(i) for i in kis})
+        if not out or out[0] < 0 or out[-1] >= len(tr.keys):
+            raise EditError(f"no keyframe selected on track {tr.name!r}")
+        return out
+
+    def delete_keys(self, ti: int, kis: Sequence[int]) -> list[Key]:
+        """Delete several keyframes of a track (one undo step); returns them."""
+        ti = self._track_index(ti)
+        tr0 = self.show.tracks[ti]
+        idx = self._key_indices(tr0, kis)
+        if len(idx) == 1:
+            return [self.delete_key(ti, idx[0])]
+        gone = set(idx)
+        with self.transaction(f"delete {len(idx)} keys on {tr0.name!r}") as tx:
+            tr = tx.track(ti)
+            out = [k for i, k in enumerate(tr.keys) if i in gone]
+            tr.keys = [k for i, k in enumerate(tr.keys) if i not in gone]
+        return out
+
+    def shift_keys(self, ti: int, kis: Sequence[int], *, dt: float = 0.0, dv: float = 0.0, coalesce: Any = None) -> float:
+        """Move several keys together by ``dt`` seconds and ``dv`` units (one undo step).
+
+        The time shift is cut short so that no key passes a key that is not moved (or goes
+        below 0 s): the keys keep their order and their indices. Each value is kept in the
+        track's range. Returns the time shift made.
+        """
+        ti = self._track_index(ti)
+        tr0 = self.show.tracks[ti]
+        idx = self._key_indices(tr0, kis)
+        moving = set(idx)
+        times = [k.t for k in tr0.keys]
+        lo, hi = -times[idx[0]], float("inf")
+        for i in idx:
+            if i > 0 and i - 1 not in moving:
+                lo = max(lo, times[i - 1] + MIN_KEY_GAP - times[i])
+            if i + 1 < len(times) and i + 1 not in moving:
+                hi = min(hi, times[i + 1] - MIN_KEY_GAP - times[i])
+        dt = min(max(dt, lo), hi) if lo <= hi else 0.0
+        what = "key" if len(idx) == 1 else f"{len(idx)} keys"
+        with self.transaction(f"move {what} on {tr0.name!r}", coalesce=coalesce) as tx:
+            tr = tx.track(ti)
+            for i in idx:
+                k = tr.keys[i]
+                if dt:
+                    k.t = round_t(k.t + dt)
+                if dv:
+                    k.v = self._clamp_v(tr, k.v + dv)
+        return dt
+
+    def set_ease_keys(self, ti: int, kis: Sequence[int], ease: str) -> None:
+        """Give several keys one easing (one undo step)."""
+        if ease not in EASINGS:
+            raise EditError(f"unknown easing {ease!r}; expected one of {', '.join(EASINGS)}")
+        ti = self._track_index(ti)
+        tr0 = self.show.tracks[ti]
+        idx = self._key_indices(tr0, kis)
+        with self.transaction(f"easing {ease} on {tr0.name!r}") as tx:
+            tr = tx.track(ti)
+            for i in idx:
+                tr.keys[i].ease = ease  # type: ignore[assignment]
+
+    def cycle_ease_keys(self, ti: int, kis: Sequence[int], current: int) -> str:
+        """The easing after key ``current``'s, for all of ``kis``; returns it."""
+        ti = self._track_index(ti)
         tr = self.show.tracks[ti]
-        ki = self._key_index(tr, ki)
+        ki = self._key_index(tr, current)
         ease = EASINGS[(EASINGS.index(tr.keys[ki].ease) + 1) % len(EASINGS)]
-        self.set_ease(ti, ki, ease)
+        self.set_ease_keys(ti, kis or [ki], ease)
         return ease
+
+    def paste_keys(self, ti: int, t0: float, keys: Sequence[Key], *, label: str = "paste") -> list[int]:
+        """Put ``keys`` (times from 0) on a track from ``t0`` on, replacing the keys in their
+        span; values are kept in the track's range. Returns the indices of the pasted keys."""
+        ti = self._track_index(ti)
+        if not keys:
+            raise EditError("nothing to paste: copy keys first (ctrl+c)")
+        t0 = round_t(t0)
+        placed = [Key(round_t(t0 + k.t), k.v, k.ease) for k in keys]
+        with self.transaction(f"{label} {len(keys)} key{'s' * (len(keys) != 1)} at {t0:.3f} s on {self.show.tracks[ti].name!r}") as tx:
+            tr = tx.track(ti)
+            _replace_span(tr, placed[0].t, placed[-1].t, placed, self)
+            times = [round_t(k.t) for k in placed]
+        return [i for i, k in enumerate(self.show.tracks[ti].keys) if k.t in times]
 
     # -- tracks ---------------------------------------------------------------------------
 
@@ -464,7 +544,7 @@ class ShowEditor:
                 tr = tx.track(idx)
                 tk, vk, ek = tr.key_arrays()
                 gt = np.array([t0 + k.t for k in gkeys])
-                base = span_base(tk, vk, ek, t0, t1, gt)
+                base = np.zeros(len(gt)) if gesture.absolute else span_base(tk, vk, ek, t0, t1, gt)
                 new = [Key(round_t(t), self._clamp_v(tr, b + k.v), k.ease) for t, b, k in zip(gt, base, gkeys)]
                 _replace_span(tr, t0, t1, new, self)
                 touched.append(idx)
@@ -493,6 +573,15 @@ def _replace_span(tr: Track, t0: float, t1: float, keys: Sequence[Key], ed: Show
         else:
             out.append(k)
     tr.keys = out
+
+
+def copy_keys(track: Track, kis: Sequence[int]) -> list[Key]:
+    """Copies of some keys of a track, with times from the first one (for the clipboard)."""
+    idx = sorted(kis)
+    if not idx:
+        return []
+    t0 = track.keys[idx[0]].t
+    return [Key(round_t(track.keys[i].t - t0), track.keys[i].v, track.keys[i].ease) for i in idx]
 
 
 def span_base(tk: np.ndarray, vk: np.ndarray, ek: np.ndarray, t0: float, t1: float, t: np.ndarray) -> np.ndarray:

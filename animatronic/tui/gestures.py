@@ -39,6 +39,9 @@ __all__ = [
     "save_gesture",
     "gesture_library",
     "capture_gesture",
+    "CLIPBOARD",
+    "save_clipboard",
+    "load_clipboard",
 ]
 
 GESTURE_FORMAT = "animatronic-gesture/1"
@@ -66,6 +69,8 @@ class Gesture:
     description: str = ""
     builtin: bool = False
     path: Path | None = field(default=None, compare=False)
+    #: Values are the keys' own values, not offsets on the curve (the clipboard).
+    absolute: bool = False
 
     @property
     def duration(self) -> float:
@@ -130,7 +135,8 @@ def load_gesture(path: str | os.PathLike[str]) -> Gesture:
         raise UserError(f"cannot read gesture file: {exc}", file=p) from None
     data = parse_toml(text, file=p)
     r = Reader(data, file=p, text=text)
-    r.check_keys((), data, ["format", "name", "description", "parts"], required=["format", "name", "parts"])
+    r.check_keys((), data, ["format", "name", "description", "values", "parts"], required=["format", "name", "parts"])
+    values = r.string(("values",), data.get("values", "offsets"), choices=("offsets", "absolute"), what="values")
     if data["format"] != GESTURE_FORMAT:
         raise r.error(("format",), f"expected {GESTURE_FORMAT!r}, got {data['format']!r}")
     name = r.string(("name",), data["name"]).strip()
@@ -156,7 +162,7 @@ def load_gesture(path: str | os.PathLike[str]) -> Gesture:
         parts[target] = keys
     if not parts:
         raise r.error(("parts",), "a gesture needs at least one part")
-    return Gesture(name, parts, r.string(("description",), data.get("description", "")), path=p)
+    return Gesture(name, parts, r.string(("description",), data.get("description", "")), path=p, absolute=values == "absolute")
 
 
 def load_user_gestures(folder: Path | None = None) -> tuple[list[Gesture], list[UserError]]:
@@ -184,8 +190,11 @@ def dumps_gesture(g: Gesture) -> str:
     doc["format"] = GESTURE_FORMAT
     doc["name"] = g.name
     doc["description"] = g.description
+    if g.absolute:
+        doc["values"] = "absolute"
     doc.add(tomlkit.nl())
-    doc.add(tomlkit.comment('Per control (or "string X"): [time s from the insertion point, offset, easing].'))
+    what = "value" if g.absolute else "offset"
+    doc.add(tomlkit.comment(f'Per control (or "string X"): [time s from the insertion point, {what}, easing].'))
     parts = tomlkit.table()
     for target, keys in g.parts.items():
         parts[target] = keys_array([[float(k.t), float(k.v), k.ease] for k in keys])
@@ -220,9 +229,33 @@ def save_gesture(g: Gesture, folder: Path | None = None, *, overwrite: bool = Fa
 
 
 def gesture_library(rig: Rig, folder: Path | None = None) -> tuple[list[Gesture], list[UserError]]:
-    """Built-in and user gestures that this rig can perform (user gestures first)."""
+    """Built-in and user gestures that this rig can perform.
+
+    The built-in ones come first, always in the same order, so that saving a gesture of
+    your own never changes which one a key (``g enter``) inserts; the clipboard is last.
+    """
     user, errors = load_user_gestures(folder)
-    return [g for g in [*user, *builtin_gestures()] if g.usable(rig)], errors
+    user.sort(key=lambda g: (g.name == CLIPBOARD, g.name.lower()))
+    return [g for g in [*builtin_gestures(), *user] if g.usable(rig)], errors
+
+
+#: Name (and file stem) of the clipboard: copied keys, shared by every show and session.
+CLIPBOARD = "clipboard"
+
+
+def save_clipboard(target: str, keys: Sequence[Key], folder: Path | None = None) -> Path:
+    """Put copied keys (times from 0, their own values) in the gesture library's clipboard."""
+    g = Gesture(CLIPBOARD, {target: list(keys)}, "keys copied with ctrl+c (ctrl+v pastes them)", absolute=True)
+    return save_gesture(g, folder, overwrite=True)
+
+
+def load_clipboard(folder: Path | None = None) -> Gesture | None:
+    """The clipboard of the gesture library, or None (also when it cannot be read)."""
+    path = (folder or gesture_dir()) / f"{CLIPBOARD}.gesture"
+    try:
+        return load_gesture(path) if path.exists() else None
+    except UserError:
+        return None
 
 
 def capture_gesture(

@@ -9,17 +9,19 @@ from __future__ import annotations
 import json
 import math
 import tomllib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from textual.app import ComposeResult
 from textual.containers import Vertical, VerticalScroll
 from textual.message import Message
 from textual.widgets import Input, Label, Select, Static
 
-from animatronic.rig import Rig
 from animatronic.show.model import EASINGS, Track
 from animatronic.tui.audio_link import generator_params
 from animatronic.tui.edits import value_range
+
+if TYPE_CHECKING:
+    from animatronic.tui.state import EditorState
 
 __all__ = ["Inspector", "format_value", "parse_value"]
 
@@ -79,13 +81,39 @@ class Inspector(VerticalScroll):
             self.field = field
             self.value = value
 
-    def __init__(self, rig: Rig, *, id: str | None = None) -> None:
+    def __init__(self, state: EditorState, *, id: str | None = None) -> None:
         super().__init__(id=id)
-        self.rig = rig
+        self.state = state
+        self.rig = state.editor.rig
         self._gen_sig: tuple | None = None
         self._track: Track | None = None
         self._key: int | None = None
         self._updating = False
+        self._scheduled = False
+
+    def on_mount(self) -> None:
+        for attr in ("track", "key", "keys", "version", "generated", "solo"):
+            self.watch(self.state, attr, self._state_changed, init=False)
+        self._show_state()
+
+    def _state_changed(self) -> None:
+        # Several attributes change in one action: show the selection once, after it.
+        if not self._scheduled:
+            self._scheduled = True
+            self.call_later(self._show_state)
+
+    def _show_state(self) -> None:
+        self._scheduled = False
+        s = self.state
+        tr = s.selected_track
+        note = ""
+        if tr is not None and tr.generator is not None:
+            hit = s.generated.get(tr.name)
+            if hit is not None and hit.error:
+                note = f"⚠ {hit.error}"
+            else:
+                note = "computing…" if hit is None or not hit.fresh_for(tr) else "up to date"
+        self.show_selection(tr, s.key, solo=tr is not None and tr.name in s.solo, generated_note=note, picked=len(s.keys))
 
     def compose(self) -> ComposeResult:
         yield Static("Track", classes="section", id="track-title")
@@ -101,7 +129,7 @@ class Inspector(VerticalScroll):
         yield Label("value")
         yield Input(id="key-v")
         yield Label("easing to the next key")
-        yield Select([(e, e) for e in EASINGS], allow_blank=True, id="key-ease")
+        yield Select([(e, e) for e in EASINGS], allow_blank=True, prompt="(no keyframe)", id="key-ease")
         yield Static("", classes="section", id="gen-title")
         yield Vertical(id="gen-params")
 
@@ -112,16 +140,17 @@ class Inspector(VerticalScroll):
         if not w.has_focus and w.value != value:
             w.value = value
 
-    def show_selection(self, track: Track | None, key: int | None, *, solo: bool = False, generated_note: str = "") -> None:
-        """Show a track (or nothing) and one of its keys (or none)."""
+    def show_selection(self, track: Track | None, key: int | None, *, solo: bool = False, generated_note: str = "",
+                       picked: int = 0) -> None:
+        """Show a track (or nothing) and one of its keys (or none); ``picked`` keys are selected."""
         self._track, self._key = track, key
         self._updating = True
         try:
-            self._show(track, key, solo, generated_note)
+            self._show(track, key, solo, generated_note, picked)
         finally:
             self._updating = False
 
-    def _show(self, tr: Track | None, key: int | None, solo: bool, note: str) -> None:
+    def _show(self, tr: Track | None, key: int | None, solo: bool, note: str, picked: int) -> None:
         info = self.query_one("#track-info", Static)
         if tr is None:
             self.query_one("#track-title", Static).update("Track: none")
@@ -141,7 +170,8 @@ class Inspector(VerticalScroll):
         if key is not None and 0 <= key < len(tr.keys):
             k = tr.keys[key]
             self.query_one("#key-title", Static).update(f"Keyframe {key + 1}/{len(tr.keys)}")
-            self.query_one("#key-info", Static).update("")
+            self.query_one("#key-info", Static).update(
+                f"{picked} keys selected: time and value keys move them all" if picked > 1 else "")
             self._set("key-t", f"{k.t:.3f}")
             self._set("key-v", f"{k.v:.4f}".rstrip("0").rstrip("."))
             # Showing a value is not choosing one: no Changed message (it would arrive
