@@ -5,11 +5,13 @@ from __future__ import annotations
 import unicodedata
 from pathlib import Path
 
+import pytest
 from rich.color import Color
 from textual import events
 from textual.widgets import Input
 
-from animatronic.tui.timeline import GUTTER, ROW_H, Timeline
+from animatronic.tui.main_screen import SIDE_WIDTH
+from animatronic.tui.timeline import GUTTER, MIN_TIME_CELLS, ROW_H, Timeline
 from test_tui_app import SIZE, aio, keys_of, make_app, settle, show_path  # noqa: F401 - fixture
 
 
@@ -152,3 +154,226 @@ def test_bug7_sound_output_is_audio_device_or_no_audio(show_path: Path, monkeypa
     empty = show_path.parent / "empty.show"
     assert main(["edit", "--new", str(empty), "--duration", "12"]) == 0
     assert ran.app.duration == 12.0 and ran.app.show.tracks == []
+
+
+# -- bug 8: narrow terminals ------------------------------------------------------------------------
+
+MANY = """
+format = "animatronic-show/1"
+title = "many tracks"
+rig = "head"
+rate = 100
+duration = 8.0
+""" + "".join(
+    f'\n[[tracks]]\nname = "t{i}"\ncontrol = "{c}"\nkeys = [[0.0, 0.0], [{1 + i % 5}.0, 0.5], [6.0, 0.0]]\n'
+    for i, c in enumerate(["jaw", "nod", "tilt", "turn", "brow", "breath"] * 2)
+)
+
+
+@pytest.fixture
+def many_path(tmp_path: Path) -> Path:
+    p = tmp_path / "many.show"
+    p.write_text(MANY, encoding="utf-8")
+    return p
+
+
+@pytest.mark.parametrize("size", [(80, 24), (60, 16)])
+@aio
+async def test_bug8_narrow_terminals_keep_a_usable_timeline(many_path: Path, size) -> None:
+    app = make_app(many_path)
+    async with app.run_test(size=size) as pilot:
+        await settle(pilot)
+        tl = app.timeline
+        assert tl.view_width >= MIN_TIME_CELLS  # was 23 cells at 80×24, 3 at 60×16
+        assert not app.screen.query_one("#side").display
+        await pilot.press("I")  # asked for: the inspector comes, the timeline keeps room
+        assert app.screen.query_one("#side").display and app.screen.query_one("#side").size.width >= 24
+        await pilot.press("I")
+        assert not app.screen.query_one("#side").display and tl.view_width >= MIN_TIME_CELLS
+
+
+@aio
+async def test_bug8_a_key_hides_the_inspector(many_path: Path) -> None:
+    app = make_app(many_path)
+    async with app.run_test(size=(120, 34)) as pilot:
+        await settle(pilot)
+        wide = app.timeline.view_width
+        assert app.screen.query_one("#side").display
+        await pilot.press("I")
+        assert not app.screen.query_one("#side").display and app.timeline.view_width == wide + SIDE_WIDTH
+
+
+def _track_on_screen(app) -> bool:
+    tl = app.timeline
+    y = app.state.track * ROW_H - tl.scroll_y
+    return 0 <= y and y + ROW_H <= tl.tracks_height
+
+
+@aio
+async def test_bug8_the_selected_track_stays_in_view_after_a_resize(many_path: Path) -> None:
+    app = make_app(many_path)
+    async with app.run_test(size=(120, 50)) as pilot:
+        await settle(pilot)
+        await pilot.press(*["down"] * 10)
+        assert app.state.track == 10 and _track_on_screen(app)
+        await pilot.resize_terminal(80, 16)
+        await pilot.pause()
+        assert _track_on_screen(app)
+        await pilot.resize_terminal(60, 24)
+        await pilot.pause()
+        assert _track_on_screen(app)
+
+
+@aio
+async def test_bug8_scrolling_never_shows_half_a_track(many_path: Path) -> None:
+    app = make_app(many_path)
+    async with app.run_test(size=(100, 20)) as pilot:
+        await settle(pilot)
+        tl = app.timeline
+        for _ in range(4):  # a wheel that scrolls one line at a time
+            tl.scroll_relative(y=1, animate=False)
+            await pilot.pause()
+            assert tl.scroll_y % ROW_H == 0
+        assert tl.scroll_y > 0
+        for _ in range(7):
+            await pilot.press("down")
+            assert tl.scroll_y % ROW_H == 0
+        tl.scroll_relative(y=-2, animate=False)
+        await pilot.pause()
+        assert tl.scroll_y % ROW_H == 0
+
+
+@aio
+async def test_bug8_the_footer_fits_at_80_columns(many_path: Path) -> None:
+    from textual.widgets import Footer
+
+    app = make_app(many_path)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot)
+        footer = app.screen.query_one(Footer)
+        keys = [w for w in footer.children if w.display]
+        assert footer.compact and keys
+        assert sum(w.outer_size.width for w in keys) <= 80
+
+
+# -- bug 9: the small ones ----------------------------------------------------------------------------
+
+
+@aio
+async def test_bug9_zoom_label_and_zoom_stops_at_the_whole_show(show_path: Path) -> None:
+    app = make_app(show_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(pilot)
+        app.state.cps = 46.4922
+        await pilot.pause()
+        text = str(app.state.status.render())
+        assert "zoom 46.5 cells/s" in text and "46.4922" not in text
+        for _ in range(12):
+            await pilot.press("minus")
+        assert app.state.cps == pytest.approx(app.timeline.view_width / app.state.duration)
+
+
+def _ruler_time(app) -> str:
+    return app.timeline.render_line(0).text[: app.timeline.gutter_w - 1].strip()
+
+
+@aio
+async def test_bug9_one_time_readout_during_play(show_path: Path) -> None:
+    app = make_app(show_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(pilot)
+        await pilot.press("space")
+        same = []
+        for _ in range(8):
+            await pilot.pause(0.05)
+            status = str(app.state.status.render()).split("/")[0].strip("▶■ ")
+            same.append(status == _ruler_time(app) == f"{app.state.playhead:.3f}")
+        await pilot.press("space")
+        assert all(same), same
+
+
+@aio
+async def test_bug9_the_recovery_offer_shows_its_keys(show_path: Path) -> None:
+    from animatronic.tui.screens import RecoveryScreen
+    from textual.widgets import Button
+
+    app = make_app(show_path)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot)
+        app.push_screen(RecoveryScreen("t.show", "today", "note"))
+        await pilot.pause()
+        labels = [str(b.label) for b in app.screen.query(Button)]
+        assert labels == ["Restore [r]", "Discard [d]", "Not now [k/esc]"], labels
+        assert all(b.region.right <= 80 and b.region.width > 0 for b in app.screen.query(Button))
+
+
+@aio
+async def test_bug9_the_span_is_shaded_across_the_tracks(show_path: Path) -> None:
+    app = make_app(show_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(pilot)
+        await pilot.press(*["right"] * 10, "i", *["right"] * 10, "o")
+        tl = app.timeline
+        x_in, x_out = GUTTER + 15, GUTTER + 35
+        for y in range(tl.top, tl.top + 2 * ROW_H):
+            strip = tl.render_line(y)
+            assert bg_at(strip, x_in) in (SPAN, SPAN_SEL) and bg_at(strip, x_out) not in (SPAN, SPAN_SEL)
+
+
+SPAN, SPAN_SEL = Color.parse("#26263e"), Color.parse("#363656")
+
+
+@aio
+async def test_bug9_no_horizontal_scrollbar_under_the_gutter(show_path: Path) -> None:
+    app = make_app(show_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(pilot)
+        await pilot.press("plus", "plus", "plus")
+        tl = app.timeline
+        assert tl.max_scroll_x > 0 and tl.scrollbar_size_horizontal == 0
+
+
+@aio
+async def test_bug9_a_whole_number_for_a_float_parameter_is_saved_as_a_float(show_path: Path) -> None:
+    text = show_path.read_text() + '\n[[tracks]]\nname = "auto"\ncontrol = "nod"\n[tracks.generator]\nkind = "nod"\nlead_ms = 80.0\n'
+    show_path.write_text(text)
+    app = make_app(show_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(pilot)
+        await pilot.press("down", "down")
+        await pilot.pause()
+        field = next(w for w in app.query(Input) if w.name == "lead_ms")
+        field.focus()
+        field.value = "150"
+        await pilot.press("enter", "ctrl+s")
+        assert app.show.tracks[2].generator.params["lead_ms"] == 150.0
+    assert "lead_ms = 150.0" in show_path.read_text()
+
+
+@aio
+async def test_bug9_page_up_and_down_move_a_screenful_of_tracks(many_path: Path) -> None:
+    app = make_app(many_path)
+    async with app.run_test(size=(120, 20)) as pilot:
+        await settle(pilot)
+        page = app.timeline.page_tracks()
+        assert 1 < page < 12
+        await pilot.press("pagedown")
+        assert app.state.track == page and _track_on_screen(app)
+        await pilot.press("pagedown", "pagedown", "pagedown")
+        assert app.state.track == 11
+        await pilot.press("pageup")
+        assert app.state.track == 11 - page and _track_on_screen(app)
+
+
+@aio
+async def test_bug9_your_own_gestures_do_not_change_what_g_enter_inserts(show_path: Path) -> None:
+    from animatronic.tui.gestures import Gesture, save_gesture
+    from animatronic.show.model import Key
+
+    save_gesture(Gesture("aaa first", {"jaw": [Key(0.0, 0.0), Key(0.5, 0.4), Key(1.0, 0.0)]}), show_path.parent / "gestures")
+    app = make_app(show_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(pilot)
+        await pilot.press("down", "shift+right", "shift+right", "g", "enter")
+        await pilot.pause()
+        assert app.editor._undo[-1].label == "gesture 'nod' at 1.000 s"

@@ -499,6 +499,16 @@ class ShowEditor:
             raise EditError(f"track {tr0.name!r} has no generator")
         if value is not None and not _plain(value):
             raise EditError(f"parameter {name!r}: numbers, text, true/false, arrays and tables only")
+        if value is not None:
+            # The loader's check, now: a bad value is refused at once, and a number comes
+            # back as the parameter's own type (150 for a float parameter is 150.0).
+            from animatronic.show.generators import check_params
+
+            def fail(path: tuple, msg: str) -> EditError:
+                return EditError(f"{tr0.generator.kind}.{'.'.join(map(str, path))}: {msg}")  # type: ignore[union-attr]
+
+            value = check_params(tr0.generator.kind, {**tr0.generator.params, name: value}, fail=fail,
+                                 folder=self.show.folder)[name]
         with self.transaction(f"{tr0.generator.kind}.{name} on {tr0.name!r}") as tx:
             params = tx.track(ti).generator.params  # type: ignore[union-attr]
             if value is None:

@@ -7,6 +7,7 @@ from collections.abc import Callable, Sequence
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
+from textual.content import Content
 from textual.screen import ModalScreen
 from textual.widgets import Button, DataTable, Input, Label, OptionList, Select, Static
 from textual.widgets.option_list import Option
@@ -77,7 +78,9 @@ class _ChoiceScreen(ModalScreen[str]):
             yield Label(self.note)
             with Horizontal():
                 for keys, cid, label, variant in self.CHOICES:
-                    yield Button(f"{label} [{keys.split(',')[-1]}]", id=cid, variant=variant)  # type: ignore[arg-type]
+                    # The key hint in brackets must not be read as markup ("[r]" is a style).
+                    hint = "/".join("esc" if k == "escape" else k for k in keys.split(","))
+                    yield Button(Content(f"{label} [{hint}]"), id=cid, variant=variant)  # type: ignore[arg-type]
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         self.dismiss(event.button.id or self.CHOICES[-1][1])
@@ -91,8 +94,8 @@ class QuitScreen(_ChoiceScreen):
 
     DEFAULT_CSS = _DIALOG_CSS.format(name="QuitScreen")
     CHOICES = (
-        ("s", "save", "Save and quit", "primary"),
-        ("d", "discard", "Quit without saving", "error"),
+        ("s", "save", "Save, quit", "primary"),
+        ("d", "discard", "Don't save", "error"),
         ("c,escape", "cancel", "Cancel", "default"),
     )
 
@@ -105,8 +108,8 @@ class RecoveryScreen(_ChoiceScreen):
 
     DEFAULT_CSS = _DIALOG_CSS.format(name="RecoveryScreen")
     CHOICES = (
-        ("r", "restore", "Restore them", "primary"),
-        ("d", "discard", "Discard them", "error"),
+        ("r", "restore", "Restore", "primary"),
+        ("d", "discard", "Discard", "error"),
         ("k,escape", "keep", "Not now", "default"),
     )
 

@@ -218,16 +218,18 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
         self.follow_playhead()
         self.refresh()
 
-    def _whole_tracks(self, value: float) -> float:
-        # Whole tracks only: never half a track at the top of the track area.
-        snapped = round(value / ROW_H) * ROW_H
+    def _whole_tracks(self, value: float, current: float) -> float:
+        # Whole tracks only: never half a track at the top of the track area. A scroll of
+        # less than a track still moves one track, in its direction.
+        rows = value / ROW_H
+        snapped = (math.ceil(rows - 1e-9) if value > current else math.floor(rows + 1e-9)) * ROW_H
         return snapped if snapped <= self.max_scroll_y else math.floor(self.max_scroll_y / ROW_H) * ROW_H
 
     def validate_scroll_y(self, value: float) -> float:
-        return self._whole_tracks(super().validate_scroll_y(value))
+        return self._whole_tracks(super().validate_scroll_y(value), self.scroll_y)
 
     def validate_scroll_target_y(self, value: float) -> float:
-        return self._whole_tracks(super().validate_scroll_target_y(value))
+        return self._whole_tracks(super().validate_scroll_target_y(value), self.scroll_target_y)
 
     # -- reacting to the state -----------------------------------------------------------------
 
