@@ -95,7 +95,7 @@ def track_values(track: Track, t: np.ndarray, generated: np.ndarray | None = Non
         The generator's output on the same grid (ignored for tracks without one).
     """
     tk, vk, ek = track.key_arrays()
-    v = sample_keys(tk, vk, ek, t)
+    v = sample_keys(tk, vk, ek, t, track.key_handles())
     if track.generator is not None and generated is not None:
         v = v + generated
     return track.gain * v

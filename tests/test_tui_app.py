@@ -285,14 +285,23 @@ async def test_play_follows_the_audio_clock(show_path: Path) -> None:
     app = make_app(show_path)
     async with app.run_test(size=SIZE) as pilot:
         await settle(pilot)
+        # Every position the clock gives the UI, in order: the playhead must be the last one
+        # (not a count of ticks), whatever the load on the machine.
+        read: list[float] = []
+        position = app.transport.position
+
+        def recorded() -> float:
+            read.append(position())
+            return read[-1]
+
+        app.transport.position = recorded  # type: ignore[method-assign]
         t0 = time.monotonic()
         await pilot.press("space")  # (Pilot waits for an idle process; playback keeps it busy)
         assert app.transport.playing
         await pilot.pause(0.3)
-        ph, pos, wall = app.state.playhead, app.transport.position(), time.monotonic() - t0
-        # The playhead shows the audio clock (one tick behind at most), which runs at the
-        # wall clock's rate less the device's buffer lead.
-        assert 0.2 < ph <= wall + 0.03 and abs(ph - pos) < 0.05
+        ph, wall = app.state.playhead, time.monotonic() - t0
+        # The audio clock runs at the wall clock's rate less the device's buffer lead.
+        assert 0.2 < ph <= wall + 0.03 and ph == read[-1] and read == sorted(read)
         await pilot.press("space")
         p = app.transport.position()
         await pilot.pause(0.2)

@@ -90,11 +90,11 @@ async def test_bug5_a_burst_of_easing_keys_ends_where_slow_keys_do(show_path: Pa
         burst(app, "e", "e", "e", "e")
         await pilot.pause(0.3)
         await settle(pilot)
-        # smooth → ease-in → ease-out → step → linear, four steps of history and no more.
-        assert keys_of(app, 0)[1][2] == "linear"
+        # smooth → ease-in → ease-out → bezier → step, four steps of history and no more.
+        assert keys_of(app, 0)[1][2] == "step"
         assert [e.label for e in app.editor._undo] == [
-            "easing ease-in on 'jaw'", "easing ease-out on 'jaw'", "easing step on 'jaw'", "easing linear on 'jaw'"]
-        for ease in ["step", "ease-out", "ease-in", "smooth"]:
+            "easing ease-in on 'jaw'", "easing ease-out on 'jaw'", "easing bezier on 'jaw'", "easing step on 'jaw'"]
+        for ease in ["bezier", "ease-out", "ease-in", "smooth"]:
             await pilot.press("ctrl+z")
             await pilot.pause()
             assert keys_of(app, 0)[1][2] == ease

@@ -190,22 +190,30 @@ def test_refused_edits_change_nothing(editor: ShowEditor) -> None:
 
 
 def test_cycle_ease_goes_through_every_easing(editor: ShowEditor) -> None:
-    seen = [editor.cycle_ease(0, 0) for _ in range(5)]
-    assert seen == ["ease-in", "ease-out", "step", "linear", "smooth"]
+    seen = [editor.cycle_ease(0, 0) for _ in range(6)]
+    assert seen == ["ease-in", "ease-out", "bezier", "step", "linear", "smooth"]
+    assert editor.show.tracks[0].keys[0].handles is None  # handles only while bezier
 
 
 def test_generator_params_edit_and_undo(editor: ShowEditor) -> None:
-    editor.show.tracks.append(Track(name="gen jaw", control="jaw", generator=Generator("jaw", {"gain": 1.0})))
-    editor.set_generator_param(3, "gain", 1.5)
+    editor.show.tracks.append(Track(name="gen jaw", control="jaw", generator=Generator("jaw", {"release_ms": 30.0})))
+    editor.set_generator_param(3, "release_ms", 45)
     editor.set_generator_param(3, "attack_ms", 20)
-    assert editor.show.tracks[3].generator.params == {"gain": 1.5, "attack_ms": 20}
-    editor.set_generator_param(3, "gain", None)
-    assert editor.show.tracks[3].generator.params == {"attack_ms": 20}
+    # Checked as the loader checks them; numbers come back as the parameter's type.
+    assert editor.show.tracks[3].generator.params == {"release_ms": 45.0, "attack_ms": 20.0}
+    assert type(editor.show.tracks[3].generator.params["attack_ms"]) is float
+    editor.set_generator_param(3, "release_ms", None)
+    assert editor.show.tracks[3].generator.params == {"attack_ms": 20.0}
     editor.undo()
     editor.undo()
-    assert editor.show.tracks[3].generator.params == {"gain": 1.5}
+    assert editor.show.tracks[3].generator.params == {"release_ms": 45.0}
     with pytest.raises(EditError):
         editor.set_generator_param(3, "x", float("nan"))
+    with pytest.raises(EditError, match="did you mean 'attack_ms'|attack_ms"):
+        editor.set_generator_param(3, "atack_ms", 10)
+    with pytest.raises(EditError, match="attack_ms"):
+        editor.set_generator_param(3, "attack_ms", "fast")
+    assert editor.show.tracks[3].generator.params == {"release_ms": 45.0}
 
 
 def test_save_and_reload_after_edits_gives_the_same_show(editor: ShowEditor, tmp_path: Path) -> None:

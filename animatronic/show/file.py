@@ -150,8 +150,8 @@ def _keys(r: Reader, p: KeyPath, raw: Any, tr: Track, rig: Rig) -> list[Key]:
     prev = -math.inf
     for j, k in enumerate(r.array(p, raw)):
         kp = p + (j,)
-        if not isinstance(k, list) or not 2 <= len(k) <= 3:
-            raise r.error(kp, f"expected [time, value] or [time, value, easing], got {k!r}")
+        if not isinstance(k, list) or not 2 <= len(k) <= 4:
+            raise r.error(kp, f"expected [time, value] or [time, value, easing] or [time, value, \"bezier\", [x1, y1, x2, y2]], got {k!r}")
         kt = r.number(kp, k[0])
         if kt < 0:
             raise r.error(kp, f"keyframe time {kt:g} s is negative")
@@ -162,9 +162,33 @@ def _keys(r: Reader, p: KeyPath, raw: Any, tr: Track, rig: Rig) -> list[Key]:
         if not lo - 1e-9 <= kv <= hi + 1e-9:
             what = f"control {tr.control!r}" if tr.control else f"string {tr.string!r} (travel in mm)"
             raise r.error(kp, f"value {kv:g} is outside the range {lo:g}..{hi:g} of {what}")
-        ease = r.string(kp, k[2], choices=EASINGS, what="easing") if len(k) == 3 else "smooth"
-        out.append(Key(kt, kv, ease))  # type: ignore[arg-type]
+        ease = r.string(kp, k[2], choices=EASINGS, what="easing") if len(k) >= 3 else "smooth"
+        handles = read_handles(r, kp, k[3] if len(k) == 4 else None, ease)
+        out.append(Key(kt, kv, ease, handles))  # type: ignore[arg-type]
+    for j, (a, b) in enumerate(zip(out[:-1], out[1:])):
+        if a.handles is None:
+            continue
+        # The curve stays inside its control points: keep those inside the range.
+        for name, y in (("y1", a.handles[1]), ("y2", a.handles[3])):
+            cv = a.v + y * (b.v - a.v)
+            if not lo - 1e-9 <= cv <= hi + 1e-9:
+                raise r.error(p + (j,), f"bezier handle {name} = {y:g} takes the curve to {cv:g}, outside the range {lo:g}..{hi:g}")
     return out
+
+
+def read_handles(r: Reader, kp: KeyPath, raw: Any, ease: str) -> tuple[float, float, float, float] | None:
+    """``[x1, y1, x2, y2]`` of a bezier key (0 ≤ x ≤ 1), and only of a bezier key."""
+    if ease != "bezier":
+        if raw is not None:
+            raise r.error(kp, f"handles are for the bezier easing only (this key's easing is {ease!r})")
+        return None
+    if not isinstance(raw, list) or len(raw) != 4:
+        raise r.error(kp, f"a bezier key needs its handles: [time, value, \"bezier\", [x1, y1, x2, y2]], got {raw!r}")
+    x1, y1, x2, y2 = (r.number(kp, x) for x in raw)
+    for name, x in (("x1", x1), ("x2", x2)):
+        if not 0.0 <= x <= 1.0:
+            raise r.error(kp, f"bezier handle {name} = {x:g} must be within 0..1 (a fraction of the segment's duration)")
+    return (x1, y1, x2, y2)
 
 
 def located_error(show: Show, path: KeyPath, message: str) -> UserError:
@@ -204,7 +228,8 @@ def _structure(fs: FieldSpec, v: Any, like: Any) -> Any:
 def _keys_data(keys: list[Key], like: Any) -> list[list[Any]]:
     """``[t, v, easing]`` per key; where the file writes ``[t, v]`` for the default
     easing (smooth), such keys keep that short form."""
-    out: list[list[Any]] = [[float(k.t), float(k.v), k.ease] for k in keys]
+    out: list[list[Any]] = [[float(k.t), float(k.v), k.ease] + ([[float(h) for h in k.handles]] if k.handles else [])
+                            for k in keys]
     if not isinstance(like, list) or not like:
         return out
     short = {float(x[0]) for x in like if isinstance(x, list) and len(x) == 2 and isinstance(x[0], (int, float))}

@@ -29,9 +29,9 @@ __all__ = [
     "TICKS_PER_TURN",
 ]
 
-#: Segment easings, applied from a key to the next.
-EASINGS: tuple[str, ...] = ("step", "linear", "smooth", "ease-in", "ease-out")
-Easing = Literal["step", "linear", "smooth", "ease-in", "ease-out"]
+#: Segment easings, applied from a key to the next (``bezier`` with the key's handles).
+EASINGS: tuple[str, ...] = ("step", "linear", "smooth", "ease-in", "ease-out", "bezier")
+Easing = Literal["step", "linear", "smooth", "ease-in", "ease-out", "bezier"]
 
 #: Dynamixel X-series: 4096 positions per turn.
 TICKS_PER_TURN = 4096
@@ -40,11 +40,17 @@ TICKS_PER_TURN = 4096
 @dataclass
 class Key:
     """One keyframe: at time ``t`` (s) the track has value ``v``; ``ease`` shapes the
-    segment from this key to the next."""
+    segment from this key to the next.
+
+    ``handles`` (bezier only) are ``(x1, y1, x2, y2)`` as in CSS ``cubic-bezier``: x as a
+    fraction of the segment's duration (0..1), y of its change in value; written
+    ``[t, v, "bezier", [x1, y1, x2, y2]]`` in the show file.
+    """
 
     t: float
     v: float
     ease: Easing = "smooth"
+    handles: tuple[float, float, float, float] | None = None
 
 
 @dataclass
@@ -88,6 +94,14 @@ class Track:
         v = np.fromiter((k.v for k in self.keys), float, n)
         e = np.fromiter((EASINGS.index(k.ease) for k in self.keys), np.int8, n)
         return t, v, e
+
+    def key_handles(self) -> np.ndarray | None:
+        """Bezier handles per key, shape ``(n, 4)`` (NaN rows for other easings), or None
+        when no key is a bezier one."""
+        if not any(k.handles is not None for k in self.keys):
+            return None
+        nan = (math.nan,) * 4
+        return np.array([k.handles if k.handles is not None else nan for k in self.keys], float)
 
     def last_key_time(self) -> float:
         return self.keys[-1].t if self.keys else 0.0

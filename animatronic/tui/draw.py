@@ -3,8 +3,9 @@
 Every cell holds a braille character: 2 dot columns × 4 dot rows, so a row of ``h`` lines
 and ``w`` cells is a ``4h × 2w`` dot raster. A curve is drawn as its min/max *envelope*
 per dot column: exact at any zoom (a 1-hour show seen whole still shows every peak),
-because the envelope of a keyframe curve over a span is reached at the span's ends or at
-keys inside it (the easings never overshoot their keys).
+because the envelope of a keyframe curve over a span is reached at the span's ends, at
+keys inside it (the preset easings never overshoot their keys) or where a bezier segment
+turns (those points are worked out per curve).
 """
 
 from __future__ import annotations
@@ -13,10 +14,12 @@ import math
 
 import numpy as np
 
-from animatronic.curves import segment_coefficients
+from animatronic.curves import EASE_CODE, bezier_extrema, bezier_parameter, segment_coefficients
 from animatronic.show.model import Track
 
 __all__ = ["KeyCurve", "span_envelope", "key_envelope", "grid_envelope", "braille_rows", "ruler_step", "format_time", "ruler_text"]
+
+_BEZIER = EASE_CODE["bezier"]
 
 # Dot bit of braille cell (row 0..3, column 0..1): U+2800 + sum of bits.
 _BITS = np.array([[0x01, 0x08], [0x02, 0x10], [0x04, 0x20], [0x40, 0x80]], dtype=np.uint32)
@@ -63,27 +66,42 @@ class KeyCurve:
     :func:`animatronic.curves.sample_keys` works out every segment's cubic on each call;
     a view samples a few hundred points of a curve that may have 10^4 keys, so the
     coefficients are kept here and only the segments under the points are evaluated.
+    ``pt``/``pv`` are the points where the curve can turn (its keys, and the extremes
+    inside bezier segments), for drawing its exact envelope.
     """
 
-    def __init__(self, tk: np.ndarray, vk: np.ndarray, ek: np.ndarray) -> None:
+    def __init__(self, tk: np.ndarray, vk: np.ndarray, ek: np.ndarray, handles: np.ndarray | None = None) -> None:
         self.t = np.asarray(tk, float)
         self.v = np.asarray(vk, float)
+        ek = np.asarray(ek)
         n = len(self.t)
+        self.bezier: np.ndarray | None = None
+        self.pt, self.pv = self.t, self.v
         if n == 0:
             self.c = np.zeros((4, 1))
             self.t0 = np.zeros(1)
             self.inv = np.zeros(1)
             return
-        self.c = segment_coefficients(self.t, self.v, np.asarray(ek))
+        self.c = segment_coefficients(self.t, self.v, ek, handles)
         self.t0 = np.concatenate(([0.0], self.t))
         self.inv = np.zeros(n + 1)
         if n > 1:
             self.inv[1:n] = 1.0 / np.diff(self.t)
+        if handles is not None and n > 1 and (ek[:-1] == _BEZIER).any():
+            # Per segment: x1, x2 of a bezier one (NaN for the others).
+            self.bezier = np.full((2, n + 1), np.nan)
+            sel = np.flatnonzero(ek[:-1] == _BEZIER)
+            self.bezier[:, sel + 1] = handles[sel][:, [0, 2]].T
+            et, ev = bezier_extrema(self.t, self.v, ek, handles)
+            if len(et):
+                order = np.argsort(np.concatenate((self.t, et)), kind="stable")
+                self.pt = np.concatenate((self.t, et))[order]
+                self.pv = np.concatenate((self.v, ev))[order]
 
     @classmethod
     def of(cls, track: Track) -> KeyCurve:
         """The keyframe curve of a track."""
-        return cls(*track.key_arrays())
+        return cls(*track.key_arrays(), track.key_handles())
 
     def __len__(self) -> int:
         return len(self.t)
@@ -92,6 +110,12 @@ class KeyCurve:
         """The curve at times ``t`` (same values as ``sample_keys``)."""
         idx = np.searchsorted(self.t, t, side="right")
         u = (t - self.t0[idx]) * self.inv[idx]
+        if self.bezier is not None:
+            x1, x2 = self.bezier[0, idx], self.bezier[1, idx]
+            bez = ~np.isnan(x1)
+            if bez.any():
+                u = u.copy()
+                u[bez] = bezier_parameter(u[bez], x1[bez], x2[bez])
         c = self.c[:, idx]
         return ((c[3] * u + c[2]) * u + c[1]) * u + c[0]
 
@@ -112,7 +136,7 @@ def key_envelope(curve: KeyCurve, edges: np.ndarray, *, gain: float = 1.0) -> tu
         z = np.zeros(len(edges) - 1)
         return z, z.copy()
     s = curve.at(edges) * gain
-    return span_envelope(edges, s, curve.t, curve.v * gain)
+    return span_envelope(edges, s, curve.pt, curve.pv * gain)
 
 
 def grid_envelope(t0: float, rate: float, values: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

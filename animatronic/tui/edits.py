@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from animatronic.curves import sample_keys
+from animatronic.curves import DEFAULT_HANDLES, bezier_parameter, sample_keys
 from animatronic.rig import Rig
 from animatronic.show.model import EASINGS, Generator, Key, Show, Track
 from animatronic.show.schema import key_range, output_range
@@ -72,7 +72,7 @@ def clone_track(track: Track) -> Track:
 
     return replace(
         track,
-        keys=[Key(k.t, k.v, k.ease) for k in track.keys],
+        keys=[Key(k.t, k.v, k.ease, k.handles) for k in track.keys],
         generator=None if track.generator is None else Generator(track.generator.kind, copy.deepcopy(track.generator.params)),
     )
 
@@ -211,6 +211,9 @@ class ShowEditor:
         before = self.show.tracks
         tx = Transaction(before)
         yield tx
+        for tr in tx.tracks:
+            if id(tr) in tx._fresh:
+                _fit_handles(tr, self.rig)
         after = tx.tracks
         if after == before:
             return
@@ -247,7 +250,7 @@ class ShowEditor:
         """Value of a track's keyframe layer at time ``t`` (0 with no keys)."""
         tr = self.show.tracks[self._track_index(ti)]
         tk, vk, ek = tr.key_arrays()
-        return float(sample_keys(tk, vk, ek, np.array([t]))[0])
+        return float(sample_keys(tk, vk, ek, np.array([t]), tr.key_handles())[0])
 
     def _clamp_v(self, tr: Track, v: float) -> float:
         lo, hi = value_range(tr, self.rig)
@@ -279,7 +282,15 @@ class ShowEditor:
             if i < len(tr.keys) and abs(tr.keys[i].t - t) < MIN_KEY_GAP / 2:
                 tr.keys[i].v = vv
             else:
-                tr.keys.insert(i, Key(t, vv, ease))  # type: ignore[arg-type]
+                new = Key(t, vv, ease)  # type: ignore[arg-type]
+                prev = tr.keys[i - 1] if i > 0 else None
+                if prev is not None and prev.handles is not None and i < len(tr.keys):
+                    # Splitting a bezier segment: the two halves are the same curve.
+                    u = (t - prev.t) / (tr.keys[i].t - prev.t)
+                    prev.handles, new.handles = split_handles(prev.handles, u)
+                elif ease == "bezier":
+                    new.handles = DEFAULT_HANDLES
+                tr.keys.insert(i, new)
         return i
 
     def delete_key(self, ti: int, ki: int | None) -> Key:
@@ -392,7 +403,27 @@ class ShowEditor:
         with self.transaction(f"easing {ease} on {tr0.name!r}") as tx:
             tr = tx.track(ti)
             for i in idx:
-                tr.keys[i].ease = ease  # type: ignore[assignment]
+                k = tr.keys[i]
+                k.ease = ease  # type: ignore[assignment]
+                k.handles = (k.handles or DEFAULT_HANDLES) if ease == "bezier" else None
+
+    def set_handles(self, ti: int, ki: int | None, handles: Sequence[float]) -> tuple[float, float, float, float]:
+        """Give a key the bezier easing with these handles ``(x1, y1, x2, y2)``.
+
+        x is kept within 0..1 (time never runs backwards); y so that the curve stays in
+        the track's range (its control points inside it). Returns the handles set.
+        """
+        ti = self._track_index(ti)
+        tr0 = self.show.tracks[ti]
+        ki = self._key_index(tr0, ki)
+        if len(handles) != 4 or not all(np.isfinite(h) for h in handles):
+            raise EditError("bezier handles are four numbers: x1 y1 x2 y2 (x within 0..1)")
+        x1, y1, x2, y2 = (round(float(h), 4) + 0.0 for h in handles)
+        with self.transaction(f"bezier handles on {tr0.name!r}") as tx:
+            k = tx.track(ti).keys[ki]
+            k.ease = "bezier"
+            k.handles = (min(max(x1, 0.0), 1.0), y1, min(max(x2, 0.0), 1.0), y2)
+        return self.show.tracks[ti].keys[ki].handles  # type: ignore[return-value]
 
     def cycle_ease_keys(self, ti: int, kis: Sequence[int], current: int) -> str:
         """The easing after key ``current``'s, for all of ``kis``; returns it."""
@@ -410,7 +441,7 @@ class ShowEditor:
         if not keys:
             raise EditError("nothing to paste: copy keys first (ctrl+c)")
         t0 = round_t(t0)
-        placed = [Key(round_t(t0 + k.t), k.v, k.ease) for k in keys]
+        placed = [Key(round_t(t0 + k.t), k.v, k.ease, k.handles) for k in keys]
         with self.transaction(f"{label} {len(keys)} key{'s' * (len(keys) != 1)} at {t0:.3f} s on {self.show.tracks[ti].name!r}") as tx:
             tr = tx.track(ti)
             _replace_span(tr, placed[0].t, placed[-1].t, placed, self)
@@ -554,8 +585,8 @@ class ShowEditor:
                 tr = tx.track(idx)
                 tk, vk, ek = tr.key_arrays()
                 gt = np.array([t0 + k.t for k in gkeys])
-                base = np.zeros(len(gt)) if gesture.absolute else span_base(tk, vk, ek, t0, t1, gt)
-                new = [Key(round_t(t), self._clamp_v(tr, b + k.v), k.ease) for t, b, k in zip(gt, base, gkeys)]
+                base = np.zeros(len(gt)) if gesture.absolute else span_base(tk, vk, ek, t0, t1, gt, tr.key_handles())
+                new = [Key(round_t(t), self._clamp_v(tr, b + k.v), k.ease, k.handles) for t, b, k in zip(gt, base, gkeys)]
                 _replace_span(tr, t0, t1, new, self)
                 touched.append(idx)
         return touched
@@ -574,7 +605,7 @@ class ShowEditor:
 
 def _replace_span(tr: Track, t0: float, t1: float, keys: Sequence[Key], ed: ShowEditor) -> None:
     kept = [k for k in tr.keys if not (t0 - 1e-9 <= k.t <= t1 + 1e-9)]
-    merged = sorted([*kept, *(Key(round_t(k.t), ed._clamp_v(tr, k.v), k.ease) for k in keys)], key=lambda k: k.t)
+    merged = sorted([*kept, *(Key(round_t(k.t), ed._clamp_v(tr, k.v), k.ease, k.handles) for k in keys)], key=lambda k: k.t)
     # Keys closer than the saved resolution: the later one wins.
     out: list[Key] = []
     for k in merged:
@@ -591,15 +622,61 @@ def copy_keys(track: Track, kis: Sequence[int]) -> list[Key]:
     if not idx:
         return []
     t0 = track.keys[idx[0]].t
-    return [Key(round_t(track.keys[i].t - t0), track.keys[i].v, track.keys[i].ease) for i in idx]
+    return [Key(round_t(track.keys[i].t - t0), track.keys[i].v, track.keys[i].ease, track.keys[i].handles) for i in idx]
 
 
-def span_base(tk: np.ndarray, vk: np.ndarray, ek: np.ndarray, t0: float, t1: float, t: np.ndarray) -> np.ndarray:
+def span_base(
+    tk: np.ndarray, vk: np.ndarray, ek: np.ndarray, t0: float, t1: float, t: np.ndarray, handles: np.ndarray | None = None
+) -> np.ndarray:
     """The straight line from a curve's value at ``t0`` to its value at ``t1``, at times ``t``."""
-    b0, b1 = sample_keys(tk, vk, ek, np.array([t0, t1]))
+    b0, b1 = sample_keys(tk, vk, ek, np.array([t0, t1]), handles)
     if t1 <= t0:
         return np.full(len(t), b0)
     return b0 + (b1 - b0) * (np.asarray(t) - t0) / (t1 - t0)
+
+
+def split_handles(h: tuple[float, float, float, float], u: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Handles of the two halves of a bezier segment cut at its local time ``u``: together
+    they draw the same curve (de Casteljau), each normalised to its own span."""
+    x1, y1, x2, y2 = h
+    s = float(bezier_parameter(np.array([u]), np.array([x1]), np.array([x2]))[0])
+
+    def lerp(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:
+        return a[0] + (b[0] - a[0]) * s, a[1] + (b[1] - a[1]) * s
+
+    p0, p1, p2, p3 = (0.0, 0.0), (x1, y1), (x2, y2), (1.0, 1.0)
+    q0, q1, q2 = lerp(p0, p1), lerp(p1, p2), lerp(p2, p3)
+    r0, r1 = lerp(q0, q1), lerp(q1, q2)
+    m = lerp(r0, r1)
+
+    def norm(a: float, lo: float, span: float) -> float:
+        return round((a - lo) / span, 4) + 0.0 if abs(span) > 1e-9 else 0.0
+
+    left = (norm(q0[0], 0, m[0]), norm(q0[1], 0, m[1]), norm(r0[0], 0, m[0]), norm(r0[1], 0, m[1]))
+    right = (norm(r1[0], m[0], 1 - m[0]), norm(r1[1], m[1], 1 - m[1]), norm(q2[0], m[0], 1 - m[0]), norm(q2[1], m[1], 1 - m[1]))
+    clip = lambda hh: (min(max(hh[0], 0.0), 1.0), hh[1], min(max(hh[2], 0.0), 1.0), hh[3])  # noqa: E731
+    return clip(left), clip(right)
+
+
+def _fit_handles(tr: Track, rig: Rig) -> None:
+    """Keep every bezier segment of a track inside its range: the curve lies within its
+    control points, so each control value ``v0 + y (v1 − v0)`` is kept in the range."""
+    if not any(k.handles is not None for k in tr.keys):
+        return
+    lo, hi = value_range(tr, rig)
+    for a, b in zip(tr.keys[:-1], tr.keys[1:]):
+        if a.handles is None:
+            continue
+        dv = b.v - a.v
+        if abs(dv) < 1e-12:
+            continue
+        ya, yb = sorted(((lo - a.v) / dv, (hi - a.v) / dv))
+        x1, y1, x2, y2 = a.handles
+        fitted = (x1, min(max(y1, ya), yb), x2, min(max(y2, ya), yb))
+        if fitted != a.handles:
+            a.handles = fitted
+    if tr.keys and tr.keys[-1].handles is not None and tr.keys[-1].ease != "bezier":
+        tr.keys[-1].handles = None
 
 
 def _split_target(target: str) -> tuple[str | None, str | None]:

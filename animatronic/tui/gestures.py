@@ -25,6 +25,7 @@ from animatronic.curves import sample_keys
 from animatronic.errors import UserError
 from animatronic.fileio import atomic_write_text
 from animatronic.rig import Rig
+from animatronic.show.file import read_handles
 from animatronic.show.model import EASINGS, Key, Show
 from animatronic.tui.edits import span_base
 from animatronic.validate import Reader, parse_toml
@@ -148,15 +149,15 @@ def load_gesture(path: str | os.PathLike[str]) -> Gesture:
         prev = -1.0
         keys = []
         for j, k in enumerate(r.array(kp, raw)):
-            if not isinstance(k, list) or not 2 <= len(k) <= 3:
+            if not isinstance(k, list) or not 2 <= len(k) <= 4:
                 raise r.error(kp + (j,), f"expected [time, value] or [time, value, easing], got {k!r}")
             t = r.number(kp + (j,), k[0], lo=0)
             if t <= prev:
                 raise r.error(kp + (j,), f"time {t:g} s is not after the previous key")
             prev = t
             v = r.number(kp + (j,), k[1])
-            ease = r.string(kp + (j,), k[2], choices=EASINGS, what="easing") if len(k) == 3 else "smooth"
-            keys.append(Key(t, v, ease))  # type: ignore[arg-type]
+            ease = r.string(kp + (j,), k[2], choices=EASINGS, what="easing") if len(k) >= 3 else "smooth"
+            keys.append(Key(t, v, ease, read_handles(r, kp + (j,), k[3] if len(k) == 4 else None, ease)))  # type: ignore[arg-type]
         if not keys:
             raise r.error(kp, "a part needs at least one key")
         parts[target] = keys
@@ -197,7 +198,8 @@ def dumps_gesture(g: Gesture) -> str:
     doc.add(tomlkit.comment(f'Per control (or "string X"): [time s from the insertion point, {what}, easing].'))
     parts = tomlkit.table()
     for target, keys in g.parts.items():
-        parts[target] = keys_array([[float(k.t), float(k.v), k.ease] for k in keys])
+        parts[target] = keys_array([[float(k.t), float(k.v), k.ease] + ([[float(h) for h in k.handles]] if k.handles else [])
+                                    for k in keys])
     doc["parts"] = parts
     return tomlkit.dumps(doc)
 
@@ -285,21 +287,22 @@ def capture_gesture(
         inside = (tk >= t0 - 1e-9) & (tk <= t1 + 1e-9)
         if not inside.any():
             continue
-        by_target.setdefault(tr.target, []).append((tk, vk, ek, inside))
+        by_target.setdefault(tr.target, []).append((tk, vk, ek, inside, tr.key_handles()))
     if not by_target:
         raise UserError(f"no keyframes between {t0:.3f} and {t1:.3f} s to make a gesture from")
     parts: dict[str, list[Key]] = {}
     for target, items in by_target.items():
-        times = np.unique(np.round(np.concatenate([[t0, t1], *(tk[m] for tk, _, _, m in items)]), 3))
+        times = np.unique(np.round(np.concatenate([[t0, t1], *(tk[m] for tk, _, _, m, _ in items)]), 3))
         times = times[(times >= t0 - 1e-9) & (times <= t1 + 1e-9)]
         total = np.zeros_like(times)
-        ease: dict[float, str] = {}
-        for tk, vk, ek, m in items:
-            total += sample_keys(tk, vk, ek, times) - span_base(tk, vk, ek, t0, t1, times)
-            for t, e in zip(np.round(tk[m], 3), ek[m]):
-                ease.setdefault(float(t), EASINGS[int(e)])
+        ease: dict[float, tuple[str, tuple | None]] = {}
+        for tk, vk, ek, m, hk in items:
+            total += sample_keys(tk, vk, ek, times, hk) - span_base(tk, vk, ek, t0, t1, times, hk)
+            for i in np.flatnonzero(m):
+                h = None if hk is None or np.isnan(hk[i, 0]) else tuple(float(x) for x in hk[i])
+                ease.setdefault(float(np.round(tk[i], 3)), (EASINGS[int(ek[i])], h))
         parts[target] = [
-            Key(round(float(t - t0), 3), round(float(v), 4) + 0.0, ease.get(float(t), "smooth"))  # type: ignore[arg-type]
+            Key(round(float(t - t0), 3), round(float(v), 4) + 0.0, *ease.get(float(t), ("smooth", None)))  # type: ignore[arg-type]
             for t, v in zip(times, total)
         ]
     return Gesture(name.strip(), parts, description)

@@ -74,7 +74,7 @@ class Inspector(VerticalScroll):
 
     class Changed(Message):
         """``field`` is ``track.name``, ``track.gain``, ``key.t``, ``key.v``, ``key.ease``,
-        ``gen.<param>`` or ``gen+`` (a new ``name = value``)."""
+        ``key.h`` (bezier handles), ``gen.<param>`` or ``gen+`` (a new ``name = value``)."""
 
         def __init__(self, field: str, value: str) -> None:
             super().__init__()
@@ -130,6 +130,8 @@ class Inspector(VerticalScroll):
         yield Input(id="key-v")
         yield Label("easing to the next key")
         yield Select([(e, e) for e in EASINGS], allow_blank=True, prompt="(no keyframe)", id="key-ease")
+        yield Label("bezier handles x1 y1 x2 y2")
+        yield Input(placeholder="e.g. 0.42 0 0.58 1", id="key-h")
         yield Static("", classes="section", id="gen-title")
         yield Vertical(id="gen-params")
 
@@ -155,7 +157,7 @@ class Inspector(VerticalScroll):
         if tr is None:
             self.query_one("#track-title", Static).update("Track: none")
             info.update("add a track with a")
-            for wid in ("track-name", "track-gain", "key-t", "key-v"):
+            for wid in ("track-name", "track-gain", "key-t", "key-v", "key-h"):
                 self._set(wid, "")
             self._show_generator(None, note)
             return
@@ -174,6 +176,7 @@ class Inspector(VerticalScroll):
                 f"{picked} keys selected: time and value keys move them all" if picked > 1 else "")
             self._set("key-t", f"{k.t:.3f}")
             self._set("key-v", f"{k.v:.4f}".rstrip("0").rstrip("."))
+            self._set("key-h", "" if k.handles is None else " ".join(f"{h:g}" for h in k.handles))
             # Showing a value is not choosing one: no Changed message (it would arrive
             # later, when the selection may have moved on, and be taken for an edit).
             with ease.prevent(Select.Changed):
@@ -185,6 +188,7 @@ class Inspector(VerticalScroll):
             self.query_one("#key-info", Static).update("k adds one at the playhead")
             self._set("key-t", "")
             self._set("key-v", "")
+            self._set("key-h", "")
             with ease.prevent(Select.Changed):
                 ease.clear()
             ease.disabled = True

@@ -613,6 +613,12 @@ class MainScreen(EditorState):
                         self.notify(f"value {val:g} is outside {lo:g}..{hi:g}: clamped", severity="warning")
             elif f == "key.ease":
                 self.edit(ed.set_ease_keys, ti, self.selection(), v)
+            elif f == "key.h":
+                nums = v.replace(",", " ").replace("[", " ").replace("]", " ").split()
+                handles = [parse_number(x, "bezier handle") for x in nums]
+                if len(handles) != 4:
+                    raise ValueError("bezier handles are four numbers: x1 y1 x2 y2 (x within 0..1)")
+                self.edit(ed.set_handles, ti, ki, handles)
             elif f.startswith("gen."):
                 self.edit(ed.set_generator_param, ti, f[4:], parse_value(v) if v.strip() else None)
             elif f == "gen+":
