@@ -106,7 +106,6 @@ def sim_rig(show_path: Path, *, positions: dict[int, int] | None = None, ids=IDS
     from animatronic.pipeline import render_show
     from animatronic.playback.clock import FakeTimer
     from animatronic.playback.player import bus_frames
-    from animatronic.render import channels_for
     from animatronic.servo.dynamixel import DynamixelBus
     from animatronic.servo.sim import SimServer, SimServo
     from animatronic.servo.simport import SimPort
@@ -116,9 +115,8 @@ def sim_rig(show_path: Path, *, positions: dict[int, int] | None = None, ids=IDS
     timer = FakeTimer()
     server = SimServer([SimServo(i, position=pos.get(i, 2048)) for i in ids])
     show, rig = load_show(show_path)
-    channels = channels_for(show, rig)
     bus = DynamixelBus("sim")
     bus.attach(SimPort(server, timer), now=timer.now)
     fr = bus_frames(show, rig, render_show(show, rig).frames, bus.units)
-    missing = bus.configure(channels, speeds=fr.speeds, watchdog_ms=watchdog_ms)
+    missing = bus.configure(fr.servos, speeds=fr.speeds, watchdog_ms=watchdog_ms)
     return Rig(timer, server, bus, fr, missing)
