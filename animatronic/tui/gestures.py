@@ -25,6 +25,7 @@ from animatronic.curves import sample_keys
 from animatronic.errors import UserError
 from animatronic.fileio import atomic_write_text
 from animatronic.rig import Rig
+from animatronic.show.file import read_handles
 from animatronic.show.model import EASINGS, Key, Show
 from animatronic.tui.edits import span_base
 from animatronic.validate import Reader, parse_toml
@@ -39,6 +40,9 @@ __all__ = [
     "save_gesture",
     "gesture_library",
     "capture_gesture",
+    "CLIPBOARD",
+    "save_clipboard",
+    "load_clipboard",
 ]
 
 GESTURE_FORMAT = "animatronic-gesture/1"
@@ -66,6 +70,8 @@ class Gesture:
     description: str = ""
     builtin: bool = False
     path: Path | None = field(default=None, compare=False)
+    #: Values are the keys' own values, not offsets on the curve (the clipboard).
+    absolute: bool = False
 
     @property
     def duration(self) -> float:
@@ -130,7 +136,8 @@ def load_gesture(path: str | os.PathLike[str]) -> Gesture:
         raise UserError(f"cannot read gesture file: {exc}", file=p) from None
     data = parse_toml(text, file=p)
     r = Reader(data, file=p, text=text)
-    r.check_keys((), data, ["format", "name", "description", "parts"], required=["format", "name", "parts"])
+    r.check_keys((), data, ["format", "name", "description", "values", "parts"], required=["format", "name", "parts"])
+    values = r.string(("values",), data.get("values", "offsets"), choices=("offsets", "absolute"), what="values")
     if data["format"] != GESTURE_FORMAT:
         raise r.error(("format",), f"expected {GESTURE_FORMAT!r}, got {data['format']!r}")
     name = r.string(("name",), data["name"]).strip()
@@ -142,21 +149,21 @@ def load_gesture(path: str | os.PathLike[str]) -> Gesture:
         prev = -1.0
         keys = []
         for j, k in enumerate(r.array(kp, raw)):
-            if not isinstance(k, list) or not 2 <= len(k) <= 3:
+            if not isinstance(k, list) or not 2 <= len(k) <= 4:
                 raise r.error(kp + (j,), f"expected [time, value] or [time, value, easing], got {k!r}")
             t = r.number(kp + (j,), k[0], lo=0)
             if t <= prev:
                 raise r.error(kp + (j,), f"time {t:g} s is not after the previous key")
             prev = t
             v = r.number(kp + (j,), k[1])
-            ease = r.string(kp + (j,), k[2], choices=EASINGS, what="easing") if len(k) == 3 else "smooth"
-            keys.append(Key(t, v, ease))  # type: ignore[arg-type]
+            ease = r.string(kp + (j,), k[2], choices=EASINGS, what="easing") if len(k) >= 3 else "smooth"
+            keys.append(Key(t, v, ease, read_handles(r, kp + (j,), k[3] if len(k) == 4 else None, ease)))  # type: ignore[arg-type]
         if not keys:
             raise r.error(kp, "a part needs at least one key")
         parts[target] = keys
     if not parts:
         raise r.error(("parts",), "a gesture needs at least one part")
-    return Gesture(name, parts, r.string(("description",), data.get("description", "")), path=p)
+    return Gesture(name, parts, r.string(("description",), data.get("description", "")), path=p, absolute=values == "absolute")
 
 
 def load_user_gestures(folder: Path | None = None) -> tuple[list[Gesture], list[UserError]]:
@@ -184,11 +191,15 @@ def dumps_gesture(g: Gesture) -> str:
     doc["format"] = GESTURE_FORMAT
     doc["name"] = g.name
     doc["description"] = g.description
+    if g.absolute:
+        doc["values"] = "absolute"
     doc.add(tomlkit.nl())
-    doc.add(tomlkit.comment('Per control (or "string X"): [time s from the insertion point, offset, easing].'))
+    what = "value" if g.absolute else "offset"
+    doc.add(tomlkit.comment(f'Per control (or "string X"): [time s from the insertion point, {what}, easing].'))
     parts = tomlkit.table()
     for target, keys in g.parts.items():
-        parts[target] = keys_array([[float(k.t), float(k.v), k.ease] for k in keys])
+        parts[target] = keys_array([[float(k.t), float(k.v), k.ease] + ([[float(h) for h in k.handles]] if k.handles else [])
+                                    for k in keys])
     doc["parts"] = parts
     return tomlkit.dumps(doc)
 
@@ -220,9 +231,33 @@ def save_gesture(g: Gesture, folder: Path | None = None, *, overwrite: bool = Fa
 
 
 def gesture_library(rig: Rig, folder: Path | None = None) -> tuple[list[Gesture], list[UserError]]:
-    """Built-in and user gestures that this rig can perform (user gestures first)."""
+    """Built-in and user gestures that this rig can perform.
+
+    The built-in ones come first, always in the same order, so that saving a gesture of
+    your own never changes which one a key (``g enter``) inserts; the clipboard is last.
+    """
     user, errors = load_user_gestures(folder)
-    return [g for g in [*user, *builtin_gestures()] if g.usable(rig)], errors
+    user.sort(key=lambda g: (g.name == CLIPBOARD, g.name.lower()))
+    return [g for g in [*builtin_gestures(), *user] if g.usable(rig)], errors
+
+
+#: Name (and file stem) of the clipboard: copied keys, shared by every show and session.
+CLIPBOARD = "clipboard"
+
+
+def save_clipboard(target: str, keys: Sequence[Key], folder: Path | None = None) -> Path:
+    """Put copied keys (times from 0, their own values) in the gesture library's clipboard."""
+    g = Gesture(CLIPBOARD, {target: list(keys)}, "keys copied with ctrl+c (ctrl+v pastes them)", absolute=True)
+    return save_gesture(g, folder, overwrite=True)
+
+
+def load_clipboard(folder: Path | None = None) -> Gesture | None:
+    """The clipboard of the gesture library, or None (also when it cannot be read)."""
+    path = (folder or gesture_dir()) / f"{CLIPBOARD}.gesture"
+    try:
+        return load_gesture(path) if path.exists() else None
+    except UserError:
+        return None
 
 
 def capture_gesture(
@@ -252,21 +287,22 @@ def capture_gesture(
         inside = (tk >= t0 - 1e-9) & (tk <= t1 + 1e-9)
         if not inside.any():
             continue
-        by_target.setdefault(tr.target, []).append((tk, vk, ek, inside))
+        by_target.setdefault(tr.target, []).append((tk, vk, ek, inside, tr.key_handles()))
     if not by_target:
         raise UserError(f"no keyframes between {t0:.3f} and {t1:.3f} s to make a gesture from")
     parts: dict[str, list[Key]] = {}
     for target, items in by_target.items():
-        times = np.unique(np.round(np.concatenate([[t0, t1], *(tk[m] for tk, _, _, m in items)]), 3))
+        times = np.unique(np.round(np.concatenate([[t0, t1], *(tk[m] for tk, _, _, m, _ in items)]), 3))
         times = times[(times >= t0 - 1e-9) & (times <= t1 + 1e-9)]
         total = np.zeros_like(times)
-        ease: dict[float, str] = {}
-        for tk, vk, ek, m in items:
-            total += sample_keys(tk, vk, ek, times) - span_base(tk, vk, ek, t0, t1, times)
-            for t, e in zip(np.round(tk[m], 3), ek[m]):
-                ease.setdefault(float(t), EASINGS[int(e)])
+        ease: dict[float, tuple[str, tuple | None]] = {}
+        for tk, vk, ek, m, hk in items:
+            total += sample_keys(tk, vk, ek, times, hk) - span_base(tk, vk, ek, t0, t1, times, hk)
+            for i in np.flatnonzero(m):
+                h = None if hk is None or np.isnan(hk[i, 0]) else tuple(float(x) for x in hk[i])
+                ease.setdefault(float(np.round(tk[i], 3)), (EASINGS[int(ek[i])], h))
         parts[target] = [
-            Key(round(float(t - t0), 3), round(float(v), 4) + 0.0, ease.get(float(t), "smooth"))  # type: ignore[arg-type]
+            Key(round(float(t - t0), 3), round(float(v), 4) + 0.0, *ease.get(float(t), ("smooth", None)))  # type: ignore[arg-type]
             for t, v in zip(times, total)
         ]
     return Gesture(name.strip(), parts, description)
