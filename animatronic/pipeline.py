@@ -1,22 +1,33 @@
-"""The one way from a show to frames: duration, generated tracks, render.
+"""The one way from a show to frames in any unit: duration, generated tracks, render,
+unit conversion.
 
 Commands (``render``, ``check``, ``info``, ``play``, the editor, ``simulate``) call
-:func:`render_show` instead of wiring the stages themselves, so every one of them sees the
-same frames.
+:func:`render_show` (and :meth:`RenderResult.in_units`) instead of wiring the stages
+themselves, so every one of them sees the same frames.
+
+Layers: the pipeline sits above the core (show, rig, curves, render) and the audio
+layer: it is what joins a show to the audio's features and the generators (pure
+functions of features and parameters). Long analyses report progress through the
+``progress`` callback; drawing it is the command's business.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from animatronic.errors import ShowWarning, UserError
+from animatronic.render import Frames, Units, channels_for, frame_times, render, to_units
 from animatronic.rig import Rig
-from animatronic.render import Frames, frame_times, render
-from animatronic.show.model import Show
+from animatronic.show.file import generator_params, located_error
+from animatronic.show.model import Channel, Show
 
-__all__ = ["show_duration", "audio_warnings", "generated_values", "render_show", "RenderResult"]
+__all__ = ["show_duration", "audio_warnings", "generated_values", "render_show", "RenderResult", "channels_for", "Progress"]
+
+#: ``progress(seconds_done, seconds_total)`` while the audio is analysed.
+Progress = Callable[[float, float], None]
 
 
 def show_duration(show: Show) -> float:
@@ -61,36 +72,119 @@ def audio_warnings(show: Show) -> list[ShowWarning]:
     return []
 
 
-def generated_values(show: Show, rig: Rig, t: np.ndarray) -> dict[str, np.ndarray]:
-    """Generator output of every generated, unmuted track on the time grid ``t``."""
-    tracks = [tr for tr in show.tracks if tr.generator is not None and not tr.mute]
-    if not tracks:
-        return {}
-    # Imported here: librosa and numba take a second to import, and most commands never need them.
-    from animatronic.audio.generators import generate_tracks
+def generated_values(show: Show, rig: Rig, t: np.ndarray, *, progress: Progress | None = None) -> dict[str, np.ndarray]:
+    """Generator output of every generated, unmuted track of ``show`` on the frame grid ``t``.
 
-    return generate_tracks(show, rig, t)
+    Parameters
+    ----------
+    show : Show
+    rig : Rig
+    t : np.ndarray, shape=(n,)
+        Frame times in seconds (``i / rate``).
+    progress : callable, optional
+        ``progress(seconds_done, seconds_total)`` while the audio is analysed (cache miss).
+
+    Returns
+    -------
+    dict of str to np.ndarray, shape=(n,)
+        Track name → values in the track's control units (a raw-string track gets
+        millimetres: the 0..1 gesture times the string's travel).
+
+    Raises
+    ------
+    UserError
+        A bad generator kind or parameter (naming ``tracks[i].generator.<param>``), or
+        missing / unreadable audio.
+    """
+    jobs = [(i, tr, generator_params(show, i)) for i, tr in enumerate(show.tracks) if tr.generator is not None and not tr.mute]
+    if not jobs:
+        return {}
+    path = show.audio_path()
+    if path is None:
+        raise located_error(show, ("tracks", jobs[0][0], "generator"), f"track {jobs[0][1].name!r} is generated from audio, but the show has no [audio] path")
+    # Imported here: librosa and numba take a second to import, and most commands never need them.
+    from animatronic.audio.cache import cached_features
+    from animatronic.audio.generators import GENERATORS, mouth_classes, on_grid
+
+    try:
+        features = cached_features(path, progress=progress)
+    except UserError as exc:
+        raise UserError(exc.message, file=exc.file or path, where=exc.where or f"audio.path = {show.audio!r}", line=exc.line) from None
+
+    classes: dict[str, np.ndarray] = {}
+    out: dict[str, np.ndarray] = {}
+    for i, tr, params in jobs:
+        assert tr.generator is not None
+        source = str(params.get("phonemes", "features"))
+        if source not in classes:
+            try:
+                classes[source] = mouth_classes(features, source, folder=show.folder, audio=path, progress=progress)
+            except UserError as exc:
+                raise UserError(exc.message, file=exc.file or show.path, where=exc.where or f"tracks[{i}].generator.phonemes", line=exc.line) from None
+        values = GENERATORS[tr.generator.kind].func(features, params, classes[source])
+        v = on_grid(values, features, t, params["lead_ms"])
+        if tr.string is not None:
+            v = np.clip(v, 0.0, None) * rig.strings[tr.string].travel_mm
+        out[tr.name] = v
+    return out
 
 
 @dataclass
 class RenderResult:
+    """A rendered show.
+
+    Attributes
+    ----------
+    frames : Frames
+        Pulls in mm per string.
+    duration : float
+    warnings : list of ShowWarning
+        Audio hash, keys past the end, travel/speed/force limits.
+    channels : list of Channel
+        One per rig string, in rig order (the show's, or a default one).
+    """
+
     frames: Frames
     duration: float
     warnings: list[ShowWarning] = field(default_factory=list)
+    channels: list[Channel] = field(default_factory=list)
+
+    def in_units(self, units: Units, *, start: float | None = None, end: float | None = None) -> tuple[Frames, np.ndarray, list[ShowWarning]]:
+        """The frames from ``start`` to ``end`` (s) in a servo unit.
+
+        Returns
+        -------
+        frames : Frames
+            The span's frames (mm).
+        values : np.ndarray, shape=(n, n_strings)
+            In ``units`` (see :func:`animatronic.render.to_units`).
+        warnings : list of ShowWarning
+            Positions clamped to a channel's limits.
+        """
+        frames = self.frames.slice(start, end) if start is not None or end is not None else self.frames
+        values, warnings = to_units(frames, self.channels, units)
+        return frames, values, warnings
 
 
-def render_show(show: Show, rig: Rig, *, rate: float | None = None, check_hash: bool = True) -> RenderResult:
+def render_show(
+    show: Show, rig: Rig, *, rate: float | None = None, check_hash: bool = True, progress: Progress | None = None
+) -> RenderResult:
     """Render a loaded show: duration → generators → frames.
+
+    Parameters
+    ----------
+    progress : callable, optional
+        ``progress(seconds_done, seconds_total)`` while the audio is analysed.
 
     Returns
     -------
     RenderResult
-        The frames and every warning (audio hash, limits).
+        The frames, every warning (audio hash, limits) and the channels.
     """
     duration = show_duration(show)
     rate = float(rate or show.rate)
     t = frame_times(duration, rate)
-    gen = generated_values(show, rig, t)
+    gen = generated_values(show, rig, t, progress=progress)
     frames = render(show, rig, duration=duration, rate=rate, generated=gen)
     late = [
         ShowWarning(f"track {tr.name!r} has keys after the end of the show ({tr.last_key_time():.2f} s > {duration:.2f} s); "
@@ -98,4 +192,4 @@ def render_show(show: Show, rig: Rig, *, rate: float | None = None, check_hash: 
         for tr in show.tracks if tr.last_key_time() > duration + 1e-9
     ]
     warnings = (audio_warnings(show) if check_hash else []) + late + frames.warnings
-    return RenderResult(frames=frames, duration=duration, warnings=warnings)
+    return RenderResult(frames=frames, duration=duration, warnings=warnings, channels=channels_for(show, rig))

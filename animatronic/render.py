@@ -26,9 +26,10 @@ from animatronic.curves import sample_keys
 from animatronic.errors import ShowWarning
 from animatronic.rig import Rig
 from animatronic.show.model import Channel, Show, Track
-from animatronic.spans import describe_spans, runs
+from animatronic.signal import limit_in_place, runs
+from animatronic.spans import describe_spans
 
-__all__ = ["Frames", "Units", "UNITS", "frame_times", "track_values", "render", "to_units", "channels_for", "rate_limit"]
+__all__ = ["Frames", "Units", "UNITS", "frame_times", "track_values", "render", "to_units", "channels_for"]
 
 Units = Literal["mm", "ticks", "us", "deg"]
 UNITS: tuple[str, ...] = ("mm", "ticks", "us", "deg")
@@ -107,50 +108,6 @@ def channels_for(show: Show, rig: Rig) -> list[Channel]:
     for i, sid in enumerate(rig.strings):
         out.append(show.channels.get(sid) or Channel(string=sid, id=i + 1))
     return out
-
-
-def rate_limit(x: np.ndarray, max_step: np.ndarray) -> np.ndarray:
-    """Limit how fast each column may change per frame.
-
-    Parameters
-    ----------
-    x : np.ndarray, shape=(n, k)
-    max_step : np.ndarray, shape=(k,)
-        Largest change per frame (``max speed / rate``).
-
-    Returns
-    -------
-    np.ndarray, shape=(n, k)
-        ``y[0] = x[0]``, ``y[i] = y[i-1] + clip(x[i] - y[i-1], -step, step)``.
-    """
-    rows = np.ascontiguousarray(np.asarray(x, dtype=float).T)
-    step = np.asarray(max_step, dtype=float)
-    for j in range(rows.shape[0]):
-        _kernel()(rows[j], float(step[j]))
-    return rows.T.copy()
-
-
-_KERNEL = None
-
-
-def _kernel():
-    # A rate limiter is a recursion, so it cannot be a numpy expression; numba compiles it
-    # once (cached on disk) instead of a Python loop over frames.
-    global _KERNEL
-    if _KERNEL is None:
-        import numba
-
-        @numba.njit(cache=True, nogil=True)
-        def kernel(y, step):  # pragma: no cover - compiled
-            for i in range(1, y.shape[0]):
-                d = y[i] - y[i - 1]
-                if d > step:
-                    y[i] = y[i - 1] + step
-                elif d < -step:
-                    y[i] = y[i - 1] - step
-
-        _KERNEL = kernel
-    return _KERNEL
 
 
 def render(
@@ -259,12 +216,13 @@ def render(
             f"{limit:g} mm/s, at {describe_spans(t[1:], spans)}; slowed down",
             kind="speed", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1]]),
         ))
-        _kernel()(pulls[j], limit / rate)
+        limit_in_place(pulls[j], limit / rate)
 
     # Force: the paper's spring model on what is actually pulled.
+    forces = rig.tension(pulls.T).T
     for j, sid in enumerate(ids):
         spec = rig.strings[sid]
-        force = spec.preload_n + spec.stiffness_n_per_mm * pulls[j]
+        force = forces[j]
         strong = force > spec.max_force_n + 1e-9
         if not strong.any():
             continue

@@ -4,23 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["runs", "describe_spans"]
-
-
-def runs(mask: np.ndarray) -> np.ndarray:
-    """Start and stop (exclusive) indices of every run of True.
-
-    Parameters
-    ----------
-    mask : np.ndarray of bool, shape=(n,)
-
-    Returns
-    -------
-    np.ndarray of int, shape=(n_runs, 2)
-    """
-    m = np.concatenate(([False], np.asarray(mask, dtype=bool), [False]))
-    edges = np.flatnonzero(m[1:] != m[:-1])
-    return edges.reshape(-1, 2)
+__all__ = ["describe_spans"]
 
 
 def describe_spans(t: np.ndarray, spans: np.ndarray, *, most: int = 3) -> str:

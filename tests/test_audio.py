@@ -54,7 +54,7 @@ def test_jaw_follows_espeak_phonemes(voice, which):
 
 
 def test_lead_moves_the_jaw_earlier(speech_a, tmp_path):
-    from animatronic.audio.generators import _on_grid
+    from animatronic.audio.generators import on_grid as _on_grid
 
     f = features_from_array(speech_a.samples, speech_a.samplerate)
     jaw = jaw_of(f)

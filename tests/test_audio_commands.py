@@ -171,7 +171,7 @@ def test_rhubarb_tsv_drives_the_jaw(tmp_path, audio, speech):
     show, rig = load_show(show_path)
     assert show.track("jaw").generator.params["phonemes"] == "voice.tsv"
     show.track("jaw").generator.params["lead_ms"] = 0.0
-    from animatronic.audio.generators import generate_tracks
+    from animatronic.pipeline import generated_values as generate_tracks
 
     t = np.arange(int(speech.duration * 100) + 1) / 100
     jaw = generate_tracks(show, rig, t)["jaw"]

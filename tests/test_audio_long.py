@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from animatronic.audio.progress import AnalysisProgress
+from animatronic.commands.progress import AnalysisProgress
 
 from audio_truth import TEXT_A, speak
 

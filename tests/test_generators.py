@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from animatronic.audio.features import features_from_array
-from animatronic.audio.generators import GENERATORS, generate_tracks, run_generator
+from animatronic.audio.generators import GENERATORS, run_generator
 from animatronic.errors import UserError
+from animatronic.pipeline import generated_values as generate_tracks
 from animatronic.pipeline import render_show
 from animatronic.show import load_show
 

@@ -10,7 +10,8 @@ import pytest
 from animatronic.csvout import format_csv, time_decimals
 from animatronic.pipeline import render_show
 from animatronic.rig import load_rig
-from animatronic.render import channels_for, frame_times, rate_limit, render, to_units
+from animatronic.render import channels_for, frame_times, render, to_units
+from animatronic.signal import rate_limit
 from animatronic.show import Channel, Key, Show, Track
 
 RIG = load_rig("head")

@@ -40,6 +40,7 @@ from functools import lru_cache
 import numpy as np
 
 from animatronic.audio.load import ANALYSIS_SR, Progress, stream_audio
+from animatronic.signal import runs as _runs  # start/end (exclusive) of the runs of True, shape=(k, 2)
 
 __all__ = [
     "FEATURE_RATE",
@@ -236,12 +237,6 @@ def _raw_features(blocks, *, block: int = _BLOCK) -> tuple[dict[str, np.ndarray]
 
 
 # -- whole-file features -----------------------------------------------------------------
-
-
-def _runs(mask: np.ndarray) -> np.ndarray:
-    """Start/end (exclusive) of the runs of True, shape=(k, 2)."""
-    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
-    return np.column_stack((np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
 def _fill_short(mask: np.ndarray, value: bool, shorter_than: int) -> np.ndarray:

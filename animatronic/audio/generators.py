@@ -23,7 +23,6 @@ parameters (random choices come from ``seed``).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,12 +33,17 @@ import numpy as np
 from animatronic.audio.features import Features
 from animatronic.audio.mouth import CLASSES, CLOSED, NARROW
 from animatronic.errors import UserError
-from animatronic.rig import Rig
-from animatronic.show.file import located_error
-from animatronic.show.generators import GENERATOR_SCHEMAS, GeneratorSchema, Param, check_params
-from animatronic.show.model import Show, Track
+from animatronic.show.generators import GENERATOR_SCHEMAS, GeneratorSchema, Param
+from animatronic.signal import follow, one_pole, paint, rate_limit, runs
 
-__all__ = ["Param", "GeneratorSpec", "GENERATORS", "DEFAULT_KINDS", "generate_tracks", "run_generator", "resolve_params", "mouth_classes"]
+__all__ = ["Param", "GeneratorSpec", "GENERATORS", "DEFAULT_KINDS", "run_generator", "on_grid", "mouth_classes", "Progress"]
+
+Progress = Callable[[float, float], None]
+
+#: A generator: ``func(features, params, classes)`` → values on the feature grid,
+#: shape=(len(features),). ``params`` are checked and complete (defaults filled in);
+#: ``classes`` are the per-frame mouth classes (only the jaw uses them).
+GeneratorFunc = Callable[[Features, Mapping[str, Any], np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -48,7 +52,7 @@ class GeneratorSpec:
     :mod:`animatronic.show.generators`, where the show loader checks them) and its code."""
 
     schema: GeneratorSchema
-    func: Callable[["_Context", dict[str, Any]], np.ndarray]
+    func: GeneratorFunc
 
     @property
     def kind(self) -> str:
@@ -74,59 +78,7 @@ class GeneratorSpec:
         return self.schema.defaults()
 
 
-@dataclass
-class _Context:
-    features: Features
-    show: Show
-    where: str  # key path of the generator, for messages
-    progress: Any = None
-
-
 # -- small signal tools --------------------------------------------------------------------
-
-
-_FOLLOW = None
-
-
-def _follow(x: np.ndarray, up: float, down: float) -> np.ndarray:
-    """Attack/release smoothing: a one-pole filter whose coefficient is ``up`` while the
-    input rises above the output and ``down`` while it falls (a recursion: numba)."""
-    global _FOLLOW
-    if _FOLLOW is None:
-        import numba
-
-        @numba.njit(cache=True, nogil=True)
-        def follow(x, up, down):  # pragma: no cover - compiled
-            y = np.empty_like(x)
-            if len(x) == 0:
-                return y
-            y[0] = x[0]
-            for i in range(1, len(x)):
-                a = up if x[i] > y[i - 1] else down
-                y[i] = y[i - 1] + a * (x[i] - y[i - 1])
-            return y
-
-        _FOLLOW = follow
-    return _FOLLOW(np.ascontiguousarray(x, dtype=np.float64), float(up), float(down))
-
-
-def _coef(ms: float, rate: float) -> float:
-    """One-pole coefficient for a time constant in ms (1 = no smoothing)."""
-    return 1.0 if ms <= 0 else 1.0 - math.exp(-1000.0 / (ms * rate))
-
-
-def _runs(mask: np.ndarray) -> np.ndarray:
-    from animatronic.audio.features import _runs as runs
-
-    return runs(mask)
-
-
-def _paint(n: int, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """Boolean mask that is True on ``[starts[k], ends[k])`` for every k."""
-    delta = np.zeros(n + 1, np.int64)
-    np.add.at(delta, np.clip(starts, 0, n), 1)
-    np.add.at(delta, np.clip(ends, 0, n), -1)
-    return np.cumsum(delta[:-1]) > 0
 
 
 def _pulses(n: int, at: np.ndarray, heights: np.ndarray, rise: int, fall: int) -> np.ndarray:
@@ -192,9 +144,12 @@ def _rng(seed: int, kind: str) -> np.random.Generator:
 # -- mouth classes from the chosen source -----------------------------------------------------
 
 
-def mouth_classes(features: Features, source: str, *, show: Show | None = None, where: str = "", progress=None) -> np.ndarray:
-    """Per-frame mouth classes from ``source``: ``"features"``, ``"pocketsphinx"`` or the
-    path of a Rhubarb TSV / Audacity label file (relative to the show's folder).
+def mouth_classes(
+    features: Features, source: str, *, folder: Path = Path("."), audio: Path | None = None, progress: Progress | None = None
+) -> np.ndarray:
+    """Per-frame mouth classes from ``source``: ``"features"``, ``"pocketsphinx"`` (phone
+    recognition on ``audio``) or the path of a Rhubarb TSV / Audacity label file (relative
+    to ``folder``).
 
     Returns
     -------
@@ -209,12 +164,11 @@ def mouth_classes(features: Features, source: str, *, show: Show | None = None, 
     if source == "pocketsphinx":
         from animatronic.audio.cache import cached_phones
 
-        if show is None or show.audio_path() is None:
-            raise UserError("pocketsphinx needs the show's audio file", where=where)
-        starts, ends, phones = cached_phones(show.audio_path(), progress=progress)
+        if audio is None:
+            raise UserError("pocketsphinx needs the show's audio file")
+        starts, ends, phones = cached_phones(audio, progress=progress)
         cls = np.array([phone_class(p) if phone_class(p) is not None else 0 for p in phones], np.int8)
         return intervals_to_frames(starts, ends, cls, n=n, rate=features.rate)
-    folder = show.folder if show is not None else Path(".")
     p = Path(source)
     starts, ends, cls = read_label_file(p if p.is_absolute() else folder / p)
     return intervals_to_frames(starts, ends, cls, n=n, rate=features.rate)
@@ -223,10 +177,8 @@ def mouth_classes(features: Features, source: str, *, show: Show | None = None, 
 # -- the generators ----------------------------------------------------------------------
 
 
-def _jaw(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
-    f = ctx.features
+def _jaw(f: Features, p: Mapping[str, Any], cls: np.ndarray) -> np.ndarray:
     rate = f.rate
-    cls = mouth_classes(f, p["phonemes"], show=ctx.show, where=ctx.where + ".phonemes", progress=ctx.progress)
     table = np.array([p["openness"][c] for c in CLASSES])
     base = table[cls]
     # Vowels: the class's opening blended with the F1-like estimate, which grades it.
@@ -240,24 +192,21 @@ def _jaw(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
     # Lip closures: every closure lasts at least min_closed_ms, extended backwards from
     # its release (the closure before a plosive release is what the eye looks for).
     closed = cls == CLOSED
-    runs = _runs(closed)
+    spans = runs(closed)
     hold = int(round(p["min_closed_ms"] * rate / 1000.0))
-    if len(runs) and hold > 0:
-        short = runs[(runs[:, 1] - runs[:, 0]) < hold]
-        closed |= _paint(len(closed), short[:, 1] - hold, short[:, 1])
+    if len(spans) and hold > 0:
+        short = spans[(spans[:, 1] - spans[:, 0]) < hold]
+        closed |= paint(len(closed), short[:, 1] - hold, short[:, 1])
     target = np.where(closed, table[CLOSED], target)
 
-    y = _follow(target, _coef(p["attack_ms"], rate), _coef(p["release_ms"], rate))
+    y = follow(target, one_pole(p["attack_ms"], rate), one_pole(p["release_ms"], rate))
     y = np.where(closed, np.minimum(y, table[CLOSED]), y)
     if p["max_speed"] > 0:
-        from animatronic.render import rate_limit
-
         y = rate_limit(y[:, None], np.array([p["max_speed"] / rate]))[:, 0]
     return np.clip(y, 0.0, 1.0)
 
 
-def _nod(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
-    f = ctx.features
+def _nod(f: Features, p: Mapping[str, Any], cls: np.ndarray) -> np.ndarray:
     rate = f.rate
     n = len(f)
     strength = np.where((f["nucleus"] > 0) & (f["stress"] >= p["threshold"]), f["stress"], 0.0)
@@ -266,8 +215,7 @@ def _nod(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
     return _pulses(n, at, h, int(p["rise_ms"] * rate / 1000), int(p["fall_ms"] * rate / 1000))
 
 
-def _brow(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
-    f = ctx.features
+def _brow(f: Features, p: Mapping[str, Any], cls: np.ndarray) -> np.ndarray:
     rate = f.rate
     n = len(f)
     st = _semitones(f["f0_hz"])
@@ -299,8 +247,7 @@ def _phrase_ends(f: Features) -> tuple[np.ndarray, np.ndarray]:
     return ends, resume
 
 
-def _tilt(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
-    f = ctx.features
+def _tilt(f: Features, p: Mapping[str, Any], cls: np.ndarray) -> np.ndarray:
     rate = f.rate
     n = len(f)
     ends, resume = _phrase_ends(f)
@@ -322,8 +269,7 @@ def _tilt(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
     return np.clip(_smooth(target, p["move_ms"], rate), -1.0, 1.0)
 
 
-def _turn(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
-    f = ctx.features
+def _turn(f: Features, p: Mapping[str, Any], cls: np.ndarray) -> np.ndarray:
     rate = f.rate
     n = len(f)
     ends, _ = _phrase_ends(f)
@@ -338,14 +284,13 @@ def _turn(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
     return np.clip(_smooth(target, p["move_ms"], rate), -1.0, 1.0)
 
 
-def _breath(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
-    f = ctx.features
+def _breath(f: Features, p: Mapping[str, Any], cls: np.ndarray) -> np.ndarray:
     rate = f.rate
     n = len(f)
     quiet = f["speech"] <= 0
-    runs = _runs(quiet)
+    spans = runs(quiet)
     need = int(p["min_pause_ms"] * rate / 1000)
-    long_runs = runs[(runs[:, 1] - runs[:, 0]) >= need] if len(runs) else runs
+    long_runs = spans[(spans[:, 1] - spans[:, 0]) >= need] if len(spans) else spans
     # Inside each long pause: ramp up from its start and down to its end over fade_ms,
     # so breathing never jumps when the voice starts again.
     window = np.zeros(n)
@@ -361,7 +306,7 @@ def _breath(ctx: _Context, p: dict[str, Any]) -> np.ndarray:
     return np.clip(p["amount"] * window * wave, 0.0, 1.0)
 
 
-_FUNCS: dict[str, Callable[[_Context, dict[str, Any]], np.ndarray]] = {
+_FUNCS: dict[str, GeneratorFunc] = {
     "jaw": _jaw, "nod": _nod, "brow": _brow, "tilt": _tilt, "turn": _turn, "breath": _breath,
 }
 GENERATORS: dict[str, GeneratorSpec] = {kind: GeneratorSpec(GENERATOR_SCHEMAS[kind], f) for kind, f in _FUNCS.items()}
@@ -370,37 +315,13 @@ GENERATORS: dict[str, GeneratorSpec] = {kind: GeneratorSpec(GENERATOR_SCHEMAS[ki
 DEFAULT_KINDS: tuple[str, ...] = ("jaw", "nod", "brow", "tilt", "turn", "breath")
 
 
-# -- validation ------------------------------------------------------------------------
-
-
-def _error(show: Show, path: tuple[str | int, ...], message: str) -> UserError:
-    return located_error(show, path, message)
-
-
-def resolve_params(show: Show, index: int, track: Track) -> tuple[GeneratorSpec, dict[str, Any]]:
-    """Check a track's generator and fill in the defaults.
-
-    The loader has checked the file's parameters already; this checks them again for
-    shows changed in memory (``regen --set``, the editor).
-
-    Raises
-    ------
-    UserError
-        Unknown kind or parameter, wrong type, out of range; naming the show file and
-        ``tracks[i].generator.<param>``.
-    """
-    gen = track.generator
-    assert gen is not None
-    base: tuple[str | int, ...] = ("tracks", index, "generator")
-    params = check_params(gen.kind, gen.params, fail=lambda sub, msg: _error(show, base + sub, msg), folder=show.folder)
-    return GENERATORS[gen.kind], params
-
-
 # -- running ---------------------------------------------------------------------------
 
 
-def run_generator(kind: str, features: Features, params: Mapping[str, Any] | None = None, *, show: Show | None = None) -> np.ndarray:
-    """Values of one generator on the feature grid, before ``lead_ms`` (for tests and plots).
+def run_generator(
+    kind: str, features: Features, params: Mapping[str, Any] | None = None, *, classes: np.ndarray | None = None
+) -> np.ndarray:
+    """Values of one generator on the feature grid, before ``lead_ms``.
 
     Parameters
     ----------
@@ -408,7 +329,10 @@ def run_generator(kind: str, features: Features, params: Mapping[str, Any] | Non
         A key of :data:`GENERATORS`.
     features : Features
     params : mapping, optional
-        Overrides of the defaults (not validated: use :func:`resolve_params` for user input).
+        Overrides of the defaults (not validated here: the show loader and
+        :func:`animatronic.show.generators.check_params` do that for user input).
+    classes : np.ndarray, shape=(len(features),), optional
+        Mouth classes per frame (default: from the features).
 
     Returns
     -------
@@ -418,74 +342,19 @@ def run_generator(kind: str, features: Features, params: Mapping[str, Any] | Non
     p = spec.defaults()
     for k, v in (params or {}).items():
         p[k] = {**p[k], **v} if isinstance(p.get(k), dict) else v
-    return spec.func(_Context(features=features, show=show or Show(), where=kind), p)
+    if classes is None:
+        classes = mouth_classes(features, "features") if kind == "jaw" else np.zeros(len(features), np.int8)
+    return spec.func(features, p, classes)
 
 
-def _on_grid(values: np.ndarray, features: Features, t: np.ndarray, lead_ms: float) -> np.ndarray:
-    """Sample feature-grid values at ``t + lead`` (linear); 0 (rest) past either end."""
+def on_grid(values: np.ndarray, features: Features, t: np.ndarray, lead_ms: float) -> np.ndarray:
+    """Sample feature-grid values at ``t + lead`` (linear); 0 (rest) past either end.
+
+    Returns
+    -------
+    np.ndarray, shape=(len(t),)
+    """
     ft = features.t
     if len(ft) == 0:
         return np.zeros(len(t))
     return np.interp(np.asarray(t, float) + lead_ms / 1000.0, ft, values, left=values[0], right=0.0)
-
-
-def generate_tracks(show: Show, rig: Rig, t: np.ndarray, *, progress=None) -> dict[str, np.ndarray]:
-    """Generator output of every generated, unmuted track of ``show`` on the frame grid ``t``.
-
-    Parameters
-    ----------
-    show : Show
-    rig : Rig
-    t : np.ndarray, shape=(n,)
-        Frame times in seconds (``i / rate``).
-    progress : callable, optional
-        ``progress(seconds_done, seconds_total)`` while the audio is analysed (cache miss).
-
-    Returns
-    -------
-    dict of str to np.ndarray, shape=(n,)
-        Track name → values in the track's control units (a raw-string track gets
-        millimetres: the 0..1 gesture times the string's travel).
-
-    Raises
-    ------
-    UserError
-        A bad generator kind or parameter (naming ``tracks[i].generator.<param>``), or
-        missing / unreadable audio.
-    """
-    jobs = [(i, tr) for i, tr in enumerate(show.tracks) if tr.generator is not None and not tr.mute]
-    if not jobs:
-        return {}
-    resolved = [(i, tr, *resolve_params(show, i, tr)) for i, tr in jobs]
-    path = show.audio_path()
-    if path is None:
-        raise _error(show, ("tracks", jobs[0][0], "generator"), f"track {jobs[0][1].name!r} is generated from audio, but the show has no [audio] path")
-    from animatronic.audio.cache import cached_features
-
-    from animatronic.audio.progress import AnalysisProgress
-
-    with AnalysisProgress(f"analysing {path.name}", min_total=120.0) if progress is None else _nullcontext(progress) as bar:
-        try:
-            features = cached_features(path, progress=bar)
-        except UserError as exc:
-            raise UserError(exc.message, file=exc.file or path, where=exc.where or f"audio.path = {show.audio!r}", line=exc.line) from None
-
-    out: dict[str, np.ndarray] = {}
-    for i, tr, spec, params in resolved:
-        ctx = _Context(features=features, show=show, where=f"tracks[{i}].generator", progress=progress)
-        v = _on_grid(spec.func(ctx, params), features, t, params["lead_ms"])
-        if tr.string is not None:
-            v = np.clip(v, 0.0, None) * rig.strings[tr.string].travel_mm
-        out[tr.name] = v
-    return out
-
-
-class _nullcontext:
-    def __init__(self, value: Any) -> None:
-        self.value = value
-
-    def __enter__(self) -> Any:
-        return self.value
-
-    def __exit__(self, *exc: object) -> None:
-        return None

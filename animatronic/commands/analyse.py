@@ -114,7 +114,10 @@ def run(args: argparse.Namespace) -> int:
         from animatronic.show import load_show
 
         show, rig = load_show(args.show)
-        result = render_show(show, rig)
+        from animatronic.commands.progress import render_progress
+
+        with render_progress(show) as bar:
+            result = render_show(show, rig, progress=bar)
         print_warnings(w for w in result.warnings if w.kind == "hash")
         frames, duration = result.frames, result.duration
 

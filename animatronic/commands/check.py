@@ -24,13 +24,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from animatronic.commands.progress import render_progress
     from animatronic.pipeline import render_show
-    from animatronic.render import channels_for, to_units
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
-    result = render_show(show, rig)
-    _, unit_warnings = to_units(result.frames, channels_for(show, rig), "ticks")
+    with render_progress(show) as bar:
+        result = render_show(show, rig, progress=bar)
+    _, _, unit_warnings = result.in_units("ticks")
     warnings = result.warnings + unit_warnings
     n = print_warnings(warnings, file=None)
     tracks = len(show.tracks)

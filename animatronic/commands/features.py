@@ -51,7 +51,6 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.csvout import save_csv
     from animatronic.errors import ShowWarning
     from animatronic.fileio import check_output_path
-    from animatronic.show.model import Show
 
     audio = Path(args.audio)
     to_stdout = args.output == "-"
@@ -62,8 +61,7 @@ def run(args: argparse.Namespace) -> int:
     check_audio(audio)
     source = args.phonemes
     features = _analyse(audio, "pocketsphinx" if source == "pocketsphinx" else "features", use_cache=not args.no_cache)
-    pseudo = Show(audio=str(audio.resolve()))
-    classes = mouth_classes(features, source, show=pseudo)
+    classes = mouth_classes(features, source, audio=audio.resolve())
     print_warnings(ShowWarning(m, kind="audio") for m in features.warnings)
 
     header = ["time_s", *COLUMNS, "mouth_class"]

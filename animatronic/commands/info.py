@@ -27,15 +27,15 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
+    from animatronic.commands.progress import render_progress
     from animatronic.pipeline import render_show
-    from animatronic.render import channels_for, to_units
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
-    result = render_show(show, rig)
-    frames = result.frames
-    channels = channels_for(show, rig)
-    ticks, unit_warnings = to_units(frames, channels, "ticks")
+    with render_progress(show) as bar:
+        result = render_show(show, rig, progress=bar)
+    frames, ticks, unit_warnings = result.in_units("ticks")
+    channels = result.channels
     console = Console(highlight=False)
     if not console.is_terminal:
         console.width = max(console.width, 120)

@@ -147,7 +147,7 @@ def _w(message: str):
 
 def _analyse(audio_path: Path, phonemes: str, *, use_cache: bool):
     from animatronic.audio.cache import cached_features, cached_phones
-    from animatronic.audio.progress import AnalysisProgress
+    from animatronic.commands.progress import AnalysisProgress
 
     with AnalysisProgress(f"analysing {audio_path.name}") as bar:
         features = cached_features(audio_path, progress=bar, use_cache=use_cache)
@@ -207,7 +207,8 @@ def write_plot(out: str, show, rig, result) -> None:
     import numpy as np
 
     from animatronic.audio.cache import cached_features
-    from animatronic.audio.generators import mouth_classes, resolve_params
+    from animatronic.audio.generators import mouth_classes
+    from animatronic.show.file import generator_params
     from animatronic.audio.plot import plot_tracks
     from animatronic.fileio import check_output_path
 
@@ -220,8 +221,8 @@ def write_plot(out: str, show, rig, result) -> None:
         if tr.control is not None and tr.control in frames.controls and tr.control not in tracks:
             tracks[tr.control] = frames.controls[tr.control]
         if tr.generator is not None and tr.generator.kind == "jaw" and classes is None:
-            _, params = resolve_params(show, i, tr)
-            classes = mouth_classes(features, params["phonemes"], show=show)
+            params = generator_params(show, i)
+            classes = mouth_classes(features, params["phonemes"], folder=show.folder, audio=show.audio_path())
     speech = np.flatnonzero(features["speech"] > 0)
     start = float(speech[0] / features.rate) if len(speech) else 0.0
     zoom = (max(0.0, start - 0.3), min(features.duration, start + 6.0)) if features.duration > 8.0 else None

@@ -71,7 +71,6 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.pipeline import render_show
     from animatronic.playback.audio import Transport, load_audio
     from animatronic.playback.player import Player, bus_frames
-    from animatronic.render import channels_for
     from animatronic.servo import EXIT_FAULT, BusError, make_bus
     from animatronic.show import load_show
 
@@ -80,7 +79,10 @@ def run(args: argparse.Namespace) -> int:
     if args.log:
         protect = tuple(p for p in (Path(args.show), show.audio_path()) if p is not None)
         log_path = check_output_path(args.log, protect=protect)
-    result = render_show(show, rig, rate=args.rate)
+    from animatronic.commands.progress import render_progress
+
+    with render_progress(show) as bar:
+        result = render_show(show, rig, rate=args.rate, progress=bar)
     check_span(args.start, args.end, result.duration, file=args.show)
     at = args.start or 0.0
     lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0
@@ -98,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         for w in transport.warnings:
             print(f"warning: {w}", file=err)
 
-    channels = channels_for(show, rig)
+    channels = result.channels
     spec = args.port or show.bus.port
     bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=channels)
     try:

@@ -53,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from animatronic.audio.generators import GENERATORS, resolve_params
+    from animatronic.show.file import generator_params
+    from animatronic.show.generators import GENERATOR_SCHEMAS as GENERATORS
     from animatronic.audio.load import audio_hash, check_audio
     from animatronic.commands.common import print_warnings
     from animatronic.commands.new import _analyse, relative_to, write_plot
@@ -117,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     # Check every generator now: a bad --set value must not reach the file.
     for i, tr in enumerate(show.tracks):
         if tr.generator is not None:
-            resolve_params(show, i, tr)
+            generator_params(show, i)
 
     new_hash = audio_hash(show.audio_path())
     if new_hash != show.audio_sha256:

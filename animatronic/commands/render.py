@@ -40,8 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from animatronic.csvout import save_csv, time_decimals
     from animatronic.fileio import check_output_path
+    from animatronic.commands.progress import render_progress
     from animatronic.pipeline import render_show
-    from animatronic.render import channels_for, to_units
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
@@ -49,10 +49,10 @@ def run(args: argparse.Namespace) -> int:
     if not to_stdout:
         protect = tuple(p for p in (Path(args.show), show.audio_path()) if p is not None)
         out = check_output_path(args.output, protect=protect)
-    result = render_show(show, rig, rate=args.rate)
+    with render_progress(show) as bar:
+        result = render_show(show, rig, rate=args.rate, progress=bar)
     check_span(args.start, args.end, result.duration, file=args.show)
-    frames = result.frames.slice(args.start, args.end)
-    values, unit_warnings = to_units(frames, channels_for(show, rig), args.units)
+    frames, values, unit_warnings = result.in_units(args.units, start=args.start, end=args.end)
     print_warnings(result.warnings + unit_warnings)
 
     decimals = {"mm": 4, "ticks": 0, "us": 2, "deg": 3}[args.units]

@@ -90,7 +90,10 @@ def run(args: argparse.Namespace) -> int:
             print("warning: --audio: no ffmpeg program found (install the imageio-ffmpeg package or "
                   "Debian's ffmpeg); writing the video without sound", file=sys.stderr)
 
-    result = render_show(show, rig)
+    from animatronic.commands.progress import render_progress
+
+    with render_progress(show) as bar:
+        result = render_show(show, rig, progress=bar)
     print_warnings(result.warnings)
     n = int(result.duration * args.fps + 1e-9) + 1
     with progress_bar(f"simulate {out.name}", total=n, quiet=args.quiet) as advance:

@@ -27,7 +27,7 @@ from animatronic.validate import KeyPath, Reader, format_path, parse_toml
 
 __all__ = [
     "SHOW_FORMAT", "load_show", "loads_show", "save_show", "dumps_show", "show_to_dict", "show_from_dict",
-    "track_to_dict", "TrackTextCache", "located_error", "updated_text",
+    "track_to_dict", "TrackTextCache", "located_error", "updated_text", "generator_params",
 ]
 
 SHOW_FORMAT = "animatronic-show/1"
@@ -165,6 +165,25 @@ def _keys(r: Reader, p: KeyPath, raw: Any, tr: Track, rig: Rig) -> list[Key]:
         ease = r.string(kp, k[2], choices=EASINGS, what="easing") if len(k) == 3 else "smooth"
         out.append(Key(kt, kv, ease))  # type: ignore[arg-type]
     return out
+
+
+def generator_params(show: Show, index: int) -> dict[str, Any]:
+    """The checked parameters of track ``index``'s generator, defaults filled in.
+
+    The loader checked the file already; this checks again for a show changed in memory
+    (``regen --set``, the editor).
+
+    Raises
+    ------
+    UserError
+        Unknown kind or parameter, wrong type, out of range, naming the show file, the
+        line and ``tracks[i].generator.<param>``.
+    """
+    gen = show.tracks[index].generator
+    if gen is None:
+        raise ValueError(f"track {show.tracks[index].name!r} has no generator")
+    base: KeyPath = ("tracks", index, "generator")
+    return check_params(gen.kind, gen.params, fail=lambda sub, msg: located_error(show, base + sub, msg), folder=show.folder)
 
 
 def located_error(show: Show, path: KeyPath, message: str) -> UserError:

@@ -37,9 +37,9 @@ class ParamInfo:
 
 def generator_params(kind: str) -> list[ParamInfo]:
     """Every parameter of a generator kind with its default ([] if unknown here)."""
-    from animatronic.audio.generators import GENERATORS
+    from animatronic.show.generators import GENERATOR_SCHEMAS
 
-    spec = GENERATORS.get(kind)
+    spec = GENERATOR_SCHEMAS.get(kind)
     if spec is None:
         return []
     return [ParamInfo(p.name, p.default, p.help) for p in spec.params]
@@ -55,15 +55,16 @@ def mouth_band(show: Show, *, progress: Progress | None = None) -> MouthBand | N
     from animatronic.audio.mouth import CLASSES
 
     features = cached_features(path, progress=progress)
-    codes = np.asarray(mouth_classes(features, "features", show=show), np.int8)
+    codes = np.asarray(mouth_classes(features, "features"), np.int8)
     return MouthBand(t=np.arange(len(codes)) / features.rate, codes=codes, names=CLASSES, colors=MOUTH_COLORS)
 
 
 def generate(show: Show, rig: Rig, t: np.ndarray, *, progress: Progress | None = None) -> dict[str, np.ndarray]:
     """Generator output of the show's generated tracks on the grid ``t``.
 
-    The same computation as :func:`animatronic.pipeline.render_show` uses.
+    The pipeline's own computation (:func:`animatronic.pipeline.generated_values`, what
+    :func:`animatronic.pipeline.render_show` uses).
     """
-    from animatronic.audio.generators import generate_tracks
+    from animatronic.pipeline import generated_values
 
-    return generate_tracks(show, rig, t, progress=progress or (lambda done, total: None))
+    return generated_values(show, rig, t, progress=progress or (lambda done, total: None))

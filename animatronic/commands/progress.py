@@ -1,11 +1,15 @@
-"""A rich progress bar for long analyses, on stderr and only on a terminal."""
+"""A rich progress bar for long analyses, on stderr and only on a terminal.
+
+The command layer draws progress; the layers below report it through a
+``progress(done, total)`` callback (see :mod:`animatronic.pipeline`).
+"""
 
 from __future__ import annotations
 
 import sys
 from typing import Any
 
-__all__ = ["AnalysisProgress"]
+__all__ = ["AnalysisProgress", "render_progress"]
 
 
 class AnalysisProgress:
@@ -56,3 +60,11 @@ class AnalysisProgress:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def render_progress(show: Any) -> AnalysisProgress:
+    """The bar a command shows while a show's audio is analysed for its generated tracks
+    (only for long audio that is not in the cache: shorter analyses are over before a
+    bar is seen)."""
+    path = show.audio_path()
+    return AnalysisProgress(f"analysing {path.name if path is not None else 'audio'}", min_total=120.0)
