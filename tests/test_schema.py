@@ -290,3 +290,20 @@ def test_fast_key_rows_are_written_as_tomlkit_writes_them() -> None:
     for r in rows:
         slow.append(r)
     assert keys_array(rows).as_string() == slow.as_string()
+
+
+def test_a_save_that_reuses_the_loaded_data_writes_the_same_text(commented: Path) -> None:
+    show, _ = load_show(commented)
+    assert show.source is not None and show.source[0] == COMMENTED
+    show.track("talk").keys[1] = Key(0.5, 0.7, "linear")
+    show.title = "x"
+    fast = updated_text(show, COMMENTED)
+    show.source = None
+    assert updated_text(show, COMMENTED) == fast
+    # A file changed on disk since it was loaded is read again, not trusted.
+    show2, _ = load_show(commented)
+    other = COMMENTED.replace("rate = 100", "rate = 50")
+    commented.write_text(other, encoding="utf-8")
+    save_show(show2)
+    assert "rate = 100\n" in commented.read_text(encoding="utf-8")  # the show's value, in the file's text
+    assert "# My show" in commented.read_text(encoding="utf-8")

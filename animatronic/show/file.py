@@ -59,6 +59,7 @@ def loads_show(text: str, *, file: str | os.PathLike[str] = "<show>", rig: Rig |
     data = parse_toml(text, file=file)
     show, rig = show_from_dict(data, file=file, text=text, rig=rig)
     show.path = Path(file) if not str(file).startswith("<") else None
+    show.source = (text, data)
     return show, rig
 
 
@@ -290,9 +291,22 @@ def dumps_show(show: Show) -> str:
 def updated_text(show: Show, old_text: str) -> str:
     """``old_text`` (a show file's text) changed to hold ``show``, keeping its comments,
     layout and number style; only what changed is rewritten."""
+    return _updated(show, old_text)[0]
+
+
+def _updated(show: Show, old_text: str) -> tuple[str, dict[str, Any]]:
+    """The new text and its data (what tomllib gives back for it)."""
     if not old_text.strip():
-        return dumps_show(show)
-    return writer.update(old_text, lambda old: show_to_dict(show, like=old))
+        return dumps_show(show), show_to_dict(show)
+    made: list[dict[str, Any]] = []
+
+    def shape(old: Mapping[str, Any] | None) -> dict[str, Any]:
+        made.append(show_to_dict(show, like=old))
+        return made[-1]
+
+    known = show.source[1] if show.source is not None and show.source[0] == old_text else None
+    text = writer.update(old_text, shape, old_data=known)
+    return text, made[-1]
 
 
 def save_show(show: Show, path: str | os.PathLike[str] | None = None) -> Path:
@@ -314,6 +328,8 @@ def save_show(show: Show, path: str | os.PathLike[str] | None = None) -> Path:
         old = target.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
         old = ""
-    atomic_write_text(target, updated_text(show, old))
+    text, data = _updated(show, old)
+    atomic_write_text(target, text)
     show.path = target
+    show.source = (text, data)
     return target

@@ -177,6 +177,8 @@ class Show:
     channels: dict[str, Channel] = key({}, kind="tables", record=Channel, help="one per string: how mm of pull become servo units")
     tracks: list[Track] = key([], kind="array", record=Track, help="the tracks, in order")
     path: Path | None = field(default=None, compare=False, repr=False)
+    #: The file's text and data as last read or written (lets a save skip parsing it again).
+    source: tuple[str, dict[str, Any]] | None = field(default=None, compare=False, repr=False)
 
     @property
     def folder(self) -> Path:

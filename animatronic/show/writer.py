@@ -306,6 +306,12 @@ def split_tracks(text: str, key: str = "tracks") -> tuple[str, list[str]] | None
             starts.append(s)
     if not starts:
         return None
+    # Only tracks (and their sub-tables) may live among the tracks: otherwise the file
+    # does not split this way.
+    sub = re.compile(r"^\[\s*" + re.escape(key) + r"\s*\.")
+    for line in lines[starts[0] :]:
+        if line.startswith("[") and not header.match(line) and not sub.match(line):
+            return None
     head = "".join(lines[: starts[0]])
     parts = ["".join(lines[a:b]) for a, b in zip(starts, [*starts[1:], len(lines)])]
     return head, parts
@@ -336,7 +342,10 @@ def _update_part(text: str, data: Mapping[str, Any]) -> str | None:
 Shape = Callable[[Mapping[str, Any] | None], Mapping[str, Any]]
 
 
-def update(old_text: str, shape: Shape | Mapping[str, Any], *, array_key: str = "tracks", name_key: str = "name") -> str:
+def update(
+    old_text: str, shape: Shape | Mapping[str, Any], *, array_key: str = "tracks", name_key: str = "name",
+    old_data: Mapping[str, Any] | None = None,
+) -> str:
     """``old_text`` changed to hold new data, keeping comments, layout and number style.
 
     Parameters
@@ -347,6 +356,9 @@ def update(old_text: str, shape: Shape | Mapping[str, Any], *, array_key: str = 
         The new data, or ``shape(old_data)`` giving it from the file's current data
         (``None`` when that cannot be read), so that the caller can leave out defaults
         the user's file does not spell out.
+    old_data : mapping, optional
+        What ``tomllib.loads(old_text)`` gives, if the caller has it (it saves parsing
+        the file again: a third of a second on a 1-hour show).
 
     Falls back to a fresh document (:func:`dumps`) only if the old text cannot be kept
     (every rewritten part is checked to parse back to its data).
@@ -359,13 +371,14 @@ def update(old_text: str, shape: Shape | Mapping[str, Any], *, array_key: str = 
     make: Shape = shape if callable(shape) else (lambda old: shape)  # type: ignore[assignment,return-value]
     split = split_tracks(old_text, array_key)
     if split is not None:
-        text = _update_split(split, make, array_key, name_key)
+        text = _update_split(split, make, array_key, name_key, old_data)
         if text is not None:
             return text
-    try:
-        old_data: Mapping[str, Any] | None = tomllib.loads(old_text)
-    except tomllib.TOMLDecodeError:
-        old_data = None
+    if old_data is None:
+        try:
+            old_data = tomllib.loads(old_text)
+        except tomllib.TOMLDecodeError:
+            old_data = None
     data = make(old_data)
     if old_data is not None:
         text = _update_part(old_text, data)
@@ -374,13 +387,22 @@ def update(old_text: str, shape: Shape | Mapping[str, Any], *, array_key: str = 
     return dumps(data, array_key=array_key)
 
 
-def _update_split(split: tuple[str, list[str]], make: Shape, array_key: str, name_key: str) -> str | None:
+def _update_split(
+    split: tuple[str, list[str]], make: Shape, array_key: str, name_key: str, known: Mapping[str, Any] | None
+) -> str | None:
     head_text, parts = split
-    try:
-        old_head = tomllib.loads(head_text)
-        olds = [tomllib.loads(p) for p in parts]
-    except tomllib.TOMLDecodeError:
-        return None
+    entries = known.get(array_key) if known is not None else None
+    if isinstance(entries, list) and len(entries) == len(parts):
+        # The file's data is known: each part holds one track (split_tracks checked that
+        # nothing else lives among them), in order.
+        old_head = {k: v for k, v in known.items() if k != array_key}  # type: ignore[union-attr]
+        olds = [{array_key: [e]} for e in entries]
+    else:
+        try:
+            old_head = tomllib.loads(head_text)
+            olds = [tomllib.loads(p) for p in parts]
+        except tomllib.TOMLDecodeError:
+            return None
     by_name: dict[Any, int] = {}
     for i, o in enumerate(olds):
         entries = o.get(array_key)
@@ -408,7 +430,12 @@ def _update_split(split: tuple[str, list[str]], make: Shape, array_key: str, nam
             out_parts.append((parts[i], i))
             continue
         if i is not None:
-            part = _update_part(parts[i], {array_key: [x]})
+            if "#" not in parts[i] and parts[i].rstrip("\n") == dumps_track(olds[i][array_key][0], array_key).rstrip("\n"):
+                # Our own layout and no comments: nothing to keep but the layout, which a
+                # fresh part has too (and it is much faster than parsing with tomlkit).
+                part = dumps_track(x, array_key) + parts[i][len(parts[i].rstrip("\n")) + 1 :]
+            else:
+                part = _update_part(parts[i], {array_key: [x]})
             if part is None:
                 return None
         else:

@@ -1,0 +1,1 @@
+"""Playing a show: the audio transport and its clock, the frame sender, the player."""
