@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import BinaryIO
+from typing import IO
 
 import numpy as np
 
@@ -113,10 +113,11 @@ def format_csv(header: Sequence[str], columns: Sequence[np.ndarray], decimals: S
         keep[pos] = True
         pos += 1
     chars[-1] = ord("\n")
-    return head + np.ascontiguousarray(chars.T)[np.ascontiguousarray(keep.T)].tobytes()
+    body: bytes = np.ascontiguousarray(chars.T)[np.ascontiguousarray(keep.T)].tobytes()
+    return head + body
 
 
-def write_csv(fh: BinaryIO, header: Sequence[str], columns: Sequence[np.ndarray], decimals: Sequence[int], *, chunk: int = 200_000) -> None:
+def write_csv(fh: IO[bytes], header: Sequence[str], columns: Sequence[np.ndarray], decimals: Sequence[int], *, chunk: int = 200_000) -> None:
     """Write CSV to a binary file in chunks of rows (bounded memory for long shows)."""
     fh.write((",".join(header) + "\n").encode())
     n = len(columns[0]) if columns else 0

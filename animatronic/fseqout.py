@@ -52,7 +52,7 @@ import os
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -114,9 +114,8 @@ def encode_channels(values: np.ndarray, lo: np.ndarray, hi: np.ndarray, bits: in
     with np.errstate(divide="ignore", invalid="ignore"):
         u = np.where(span > 0, (np.asarray(values, float) - lo) / span, 0.0)
     code = 1 + np.rint(np.clip(u, 0.0, 1.0) * top).astype(np.int64)
-    if bits == 8:
-        return code.astype(np.uint8)
-    return np.ascontiguousarray(code.astype(">u2")).view(np.uint8).reshape(len(code), -1)
+    out: np.ndarray = code.astype(np.uint8) if bits == 8 else np.ascontiguousarray(code.astype(">u2")).view(np.uint8).reshape(len(code), -1)
+    return out
 
 
 def decode_channels(data: np.ndarray, lo: np.ndarray, hi: np.ndarray, bits: int = 16) -> np.ndarray:
@@ -246,7 +245,7 @@ def fseq_bytes(
     return head + var + bytes(offset - header_len - len(var)) + body
 
 
-def save_fseq(dest: "str | os.PathLike[str]", data: np.ndarray, **kw) -> int:
+def save_fseq(dest: "str | os.PathLike[str]", data: np.ndarray, **kw: Any) -> int:
     """Write :func:`fseq_bytes` to ``dest`` atomically; returns the file's size."""
     from animatronic.fileio import atomic_write_bytes
 
@@ -381,7 +380,7 @@ def read_fseq(path: "str | os.PathLike[str]") -> FseqFile:
         raise UserError(str(exc), file=p) from None
 
 
-def channel_ranges(channels: Sequence, units: str) -> tuple[np.ndarray, np.ndarray]:
+def channel_ranges(channels: Sequence[Any], units: str) -> tuple[np.ndarray, np.ndarray]:
     """Each channel's ``min..max`` in ``units`` (``"ticks"`` or ``"us"``)."""
     if units == "us":
         return np.array([c.min_us for c in channels], float), np.array([c.max_us for c in channels], float)

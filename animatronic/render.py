@@ -155,6 +155,7 @@ def render(
         if tr.control is not None:
             ctrl[tr.control] += v
         else:
+            assert tr.string is not None
             demand[col[tr.string]] += v
         contributors.setdefault(tr.target, []).append((tr, v))
 
@@ -201,8 +202,9 @@ def render(
     # 4: speed.
     for j, sid in enumerate(ids):
         limit = rig.strings[sid].max_speed_mm_s
-        if sid in show.channels and show.channels[sid].max_speed_mm_s:
-            limit = min(limit, show.channels[sid].max_speed_mm_s)
+        own = show.channels[sid].max_speed_mm_s if sid in show.channels else None
+        if own:
+            limit = min(limit, own)
         if n < 2:
             break
         speed = np.abs(np.diff(pulls[j])) * rate

@@ -125,7 +125,8 @@ class Rig:
         """
         k = np.array([s.stiffness_n_per_mm for s in self.strings.values()])
         f0 = np.array([s.preload_n for s in self.strings.values()])
-        return f0 + k * np.asarray(pulls, dtype=float)
+        out: np.ndarray = f0 + k * np.asarray(pulls, dtype=float)
+        return out
 
     def travel(self) -> np.ndarray:
         """Travel of every string in mm, shape=(n_strings,)."""

@@ -85,7 +85,8 @@ def follow(x: np.ndarray, up: float, down: float) -> np.ndarray:
     -------
     np.ndarray, shape=(n,)
     """
-    return _kernels()["follow"](np.ascontiguousarray(x, dtype=np.float64), float(up), float(down))
+    y: np.ndarray = _kernels()["follow"](np.ascontiguousarray(x, dtype=np.float64), float(up), float(down))
+    return y
 
 
 _KERNELS: dict[str, Any] = {}
@@ -98,7 +99,7 @@ def _kernels() -> dict[str, Any]:
         import numba
 
         @numba.njit(cache=True, nogil=True)
-        def limit(y, step):  # pragma: no cover - compiled
+        def limit(y: np.ndarray, step: float) -> None:  # pragma: no cover - compiled
             for i in range(1, y.shape[0]):
                 d = y[i] - y[i - 1]
                 if d > step:
@@ -107,7 +108,7 @@ def _kernels() -> dict[str, Any]:
                     y[i] = y[i - 1] - step
 
         @numba.njit(cache=True, nogil=True)
-        def follow_(x, up, down):  # pragma: no cover - compiled
+        def follow_(x: np.ndarray, up: float, down: float) -> np.ndarray:  # pragma: no cover - compiled
             y = np.empty_like(x)
             if len(x) == 0:
                 return y

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import re
 import tomllib
 from collections.abc import Iterable, Mapping
@@ -37,7 +38,7 @@ def format_path(path: KeyPath) -> str:
     return out or "(top level)"
 
 
-def parse_toml(text: str, *, file: str | Path) -> dict[str, Any]:
+def parse_toml(text: str, *, file: str | os.PathLike[str]) -> dict[str, Any]:
     """Parse TOML text; a syntax error becomes a :class:`UserError` with its line."""
     try:
         return tomllib.loads(text)
@@ -62,7 +63,7 @@ class Reader:
         The document's text, used to find line numbers for key paths.
     """
 
-    def __init__(self, data: Mapping[str, Any], *, file: str | Path, text: str = "") -> None:
+    def __init__(self, data: Mapping[str, Any], *, file: str | os.PathLike[str], text: str = "") -> None:
         self.data = data
         self.file = str(file)
         self._lines = text.splitlines()

@@ -42,10 +42,11 @@ def run(args: argparse.Namespace) -> int:
 
     console.print(f"[bold]{args.show}[/bold]" + (f" — {show.title}" if show.title else ""))
     audio = "none"
-    if show.audio:
+    audio_path = show.audio_path()
+    if audio_path is not None:
         from animatronic.audio.info import audio_info
 
-        ai = audio_info(show.audio_path())
+        ai = audio_info(audio_path)
         audio = f"{show.audio} ({ai.samplerate} Hz, {ai.channels} ch, {ai.duration:.2f} s)"
     console.print(f"audio:    {audio}")
     console.print(f"rig:      {rig.name} ({len(rig.strings)} strings, controls: {', '.join(rig.controls)})")

@@ -88,13 +88,14 @@ def run(args: argparse.Namespace) -> int:
     lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0
     err = sys.stderr
 
+    audio_path = show.audio_path()
     if args.no_audio:
         transport = Transport(None, device=None)
-    elif show.audio_path() is None:
+    elif audio_path is None:
         print("note: the show has no audio; the servos play on the system clock", file=err)
         transport = Transport(None, device=None)
     else:
-        samples, sr = load_audio(show.audio_path())
+        samples, sr = load_audio(audio_path)
         transport = Transport(samples, sr, device=args.audio_device, latency_ms=args.audio_latency_ms)
         transport.open()
         for w in transport.warnings:
@@ -169,8 +170,8 @@ def run(args: argparse.Namespace) -> int:
             player.wait(15)
         bus.close(torque_off=args.torque_off_at_end)
         transport.close()
-        for s, h in old.items():
-            signal.signal(s, h)
+        for signum, handler in old.items():
+            signal.signal(signum, handler)
 
 
 def _latency_advice(bus) -> str | None:

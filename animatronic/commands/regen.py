@@ -86,9 +86,10 @@ def run(args: argparse.Namespace) -> int:
         if new != show.audio:
             changes.append(f"audio {show.audio!r} → {new!r}")
             show.audio = new
-    if show.audio_path() is None:
+    audio = show.audio_path()
+    if audio is None:
         raise UserError("the show has no [audio] path; give one with --audio", file=args.show)
-    check_audio(show.audio_path())
+    check_audio(audio)
 
     for item in args.set:
         key, sep, raw = item.partition("=")
@@ -98,18 +99,21 @@ def run(args: argparse.Namespace) -> int:
         value = _parse_value(raw.strip())
         hit = False
         for tr in selected:
-            spec = GENERATORS.get(tr.generator.kind)
+            gen = tr.generator
+            assert gen is not None  # selected tracks are generated ones
+            spec = GENERATORS.get(gen.kind)
             if spec is None or key not in [p.name for p in spec.params]:
                 continue
-            old = tr.generator.params.get(key, spec.defaults()[key])
+            old = gen.params.get(key, spec.defaults()[key])
             if isinstance(value, dict) and isinstance(old, dict):
-                value = {**tr.generator.params.get(key, {}), **value}
+                value = {**gen.params.get(key, {}), **value}
             if old != value:
                 changes.append(f"{tr.name}: {key} {old!r} → {value!r}")
-            tr.generator.params[key] = value
+            gen.params[key] = value
             hit = True
         if not hit:
-            known = sorted({p.name for tr in selected if tr.generator.kind in GENERATORS for p in GENERATORS[tr.generator.kind].params})
+            kinds = [tr.generator.kind for tr in selected if tr.generator is not None]
+            known = sorted({p.name for kind in kinds if kind in GENERATORS for p in GENERATORS[kind].params})
             hint = difflib.get_close_matches(key, known, n=1)
             raise UserError(
                 f"--set {key}: no selected track's generator has that parameter" + (f"; did you mean {hint[0]!r}?" if hint else f"; parameters: {', '.join(known)}"),
@@ -120,14 +124,14 @@ def run(args: argparse.Namespace) -> int:
         if tr.generator is not None:
             generator_params(show, i)
 
-    new_hash = audio_hash(show.audio_path())
+    new_hash = audio_hash(audio)
     if new_hash != show.audio_sha256:
         changes.append(f"audio content changed (sha256 {new_hash[:12]}…)" if show.audio_sha256 else f"audio hash recorded ({new_hash[:12]}…)")
         show.audio_sha256 = new_hash
 
-    uses_ps = any(tr.generator.params.get("phonemes") == "pocketsphinx" for tr in generated)
+    uses_ps = any(tr.generator is not None and tr.generator.params.get("phonemes") == "pocketsphinx" for tr in generated)
     t0 = time.perf_counter()
-    features = _analyse(show.audio_path(), "pocketsphinx" if uses_ps else "features", use_cache=not args.no_cache)
+    features = _analyse(audio, "pocketsphinx" if uses_ps else "features", use_cache=not args.no_cache)
     took = time.perf_counter() - t0
     # Only the selected tracks need regenerating, but a full render checks the whole show.
     result = render_show(show, rig, check_hash=False)
@@ -144,7 +148,8 @@ def run(args: argparse.Namespace) -> int:
             v = result.frames.controls.get(c) if c else None
             rng = f"{np.min(v):.2f}..{np.max(v):.2f}" if v is not None and len(v) else "-"
             keys = f", {len(tr.keys)} keys kept" if tr.keys else ""
-            lines.append(f"  {tr.name} ({tr.generator.kind} → {tr.target}): {rng}{keys}")
+            kind = tr.generator.kind if tr.generator is not None else "?"
+            lines.append(f"  {tr.name} ({kind} → {tr.target}): {rng}{keys}")
         what = "; ".join(changes) if changes else "nothing changed"
         verb = "would save" if args.dry_run and changes else ("saved" if changes else "unchanged")
         print(f"{args.show}: {verb} ({what}); analysis {took:.2f} s", file=sys.stderr)

@@ -111,7 +111,7 @@ def _run_fseq(args: argparse.Namespace, show, rig, out: Path | None) -> int:
     with render_progress(show) as bar:
         result = render_show(show, rig, rate=rate, progress=bar)
     check_span(args.start, args.end, result.duration, file=args.show)
-    frames, values, unit_warnings = result.in_units(units, start=args.start, end=args.end)
+    frames, values, unit_warnings = result.in_units(units, start=args.start, end=args.end)  # type: ignore[arg-type]  # checked above
     channels = result.channels
     print_warnings(result.warnings + unit_warnings)
     lo, hi = channel_ranges(channels, units)

@@ -28,7 +28,12 @@ def update_readme(text: str) -> str:
         pat = re.compile(rf"(<!-- {name}: generated.*?-->\n)(.*?)(<!-- /{name} -->)", re.S)
         if not pat.search(text):
             raise SystemExit(f"README has no <!-- {name}: generated ... --> block")
-        text = pat.sub(lambda m, t=make(): m.group(1) + t + m.group(3), text)
+        table = make()
+
+        def put(m: re.Match[str], table: str = table) -> str:
+            return m.group(1) + table + m.group(3)
+
+        text = pat.sub(put, text)
     return text
 
 

@@ -97,7 +97,11 @@ def key(default: Any = MISSING, *, kind: Kind, help: str, **spec: Any) -> Any:
     """A dataclass field that is a key of the show file (see :class:`Spec`)."""
     meta = {"toml": Spec(kind=kind, help=help, **spec)}
     if isinstance(default, (list, dict)):
-        factory: Callable[[], Any] = (lambda d=default: type(d)(d))  # noqa: E731
+        empty = default
+
+        def factory() -> Any:
+            return type(empty)(empty)
+
         return dataclasses.field(default_factory=factory, metadata=meta)
     if isinstance(default, type):  # a record class: a fresh instance per object
         return dataclasses.field(default_factory=default, metadata=meta)
@@ -229,7 +233,7 @@ def _written(fs: FieldSpec, v: Any, like: Mapping[str, Any] | None) -> bool:
     if w == "always":
         return True
     if w == "set":
-        return v != ""
+        return bool(v != "")
     return bool(v != fs.default)
 
 

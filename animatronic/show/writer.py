@@ -49,7 +49,7 @@ def _float(v: float) -> Float:
     return Float(v, Trivia(), repr(float(v)))
 
 
-_STRINGS: dict[str, String] = {}
+_STRINGS: dict[str, Item] = {}
 
 
 def _string(s: str) -> Item:
@@ -58,7 +58,7 @@ def _string(s: str) -> Item:
     if hit is None:
         hit = tomlkit.item(s)
         if len(_STRINGS) < 64 and len(s) < 16:
-            _STRINGS[s] = hit  # type: ignore[assignment]
+            _STRINGS[s] = hit
     return hit
 
 
@@ -297,7 +297,7 @@ def split_tracks(text: str, key: str = "tracks") -> tuple[str, list[str]] | None
     such top-level parts. Comment lines just above a header belong to its part."""
     header = _HEADER if key == "tracks" else re.compile(r"^\[\[\s*" + re.escape(key) + r"\s*\]\]\s*(#.*)?$")
     lines = text.splitlines(keepends=True)
-    starts = []
+    starts: list[int] = []
     for n, line in enumerate(lines):
         if header.match(line):
             s = n
@@ -368,7 +368,14 @@ def update(
     ValueError
         The data holds something TOML cannot write (a NaN).
     """
-    make: Shape = shape if callable(shape) else (lambda old: shape)  # type: ignore[assignment,return-value]
+    if callable(shape):
+        make = shape
+    else:
+        fixed = shape
+
+        def make(old: Mapping[str, Any] | None) -> Mapping[str, Any]:
+            return fixed
+
     split = split_tracks(old_text, array_key)
     if split is not None:
         text = _update_split(split, make, array_key, name_key, old_data)
@@ -416,26 +423,26 @@ def _update_split(
         return None
     data = make({**old_head, array_key: [o[array_key][0] for o in olds]})
     head_data = {k: v for k, v in data.items() if k != array_key}
-    if old_head == head_data:
-        head = head_text
-    else:
+    head: str | None = head_text
+    if old_head != head_data:
         head = _update_part(head_text, head_data) if head_text.strip() else _dumps_one(head_data)
-        if head is None:
-            return None
+    if head is None:
+        return None
     # (text, index of the old part it is, unchanged; None when new or rewritten)
     out_parts: list[tuple[str, int | None]] = []
     for x in data.get(array_key, []):
-        i = by_name.get(x.get(name_key)) if isinstance(x, Mapping) else None
-        if i is not None and olds[i][array_key][0] == x:
-            out_parts.append((parts[i], i))
+        at = by_name.get(x.get(name_key)) if isinstance(x, Mapping) else None
+        part: str | None
+        if at is not None and olds[at][array_key][0] == x:
+            out_parts.append((parts[at], at))
             continue
-        if i is not None:
-            if "#" not in parts[i] and parts[i].rstrip("\n") == dumps_track(olds[i][array_key][0], array_key).rstrip("\n"):
+        if at is not None:
+            if "#" not in parts[at] and parts[at].rstrip("\n") == dumps_track(olds[at][array_key][0], array_key).rstrip("\n"):
                 # Our own layout and no comments: nothing to keep but the layout, which a
                 # fresh part has too (and it is much faster than parsing with tomlkit).
-                part = dumps_track(x, array_key) + parts[i][len(parts[i].rstrip("\n")) + 1 :]
+                part = dumps_track(x, array_key) + parts[at][len(parts[at].rstrip("\n")) + 1 :]
             else:
-                part = _update_part(parts[i], {array_key: [x]})
+                part = _update_part(parts[at], {array_key: [x]})
             if part is None:
                 return None
         else:
@@ -445,11 +452,11 @@ def _update_split(
         return head_text + "".join(parts)  # nothing changed: the very same text
     text = head
     prev: int | None = -1 if head is head_text else None
-    for part, i in out_parts:
+    for piece, j in out_parts:
         # Parts that followed each other in the old file stay as they were; elsewhere a
         # blank line separates them.
-        if text and not (i is not None and prev is not None and i == prev + 1):
+        if text and not (j is not None and prev is not None and j == prev + 1):
             text = text.rstrip("\n") + "\n\n"
-        text += part
-        prev = i
+        text += piece
+        prev = j
     return text.rstrip("\n") + "\n" if text else text

@@ -26,7 +26,7 @@ from pathlib import Path
 from animatronic.errors import UserError
 from animatronic.fileio import atomic_write_text
 from animatronic.rig import Rig
-from animatronic.show import Show, dumps_show, loads_show
+from animatronic.show import Show, Track, dumps_show, loads_show
 from animatronic.show.file import TrackTextCache
 
 __all__ = [
