@@ -92,26 +92,6 @@ class Rig:
     def string_ids(self) -> list[str]:
         return list(self.strings)
 
-    def mix_matrices(self, controls: list[str]) -> tuple[np.ndarray, np.ndarray]:
-        """Mixing matrices for the given controls.
-
-        Returns
-        -------
-        pos, neg : np.ndarray, shape=(n_controls, n_strings)
-            mm of pull per unit of positive / negative control value.
-        """
-        ids = self.string_ids
-        col = {s: j for j, s in enumerate(ids)}
-        pos = np.zeros((len(controls), len(ids)))
-        neg = np.zeros((len(controls), len(ids)))
-        for i, name in enumerate(controls):
-            c = self.controls[name]
-            for s, v in c.positive.items():
-                pos[i, col[s]] = v
-            for s, v in c.negative.items():
-                neg[i, col[s]] = v
-        return pos, neg
-
     def tension(self, pulls: np.ndarray) -> np.ndarray:
         """String tension in N for pulls in mm (paper eq. 5, K diagonal).
 
@@ -222,27 +202,3 @@ def parse_rig(text: str, *, file: str | Path, source: str = "") -> Rig:
             description=r.string(p + ("description",), t.get("description", "")),
         )
     return Rig(name=name, strings=strings, controls=controls, description=str(data.get("description", "")), source=source)
-
-
-def rig_to_dict(rig: Rig) -> dict[str, Any]:
-    """Plain data of a rig, in the rig file's layout (for writing a rig file)."""
-    return {
-        "format": RIG_FORMAT,
-        "name": rig.name,
-        "description": rig.description,
-        "strings": {
-            s.id: {
-                "description": s.description,
-                "travel_mm": s.travel_mm,
-                "stiffness_n_per_mm": s.stiffness_n_per_mm,
-                "max_force_n": s.max_force_n,
-                "max_speed_mm_s": s.max_speed_mm_s,
-                "preload_n": s.preload_n,
-            }
-            for s in rig.strings.values()
-        },
-        "controls": {
-            c.name: {"description": c.description, "range": [c.lo, c.hi], "rest": c.rest, "positive": c.positive, "negative": c.negative}
-            for c in rig.controls.values()
-        },
-    }

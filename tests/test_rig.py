@@ -33,15 +33,6 @@ def test_head_rig_matches_the_paper() -> None:
     assert "head" in builtin_rigs()
 
 
-def test_mix_matrices_shape_and_values() -> None:
-    rig = load_rig("head")
-    pos, neg = rig.mix_matrices(["jaw", "turn"])
-    assert pos.shape == neg.shape == (2, 9)
-    assert pos[0, rig.string_ids.index("e")] == 3.0
-    assert pos[1, rig.string_ids.index("f")] == pos[1, rig.string_ids.index("i")] == 4.0
-    assert neg[1, rig.string_ids.index("g")] == 4.0 and neg[0].sum() == 0
-
-
 def test_bunny_rig_and_table1_forces() -> None:
     rig = load_rig(str(ROOT / "shows" / "bunny.rig"))
     assert rig.string_ids == list("abcdefgh")

@@ -7,19 +7,12 @@ import sys
 from collections.abc import Iterable
 
 from animatronic.errors import ShowWarning, UserError
-from animatronic.rig import Rig
-from animatronic.show import Show, load_show
 
-__all__ = ["add_show_argument", "open_show", "print_warnings", "positive_float", "nonneg_float"]
+__all__ = ["add_show_argument", "print_warnings", "positive_float", "nonneg_float", "check_span"]
 
 
 def add_show_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("show", metavar="SHOW", help="the show file (*.show)")
-
-
-def open_show(path: str) -> tuple[Show, Rig]:
-    """Load a show, or raise :class:`UserError` naming the file and the place."""
-    return load_show(path)
 
 
 def print_warnings(warnings: Iterable[ShowWarning], *, file=None) -> int:

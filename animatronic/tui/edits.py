@@ -175,10 +175,6 @@ class ShowEditor:
     def undo_label(self) -> str | None:
         return self._undo[-1].label if self._undo else None
 
-    @property
-    def redo_label(self) -> str | None:
-        return self._redo[-1].label if self._redo else None
-
     def undo(self) -> str:
         """Undo the last edit; returns its label."""
         if not self._undo:
@@ -400,15 +396,6 @@ class ShowEditor:
             tx.remove(ti)
         return tr
 
-    def move_track(self, ti: int, to: int) -> int:
-        ti = self._track_index(ti)
-        to = min(max(to, 0), len(self.show.tracks) - 1)
-        if to == ti:
-            return ti
-        with self.transaction(f"move track {self.show.tracks[ti].name!r}") as tx:
-            tx.tracks.insert(to, tx.tracks.pop(ti))
-        return to
-
     # -- generators -----------------------------------------------------------------------
 
     def set_generator_param(self, ti: int, name: str, value: Any) -> None:
@@ -427,12 +414,6 @@ class ShowEditor:
                 params[name] = value
 
     # -- keys in a span; gestures --------------------------------------------------------------
-
-    def replace_span(self, ti: int, t0: float, t1: float, keys: Sequence[Key], *, label: str | None = None) -> None:
-        """Replace the keys of a track in ``[t0, t1]`` by ``keys`` (absolute times)."""
-        ti = self._track_index(ti)
-        with self.transaction(label or f"keys {t0:.3f}–{t1:.3f} s on {self.show.tracks[ti].name!r}") as tx:
-            _replace_span(tx.track(ti), t0, t1, keys, self)
 
     def insert_gesture(self, gesture: Gesture, t0: float, *, prefer: int | None = None) -> list[int]:
         """Insert a gesture at ``t0`` as keyframes on the controls (or strings) it moves.

@@ -154,9 +154,6 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
     def cell_of(self, t: float) -> int:
         return int(math.floor(t * self.cps + 1e-9)) - self.x0
 
-    def visible_span(self) -> tuple[float, float]:
-        return self.x0 / self.cps, (self.x0 + self.view_width) / self.cps
-
     def update_size(self) -> None:
         n = len(self.editor.show.tracks)
         self.virtual_size = Size(GUTTER + int(math.ceil(self.duration * self.cps)) + 2, self.top + n * ROW_H)
