@@ -165,12 +165,10 @@ def render(
             continue
         over = (cv > c.hi + 1e-9) | (cv < c.lo - 1e-9)
         if over.any():
-            spans = runs(over)
             names = ", ".join(tr.name for tr, _ in contributors.get(name, []))
-            warnings.append(ShowWarning(
-                f"control {name!r}: tracks {names} add up to {cv[over].min():.2f}..{cv[over].max():.2f}, "
-                f"outside {c.lo:g}..{c.hi:g}, at {describe_spans(t, spans)}; clamped",
-                kind="control", start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
+            warnings.append(_span_warning(
+                t, over, f"control {name!r}: tracks {names} add up to {cv[over].min():.2f}..{cv[over].max():.2f}, "
+                f"outside {c.lo:g}..{c.hi:g}", "; clamped", kind="control",
             ))
         np.clip(cv, c.lo, c.hi, out=cv)
 
@@ -191,12 +189,10 @@ def render(
         over = demand[j] > travel[j] + 1e-9
         if not over.any():
             continue
-        spans = runs(over)
         names = _tracks_on_string(rig, contributors, sid, over)
-        warnings.append(ShowWarning(
-            f"string {sid}: {names} ask up to {demand[j].max():.2f} mm, more than its travel "
-            f"{travel[j]:g} mm, at {describe_spans(t, spans)}; clamped",
-            kind="travel", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
+        warnings.append(_span_warning(
+            t, over, f"string {sid}: {names} ask up to {demand[j].max():.2f} mm, more than its travel {travel[j]:g} mm",
+            "; clamped", kind="travel", string=sid,
         ))
 
     # 4: speed.
@@ -211,12 +207,11 @@ def render(
         fast = speed > limit * (1 + 1e-9)
         if not fast.any():
             continue
-        spans = runs(fast)
         names = _tracks_on_string(rig, contributors, sid, np.concatenate(([False], fast)))
-        warnings.append(ShowWarning(
-            f"string {sid}: {names} ask up to {speed.max():.0f} mm/s, faster than its limit "
-            f"{limit:g} mm/s, at {describe_spans(t[1:], spans)}; slowed down",
-            kind="speed", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1]]),
+        # Speeds are between frames: frame i+1's speed is reached from frame i.
+        warnings.append(_span_warning(
+            t[1:], fast, f"string {sid}: {names} ask up to {speed.max():.0f} mm/s, faster than its limit {limit:g} mm/s",
+            "; slowed down", kind="speed", string=sid, starts=t,
         ))
         limit_in_place(pulls[j], limit / rate)
 
@@ -228,16 +223,26 @@ def render(
         strong = force > spec.max_force_n + 1e-9
         if not strong.any():
             continue
-        spans = runs(strong)
         names = _tracks_on_string(rig, contributors, sid, strong)
-        warnings.append(ShowWarning(
-            f"string {sid}: {names} pull with up to {force.max():.2f} N "
-            f"(k = {spec.stiffness_n_per_mm:g} N/mm), more than its limit {spec.max_force_n:g} N, "
-            f"at {describe_spans(t, spans)}",
-            kind="force", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
+        warnings.append(_span_warning(
+            t, strong, f"string {sid}: {names} pull with up to {force.max():.2f} N "
+            f"(k = {spec.stiffness_n_per_mm:g} N/mm), more than its limit {spec.max_force_n:g} N", "", kind="force", string=sid,
         ))
 
     return Frames(t=t, pulls=pulls.T, strings=ids, rate=rate, controls=ctrl, warnings=warnings)
+
+
+def _span_warning(
+    t: np.ndarray, mask: np.ndarray, what: str, then: str, *, kind: str, string: str | None = None,
+    starts: np.ndarray | None = None,
+) -> ShowWarning:
+    """``"<what>, at 1.20–1.45 s, ...<then>"`` for the runs of ``mask`` on the times ``t``
+    (``starts``: the times the first span starts from, if not ``t``)."""
+    spans = runs(mask)
+    return ShowWarning(
+        f"{what}, at {describe_spans(t, spans)}{then}",
+        kind=kind, string=string, start=float((t if starts is None else starts)[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
+    )
 
 
 def _tracks_on_string(

@@ -110,14 +110,12 @@ def run(args: argparse.Namespace) -> int:
     frames = duration = None
     if args.show:
         from animatronic.commands.common import print_warnings
-        from animatronic.pipeline import render_show
         from animatronic.show import load_show
 
         show, rig = load_show(args.show)
-        from animatronic.commands.progress import render_progress
+        from animatronic.commands.progress import render_with_progress
 
-        with render_progress(show) as bar:
-            result = render_show(show, rig, progress=bar)
+        result = render_with_progress(show, rig)
         print_warnings(w for w in result.warnings if w.kind == "hash")
         frames, duration = result.frames, result.duration
 

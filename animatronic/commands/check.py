@@ -24,13 +24,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from animatronic.commands.progress import render_progress
-    from animatronic.pipeline import render_show
+    from animatronic.commands.progress import render_with_progress
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
-    with render_progress(show) as bar:
-        result = render_show(show, rig, progress=bar)
+    result = render_with_progress(show, rig)
     _, _, unit_warnings = result.in_units("ticks")
     warnings = result.warnings + unit_warnings
     n = print_warnings(warnings, file=None)

@@ -27,13 +27,11 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from animatronic.commands.progress import render_progress
-    from animatronic.pipeline import render_show
+    from animatronic.commands.progress import render_with_progress
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
-    with render_progress(show) as bar:
-        result = render_show(show, rig, progress=bar)
+    result = render_with_progress(show, rig)
     frames, ticks, unit_warnings = result.in_units("ticks")
     channels = result.channels
     console = Console(highlight=False)

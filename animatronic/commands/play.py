@@ -68,7 +68,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from animatronic.fileio import check_output_path
-    from animatronic.pipeline import render_show
     from animatronic.playback.audio import Transport, load_audio
     from animatronic.playback.player import Player, bus_frames
     from animatronic.servo import EXIT_FAULT, BusError, make_bus
@@ -79,10 +78,9 @@ def run(args: argparse.Namespace) -> int:
     if args.log:
         protect = tuple(p for p in (Path(args.show), show.audio_path()) if p is not None)
         log_path = check_output_path(args.log, protect=protect)
-    from animatronic.commands.progress import render_progress
+    from animatronic.commands.progress import render_with_progress
 
-    with render_progress(show) as bar:
-        result = render_show(show, rig, rate=args.rate, progress=bar)
+    result = render_with_progress(show, rig, rate=args.rate)
     check_span(args.start, args.end, result.duration, file=args.show)
     at = args.start or 0.0
     lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0

@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-__all__ = ["AnalysisProgress", "render_progress"]
+__all__ = ["AnalysisProgress", "render_progress", "render_with_progress"]
 
 
 class AnalysisProgress:
@@ -68,3 +68,11 @@ def render_progress(show: Any) -> AnalysisProgress:
     bar is seen)."""
     path = show.audio_path()
     return AnalysisProgress(f"analysing {path.name if path is not None else 'audio'}", min_total=120.0)
+
+
+def render_with_progress(show: Any, rig: Any, **kw: Any) -> Any:
+    """:func:`animatronic.pipeline.render_show` with the analysis bar on the terminal."""
+    from animatronic.pipeline import render_show
+
+    with render_progress(show) as bar:
+        return render_show(show, rig, progress=bar, **kw)

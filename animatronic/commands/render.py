@@ -58,8 +58,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from animatronic.csvout import save_csv, time_decimals
     from animatronic.fileio import check_output_path
-    from animatronic.commands.progress import render_progress
-    from animatronic.pipeline import render_show
+    from animatronic.commands.progress import render_with_progress
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
@@ -70,8 +69,7 @@ def run(args: argparse.Namespace) -> int:
     fmt = args.format or ("fseq" if str(args.output).lower().endswith(".fseq") else "csv")
     if fmt == "fseq":
         return _run_fseq(args, show, rig, None if to_stdout else out)
-    with render_progress(show) as bar:
-        result = render_show(show, rig, rate=args.rate, progress=bar)
+    result = render_with_progress(show, rig, rate=args.rate)
     check_span(args.start, args.end, result.duration, file=args.show)
     args.units = args.units or "mm"
     frames, values, unit_warnings = result.in_units(args.units, start=args.start, end=args.end)
@@ -95,8 +93,7 @@ def run(args: argparse.Namespace) -> int:
 def _run_fseq(args: argparse.Namespace, show, rig, out: Path | None) -> int:
     from animatronic.errors import UserError
     from animatronic.fseqout import channel_ranges, encode_channels, save_fseq, step_ms_for
-    from animatronic.commands.progress import render_progress
-    from animatronic.pipeline import render_show
+    from animatronic.commands.progress import render_with_progress
     from animatronic.servo import parse_port
 
     if out is None:
@@ -108,8 +105,7 @@ def _run_fseq(args: argparse.Namespace, show, rig, out: Path | None) -> int:
         raise UserError(f"--start-channel must be 1..16777215, got {args.start_channel}", where="--start-channel")
     rate = float(args.rate or show.rate)
     step = step_ms_for(rate)
-    with render_progress(show) as bar:
-        result = render_show(show, rig, rate=rate, progress=bar)
+    result = render_with_progress(show, rig, rate=rate)
     check_span(args.start, args.end, result.duration, file=args.show)
     frames, values, unit_warnings = result.in_units(units, start=args.start, end=args.end)  # type: ignore[arg-type]  # checked above
     channels = result.channels

@@ -67,7 +67,6 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.analysis.video import find_ffmpeg, fourcc_for
     from animatronic.analysis.progress import progress_bar
     from animatronic.fileio import atomic_write_text, check_output_path
-    from animatronic.pipeline import render_show
     from animatronic.show import load_show
     from animatronic.simulate import simulate_video
 
@@ -90,10 +89,9 @@ def run(args: argparse.Namespace) -> int:
             print("warning: --audio: no ffmpeg program found (install the imageio-ffmpeg package or "
                   "Debian's ffmpeg); writing the video without sound", file=sys.stderr)
 
-    from animatronic.commands.progress import render_progress
+    from animatronic.commands.progress import render_with_progress
 
-    with render_progress(show) as bar:
-        result = render_show(show, rig, progress=bar)
+    result = render_with_progress(show, rig)
     print_warnings(result.warnings)
     n = int(result.duration * args.fps + 1e-9) + 1
     with progress_bar(f"simulate {out.name}", total=n, quiet=args.quiet) as advance:
