@@ -28,4 +28,7 @@ fi
 # Without its dependencies: they include the GUI opencv-contrib-python, which would overwrite
 # the headless OpenCV of this project; its dynamixel package needs only numpy and pyserial.
 .venv/bin/python -m pip install -q --no-deps 'pypot==5.0.2'
+# Compile the numba kernels (librosa's and ours) now rather than in the first command
+# (it would wait ~15 s for the compiler); cached on disk, so a re-run is quick.
+.venv/bin/python -m animatronic.warmup >&2
 echo "setup: done (.venv/bin/animatronic)" >&2

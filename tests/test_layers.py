@@ -4,8 +4,11 @@ command's --help) is quick; the import contracts themselves are checked by `lint
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+
+import pytest
 
 #: Imported only by the command that needs them, never at start-up.
 HEAVY = ("librosa", "numba", "llvmlite", "scipy", "cv2", "textual", "matplotlib", "dynamixel_sdk", "miniaudio",
@@ -35,3 +38,25 @@ def test_the_probe_sees_a_heavy_import() -> None:
     code = "import sys, animatronic.tui.app; print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert "textual" in out
+
+
+@pytest.mark.slow
+def test_the_warm_up_compiles_every_kernel_a_command_uses(tmp_path) -> None:
+    # setup.sh runs it, so that the first command after install does not wait for numba.
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    subprocess.run([sys.executable, "-m", "animatronic.warmup"], env=env, check=True, capture_output=True)
+    cached = {p.name.split("-")[0] for p in tmp_path.rglob("*.nbi")}
+    assert any("signal._kernels.locals.limit" in n for n in cached)
+    assert any("signal._kernels.locals.follow_" in n for n in cached)
+    assert any("_localmax" in n for n in cached) and any("_pi_wrapper" in n for n in cached)  # librosa's
+    # `new` and `render` after it compile nothing more.
+    import numpy as np
+    import soundfile as sf
+
+    t = np.arange(3 * 16000) / 16000
+    sf.write(tmp_path / "v.wav", (0.3 * np.sin(2 * np.pi * 150 * t) * (np.sin(2 * np.pi * 2 * t) > 0)).astype(np.float32), 16000)
+    before = set(tmp_path.rglob("*.nbc"))
+    env["ANIMATRONIC_CACHE"] = str(tmp_path / "features")
+    for argv in (["new", "s.show", "--audio", "v.wav"], ["render", "s.show", "-o", "s.csv"]):
+        subprocess.run([sys.executable, "-m", "animatronic", *argv], env=env, check=True, capture_output=True, cwd=tmp_path)
+    assert set(tmp_path.rglob("*.nbc")) == before
