@@ -121,7 +121,7 @@ def generated_values(show: Show, rig: Rig, t: np.ndarray, *, progress: Progress 
                 classes[source] = mouth_classes(features, source, folder=show.folder, audio=path, progress=progress)
             except UserError as exc:
                 raise UserError(exc.message, file=exc.file or show.path, where=exc.where or f"tracks[{i}].generator.phonemes", line=exc.line) from None
-        values = GENERATORS[tr.generator.kind].func(features, params, classes[source])
+        values = GENERATORS[tr.generator.kind](features, params, classes[source])
         v = on_grid(values, features, t, params["lead_ms"])
         if tr.string is not None:
             v = np.clip(v, 0.0, None) * rig.strings[tr.string].travel_mm

@@ -226,20 +226,14 @@ class Reader:
         return value
 
 
+#: TOML's types as messages name them (bool before int: a bool is an int in Python).
+_TYPENAMES: tuple[tuple[type, str], ...] = (
+    (bool, "a boolean"), (int, "an integer"), (float, "a number"), (str, "a string"), (list, "an array"), (Mapping, "a table"),
+)
+
+
 def _typename(v: Any) -> str:
-    if isinstance(v, bool):
-        return "a boolean"
-    if isinstance(v, int):
-        return "an integer"
-    if isinstance(v, float):
-        return "a number"
-    if isinstance(v, str):
-        return "a string"
-    if isinstance(v, list):
-        return "an array"
-    if isinstance(v, Mapping):
-        return "a table"
-    return type(v).__name__
+    return next((name for t, name in _TYPENAMES if isinstance(v, t)), type(v).__name__)
 
 
 def _show(v: Any) -> str:

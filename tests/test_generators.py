@@ -267,3 +267,9 @@ def test_jaw_speed_limit(speech):
     f = features_from_array(speech.samples, speech.samplerate)
     jaw = run_generator("jaw", f, {"max_speed": 20.0})
     assert np.abs(np.diff(jaw)).max() <= 20.0 / 100 + 1e-9
+
+
+def test_every_generator_kind_has_code_and_a_schema():
+    from animatronic.show.generators import GENERATOR_SCHEMAS
+
+    assert list(GENERATORS) == list(GENERATOR_SCHEMAS)

@@ -24,7 +24,6 @@ parameters (random choices come from ``seed``).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,10 +32,10 @@ import numpy as np
 from animatronic.audio.features import Features
 from animatronic.audio.mouth import CLASSES, CLOSED, NARROW
 from animatronic.errors import UserError
-from animatronic.show.generators import GENERATOR_SCHEMAS, GeneratorSchema, Param
+from animatronic.show.generators import GENERATOR_SCHEMAS
 from animatronic.signal import follow, one_pole, paint, rate_limit, runs
 
-__all__ = ["Param", "GeneratorSpec", "GENERATORS", "DEFAULT_KINDS", "run_generator", "on_grid", "mouth_classes", "Progress"]
+__all__ = ["GeneratorFunc", "GENERATORS", "DEFAULT_KINDS", "run_generator", "on_grid", "mouth_classes", "Progress"]
 
 Progress = Callable[[float, float], None]
 
@@ -44,38 +43,6 @@ Progress = Callable[[float, float], None]
 #: shape=(len(features),). ``params`` are checked and complete (defaults filled in);
 #: ``classes`` are the per-frame mouth classes (only the jaw uses them).
 GeneratorFunc = Callable[[Features, Mapping[str, Any], np.ndarray], np.ndarray]
-
-
-@dataclass(frozen=True)
-class GeneratorSpec:
-    """A generator: its schema (kind, parameters, defaults, ranges: declared in
-    :mod:`animatronic.show.generators`, where the show loader checks them) and its code."""
-
-    schema: GeneratorSchema
-    func: GeneratorFunc
-
-    @property
-    def kind(self) -> str:
-        return self.schema.kind
-
-    @property
-    def help(self) -> str:
-        return self.schema.help
-
-    @property
-    def params(self) -> tuple[Param, ...]:
-        return self.schema.params
-
-    @property
-    def lo(self) -> float:
-        return self.schema.lo
-
-    @property
-    def hi(self) -> float:
-        return self.schema.hi
-
-    def defaults(self) -> dict[str, Any]:
-        return self.schema.defaults()
 
 
 # -- small signal tools --------------------------------------------------------------------
@@ -306,10 +273,11 @@ def _breath(f: Features, p: Mapping[str, Any], cls: np.ndarray) -> np.ndarray:
     return np.clip(p["amount"] * window * wave, 0.0, 1.0)
 
 
-_FUNCS: dict[str, GeneratorFunc] = {
+#: The code of each generator kind; its parameters are declared in
+#: :data:`animatronic.show.generators.GENERATOR_SCHEMAS` (a test checks both name the same kinds).
+GENERATORS: dict[str, GeneratorFunc] = {
     "jaw": _jaw, "nod": _nod, "brow": _brow, "tilt": _tilt, "turn": _turn, "breath": _breath,
 }
-GENERATORS: dict[str, GeneratorSpec] = {kind: GeneratorSpec(GENERATOR_SCHEMAS[kind], f) for kind, f in _FUNCS.items()}
 
 #: What ``animatronic new`` puts in a show, in this order (where the rig has the control).
 DEFAULT_KINDS: tuple[str, ...] = ("jaw", "nod", "brow", "tilt", "turn", "breath")
@@ -338,13 +306,12 @@ def run_generator(
     -------
     np.ndarray, shape=(len(features),)
     """
-    spec = GENERATORS[kind]
-    p = spec.defaults()
+    p = GENERATOR_SCHEMAS[kind].defaults()
     for k, v in (params or {}).items():
         p[k] = {**p[k], **v} if isinstance(p.get(k), dict) else v
     if classes is None:
         classes = mouth_classes(features, "features") if kind == "jaw" else np.zeros(len(features), np.int8)
-    return spec.func(features, p, classes)
+    return GENERATORS[kind](features, p, classes)
 
 
 def on_grid(values: np.ndarray, features: Features, t: np.ndarray, lead_ms: float) -> np.ndarray:

@@ -63,7 +63,8 @@ def relative_to(path: Path, folder: Path) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from animatronic.audio.generators import DEFAULT_KINDS, GENERATORS
+    from animatronic.audio.generators import DEFAULT_KINDS
+    from animatronic.show.generators import GENERATOR_SCHEMAS as GENERATORS
     from animatronic.audio.load import audio_hash, check_audio
     from animatronic.errors import UserError
     from animatronic.fileio import check_output_path
