@@ -197,7 +197,9 @@ def run_osc(args: argparse.Namespace) -> int:
     def on_signal(signum: int, _frame: object) -> None:
         quit_sig.append(signum)
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    from animatronic.commands.play import STOP_SIGNALS  # SIGHUP too: a closed terminal
+
+    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     print(f"waiting for OSC on {args.osc_bind}:{server.port} ({PREFIX}play, stop, pause, seek, show, status, quit); "
           f"show {fig.show_path.name} on {fig.bus.describe()}", file=err, flush=True)
     try:

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from animatronic.commands.common import add_show_argument, check_span, nonneg_float, positive_float, print_warnings
+from animatronic.commands.common import add_show_argument, check_span, frame_rate, number, print_warnings, show_time
 
 HELP = "render a show offline to a servo CSV (one column per string) or an FSEQ sequence for FPP/xLights"
 
@@ -48,9 +48,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     fseq.add_argument("--fseq-bits", type=int, choices=[8, 16], default=16, help="bits per string (default 16: two channels, big-endian)")
     fseq.add_argument("--start-channel", type=int, default=1, metavar="N",
                       help="FPP channel (1-based) of the first string (default 1; v2 writes a sparse range)")
-    p.add_argument("--rate", type=positive_float, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
-    p.add_argument("--start", type=nonneg_float, metavar="S", help="first time to write, in seconds")
-    p.add_argument("--end", type=nonneg_float, metavar="S", help="last time to write, in seconds")
+    p.add_argument("--rate", type=frame_rate, metavar="HZ", help="frame rate (default: the show's, usually 100 Hz)")
+    p.add_argument("--start", type=show_time, metavar="S", help="first time to write, in seconds")
+    p.add_argument("--end", type=show_time, metavar="S", help="last time to write, in seconds")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=run)
 
