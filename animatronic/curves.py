@@ -153,7 +153,8 @@ def bezier_parameter(u: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarra
         below = ((a3 * mid + a2) * mid + a1) * mid < u
         lo = np.where(below, mid, lo)
         hi = np.where(below, hi, mid)
-    return 0.5 * (lo + hi)
+    out: np.ndarray = 0.5 * (lo + hi)
+    return out
 
 
 def bezier_extrema(t_keys: np.ndarray, v_keys: np.ndarray, ease: np.ndarray, handles: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
