@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import re
 import tomllib
 from collections.abc import Iterable, Mapping
@@ -37,7 +38,7 @@ def format_path(path: KeyPath) -> str:
     return out or "(top level)"
 
 
-def parse_toml(text: str, *, file: str | Path) -> dict[str, Any]:
+def parse_toml(text: str, *, file: str | os.PathLike[str]) -> dict[str, Any]:
     """Parse TOML text; a syntax error becomes a :class:`UserError` with its line.
 
     The document is then checked against the limits of :mod:`animatronic.limits`
@@ -164,8 +165,9 @@ def check_limits(r: "Reader", data: Mapping[str, Any]) -> None:
         elif isinstance(v, str):
             if len(v) > MAX_STRING_CHARS:
                 raise r.error(path, f"string of {len(v)} characters is longer than the limit of {MAX_STRING_CHARS}")
-        if isinstance(path[-1] if path else None, str) and len(path[-1]) > MAX_STRING_CHARS:
-            raise r.error(path[:-1], f"a key of {len(path[-1])} characters is longer than the limit of {MAX_STRING_CHARS}")
+        last = path[-1] if path else None
+        if isinstance(last, str) and len(last) > MAX_STRING_CHARS:
+            raise r.error(path[:-1], f"a key of {len(last)} characters is longer than the limit of {MAX_STRING_CHARS}")
 
 
 def _short_int(v: int) -> str:
@@ -186,7 +188,7 @@ class Reader:
         The document's text, used to find line numbers for key paths.
     """
 
-    def __init__(self, data: Mapping[str, Any], *, file: str | Path, text: str = "") -> None:
+    def __init__(self, data: Mapping[str, Any], *, file: str | os.PathLike[str], text: str = "") -> None:
         self.data = data
         self.file = str(file)
         self._lines = text.splitlines()
@@ -349,20 +351,14 @@ class Reader:
         return value
 
 
+#: TOML's types as messages name them (bool before int: a bool is an int in Python).
+_TYPENAMES: tuple[tuple[type, str], ...] = (
+    (bool, "a boolean"), (int, "an integer"), (float, "a number"), (str, "a string"), (list, "an array"), (Mapping, "a table"),
+)
+
+
 def _typename(v: Any) -> str:
-    if isinstance(v, bool):
-        return "a boolean"
-    if isinstance(v, int):
-        return "an integer"
-    if isinstance(v, float):
-        return "a number"
-    if isinstance(v, str):
-        return "a string"
-    if isinstance(v, list):
-        return "an array"
-    if isinstance(v, Mapping):
-        return "a table"
-    return type(v).__name__
+    return next((name for t, name in _TYPENAMES if isinstance(v, t)), type(v).__name__)
 
 
 def _show(v: Any) -> str:

@@ -58,8 +58,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from animatronic.csvout import save_csv, time_decimals
     from animatronic.fileio import check_output_path
-    from animatronic.pipeline import render_show
-    from animatronic.render import channels_for, to_units
+    from animatronic.commands.progress import render_with_progress
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
@@ -70,11 +69,10 @@ def run(args: argparse.Namespace) -> int:
     fmt = args.format or ("fseq" if str(args.output).lower().endswith(".fseq") else "csv")
     if fmt == "fseq":
         return _run_fseq(args, show, rig, None if to_stdout else out)
-    result = render_show(show, rig, rate=args.rate)
+    result = render_with_progress(show, rig, rate=args.rate)
     check_span(args.start, args.end, result.duration, file=args.show)
-    frames = result.frames.slice(args.start, args.end)
     args.units = args.units or "mm"
-    values, unit_warnings = to_units(frames, channels_for(show, rig), args.units)
+    frames, values, unit_warnings = result.in_units(args.units, start=args.start, end=args.end)
     print_warnings(result.warnings + unit_warnings)
 
     decimals = {"mm": 4, "ticks": 0, "us": 2, "deg": 3}[args.units]
@@ -95,8 +93,7 @@ def run(args: argparse.Namespace) -> int:
 def _run_fseq(args: argparse.Namespace, show, rig, out: Path | None) -> int:
     from animatronic.errors import UserError
     from animatronic.fseqout import channel_ranges, encode_channels, save_fseq, step_ms_for
-    from animatronic.pipeline import render_show
-    from animatronic.render import channels_for, to_units
+    from animatronic.commands.progress import render_with_progress
     from animatronic.servo import parse_port
 
     if out is None:
@@ -108,11 +105,10 @@ def _run_fseq(args: argparse.Namespace, show, rig, out: Path | None) -> int:
         raise UserError(f"--start-channel must be 1..16777215, got {args.start_channel}", where="--start-channel")
     rate = float(args.rate or show.rate)
     step = step_ms_for(rate)
-    result = render_show(show, rig, rate=rate)
+    result = render_with_progress(show, rig, rate=rate)
     check_span(args.start, args.end, result.duration, file=args.show)
-    frames = result.frames.slice(args.start, args.end)
-    channels = channels_for(show, rig)
-    values, unit_warnings = to_units(frames, channels, units)
+    frames, values, unit_warnings = result.in_units(units, start=args.start, end=args.end)  # type: ignore[arg-type]  # checked above
+    channels = result.channels
     print_warnings(result.warnings + unit_warnings)
     lo, hi = channel_ranges(channels, units)
     data = encode_channels(values, lo, hi, args.fseq_bits)

@@ -68,7 +68,6 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.analysis.video import find_ffmpeg, fourcc_for
     from animatronic.analysis.progress import progress_bar
     from animatronic.fileio import atomic_write_text, check_output_path
-    from animatronic.pipeline import render_show
     from animatronic.show import load_show
     from animatronic.simulate import simulate_video
 
@@ -98,7 +97,9 @@ def run(args: argparse.Namespace) -> int:
             print("warning: --audio: no ffmpeg program found (install the imageio-ffmpeg package or "
                   "Debian's ffmpeg); writing the video without sound", file=sys.stderr)
 
-    result = render_show(show, rig)
+    from animatronic.commands.progress import render_with_progress
+
+    result = render_with_progress(show, rig)
     print_warnings(result.warnings)
     n = int(result.duration * args.fps + 1e-9) + 1
     with progress_bar(f"simulate {out.name}", total=n, quiet=args.quiet) as advance:

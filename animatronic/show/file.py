@@ -27,7 +27,7 @@ from animatronic.validate import KeyPath, Reader, format_path, parse_toml
 
 __all__ = [
     "SHOW_FORMAT", "load_show", "loads_show", "save_show", "dumps_show", "show_to_dict", "show_from_dict",
-    "track_to_dict", "TrackTextCache", "located_error", "updated_text",
+    "track_to_dict", "TrackTextCache", "located_error", "updated_text", "generator_params",
 ]
 
 SHOW_FORMAT = "animatronic-show/1"
@@ -59,6 +59,7 @@ def loads_show(text: str, *, file: str | os.PathLike[str] = "<show>", rig: Rig |
     data = parse_toml(text, file=file)
     show, rig = show_from_dict(data, file=file, text=text, rig=rig)
     show.path = Path(file) if not str(file).startswith("<") else None
+    show.source = (text, data)
     return show, rig
 
 
@@ -174,6 +175,25 @@ def _keys(r: Reader, p: KeyPath, raw: Any, tr: Track, rig: Rig) -> list[Key]:
             if not lo - 1e-9 <= cv <= hi + 1e-9:
                 raise r.error(p + (j,), f"bezier handle {name} = {y:g} takes the curve to {cv:g}, outside the range {lo:g}..{hi:g}")
     return out
+
+
+def generator_params(show: Show, index: int) -> dict[str, Any]:
+    """The checked parameters of track ``index``'s generator, defaults filled in.
+
+    The loader checked the file already; this checks again for a show changed in memory
+    (``regen --set``, the editor).
+
+    Raises
+    ------
+    UserError
+        Unknown kind or parameter, wrong type, out of range, naming the show file, the
+        line and ``tracks[i].generator.<param>``.
+    """
+    gen = show.tracks[index].generator
+    if gen is None:
+        raise ValueError(f"track {show.tracks[index].name!r} has no generator")
+    base: KeyPath = ("tracks", index, "generator")
+    return check_params(gen.kind, gen.params, fail=lambda sub, msg: located_error(show, base + sub, msg), folder=show.folder)
 
 
 def read_handles(r: Reader, kp: KeyPath, raw: Any, ease: str) -> tuple[float, float, float, float] | None:
@@ -296,9 +316,22 @@ def dumps_show(show: Show) -> str:
 def updated_text(show: Show, old_text: str) -> str:
     """``old_text`` (a show file's text) changed to hold ``show``, keeping its comments,
     layout and number style; only what changed is rewritten."""
+    return _updated(show, old_text)[0]
+
+
+def _updated(show: Show, old_text: str) -> tuple[str, dict[str, Any]]:
+    """The new text and its data (what tomllib gives back for it)."""
     if not old_text.strip():
-        return dumps_show(show)
-    return writer.update(old_text, lambda old: show_to_dict(show, like=old))
+        return dumps_show(show), show_to_dict(show)
+    made: list[dict[str, Any]] = []
+
+    def shape(old: Mapping[str, Any] | None) -> dict[str, Any]:
+        made.append(show_to_dict(show, like=old))
+        return made[-1]
+
+    known = show.source[1] if show.source is not None and show.source[0] == old_text else None
+    text = writer.update(old_text, shape, old_data=known)
+    return text, made[-1]
 
 
 def save_show(show: Show, path: str | os.PathLike[str] | None = None) -> Path:
@@ -320,6 +353,8 @@ def save_show(show: Show, path: str | os.PathLike[str] | None = None) -> Path:
         old = target.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
         old = ""
-    atomic_write_text(target, updated_text(show, old))
+    text, data = _updated(show, old)
+    atomic_write_text(target, text)
     show.path = target
+    show.source = (text, data)
     return target
