@@ -36,6 +36,12 @@ def play(show, port, log, *extra):
     )
 
 
+def frames_on(vb) -> int:
+    """Goal Position frames the virtual bus has received (not set-up packets, whose number
+    depends on the bus code)."""
+    return len(vb.goal_frames(IDS)[0])
+
+
 def frames_of(log: Path) -> np.ndarray:
     with open(log) as fh:
         return np.array([int(r["frame"]) for r in csv.DictReader(fh)], int)
@@ -61,9 +67,9 @@ def test_two_remotes_follow_the_master_one_joining_late(tmp_path):
     with VirtualBus(IDS) as b0, VirtualBus(IDS) as b1, VirtualBus(IDS) as b2:
         r1 = play(show, b1.port, logs[1], *remote_args(ports[0]))
         try:
-            wait_for(lambda: b1.count() > 0, 20)  # remote 1 is set up (its ease-in is on the bus)
+            wait_for(lambda: frames_on(b1) > 0, 20)  # remote 1 is set up (its ease-in is on the bus)
             m = play(show, b0.port, logs[0], "--sync", "master", "--sync-to", *(f"127.0.0.1:{p}" for p in ports))
-            wait_for(lambda: b0.count() > 60, 20)  # the master's show is under way
+            wait_for(lambda: frames_on(b0) > 60, 20)  # the master's show is under way
             time.sleep(1.0)
             r2 = play(show, b2.port, logs[2], *remote_args(ports[1]))  # ≈ 1.5 s late
             errs = [p.communicate(timeout=60)[1] for p in (m, r1, r2)]
@@ -92,9 +98,9 @@ def test_a_remote_ends_at_rest_when_the_master_is_killed(tmp_path):
         r = play(show, b1.port, tmp_path / "r.csv", *remote_args(port, timeout=1.0))
         m = None
         try:
-            wait_for(lambda: b1.count() > 0, 20)
+            wait_for(lambda: frames_on(b1) > 0, 20)
             m = play(show, b0.port, tmp_path / "m.csv", "--sync", "master", "--sync-to", f"127.0.0.1:{port}")
-            wait_for(lambda: b0.count() > 150, 20)
+            wait_for(lambda: frames_on(b0) > 150, 20)
             m.send_signal(signal.SIGKILL)
             killed = time.monotonic()
             _, err = r.communicate(timeout=30)

@@ -9,7 +9,7 @@ notice a servo that stopped answering: one Fast Sync Read (0x8A, one status pack
 all) where every servo supports it (X-series, firmware 45 and later), else a Sync Read
 (one status packet each), and a READ per 1.0 servo (1.0 has no Sync Read).
 
-At start each servo is pinged, its Return Delay Time set to 0 (the factory 500 µs per
+At start each servo is pinged (one by one: a broadcast ping waits ~0.8 s for 252 ids), its Return Delay Time set to 0 (the factory 500 µs per
 reply would eat the frame budget), put in position mode with its position limits from
 the channel (EEPROM: only with torque off, and only written when different, to spare the
 EEPROM), given a speed limit, a Bus Watchdog (X-series), and torque.
@@ -436,10 +436,8 @@ class DynamixelBus(ServoBus):
     def _configure(self, channels: Sequence[ServoChannel], speeds: np.ndarray | None, watchdog_ms: float) -> list[int]:
         self.channels = list(channels)
         self.errors = {ch.id: ServoErrors() for ch in self.channels}
-        found = set(self.ping_all()) if any(ch.protocol == 2 for ch in self.channels) else set()
-        for ch in self.channels:
-            if ch.protocol == 1 and self.ping(ch.id, tries=2, protocol=1) is not None:
-                found.add(ch.id)
+        # Unicast pings: the ids are known, and a broadcast ping waits ~0.8 s for 252 of them.
+        found = {ch.id for ch in self.channels if self.ping(ch.id, tries=2, protocol=ch.protocol) is not None}
         missing = [ch.id for ch in self.channels if ch.id not in found]
         self.active = np.array([ch.id in found for ch in self.channels], dtype=bool)
         problems: list[str] = []
