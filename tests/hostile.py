@@ -271,6 +271,8 @@ def _show_content(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
 
     lenient = {"duration-7", "gain-3", "baud-6", "key_t-4"}  # odd but valid values: 0 or 2 keep the promise
 
+    big = {"title-10mb", "comment-30mb", "comment-40mb", "tracks-20000", "keys-300k", "name-5mb"}  # seconds each: slow suite
+
     def show(name: str, text: str, *, commands=("check",), expect=None, mentions: str | None = "") -> Iterator[Case]:
         p = d / f"{name}.show"
         p.write_text(text, encoding="utf-8")
@@ -282,7 +284,8 @@ def _show_content(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
                 argv += ["-o", str(o)]
                 outputs = [o]
             exp = expect or ({0, 2} if name in lenient else {2})
-            yield Case(f"show/{name}/{cmd}", argv, expect=exp, outputs=outputs, mentions=p.name if mentions == "" else mentions)
+            yield Case(f"show/{name}/{cmd}", argv, expect=exp, outputs=outputs, mentions=p.name if mentions == "" else mentions,
+                       subprocess_only=name in big)
 
     for fld, values in NUMBER_MUTATIONS.items():
         for i, v in enumerate(values):
@@ -362,7 +365,7 @@ def _special_files(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Cas
     specials = {"fifo": fifo, "zero": zero, "loop": loop, "dir": adir, "dangling": str(fx["dangling.show"]),
                 "null": "/dev/null", "proc": "/proc/self/status"}
     for kind, path in specials.items():
-        sub = True  # a FIFO hangs an in-process run: all of these run in their own process
+        sub = False  # they are refused before anything opens them, so a run in-process cannot hang
         yield Case(f"special/{kind}/show-check", ["check", path], subprocess_only=sub, timeout=20)
         yield Case(f"special/{kind}/show-render", ["render", path, "-o", str(out / f"sp-{kind}.csv")],
                    outputs=[out / f"sp-{kind}.csv"], subprocess_only=sub, timeout=20)
@@ -392,7 +395,7 @@ def _special_files(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Cas
     yield Case("special/regen-audio-loop", ["regen", str(fx["gen.show"]), "--audio", loop, "-n"], subprocess_only=True, timeout=20)
     yield Case("special/regen-audio-fifo", ["regen", str(fx["gen.show"]), "--audio", fifo, "-n"], subprocess_only=True, timeout=20)
     yield Case("special/edit-gestures-fifo", ["edit", str(fx["ok.show"]), "--gestures", fifo], subprocess_only=True, timeout=20)
-    yield Case("special/edit-audio-file-fifo", ["edit", str(out / "e-new.show"), "--new", "--audio-file", fifo],
+    yield Case("special/edit-audio-file-fifo", ["edit", str(out / "e-new.show"), "--new", "--audio", fifo],
                outputs=[out / "e-new.show"], subprocess_only=True, timeout=20)
 
 
@@ -417,25 +420,25 @@ def _output_paths(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
     for kind, o in bad.items():
         exp = {2}
         plot_exp = {0, 2} if kind == "empty" else {2}  # --plot '' is no plot
-        yield Case(f"out/{kind}/render", ["render", ok, "-o", o], expect=exp, subprocess_only=True)
-        yield Case(f"out/{kind}/features", ["features", wav, "-o", o], expect=exp, subprocess_only=True)
+        yield Case(f"out/{kind}/render", ["render", ok, "-o", o], expect=exp)
+        yield Case(f"out/{kind}/features", ["features", wav, "-o", o], expect=exp)
         yield Case(f"out/{kind}/features-plot", ["features", wav, "-o", str(out / f"fp-{kind}.csv"), "--plot", o],
-                   outputs=[out / f"fp-{kind}.csv"], expect=plot_exp, subprocess_only=True)
-        yield Case(f"out/{kind}/new", ["new", o, "--audio", wav], expect=exp, subprocess_only=True)
+                   outputs=[out / f"fp-{kind}.csv"], expect=plot_exp)
+        yield Case(f"out/{kind}/new", ["new", o, "--audio", wav], expect=exp)
         yield Case(f"out/{kind}/new-plot", ["new", str(out / f"np-{kind}.show"), "--audio", wav, "--plot", o],
-                   outputs=[out / f"np-{kind}.show"], expect=plot_exp, subprocess_only=True)
-        yield Case(f"out/{kind}/regen-plot", ["regen", str(fx["gen.show"]), "-n", "--plot", o], expect=plot_exp, subprocess_only=True)
-        yield Case(f"out/{kind}/simulate", ["simulate", ok, "-o", o, "--size", "64x64", "--fps", "5"], expect=exp, subprocess_only=True)
+                   outputs=[out / f"np-{kind}.show"], expect=plot_exp)
+        yield Case(f"out/{kind}/regen-plot", ["regen", str(fx["gen.show"]), "-n", "--plot", o], expect=plot_exp)
+        yield Case(f"out/{kind}/simulate", ["simulate", ok, "-o", o, "--size", "64x64", "--fps", "5"], expect=exp)
         yield Case(f"out/{kind}/simulate-regions", ["simulate", ok, "-o", str(out / f"sr-{kind}.avi"), "--size", "64x64",
                                                     "--fps", "5", "--regions-out", o], outputs=[out / f"sr-{kind}.avi"],
-                   expect=plot_exp, subprocess_only=True)
-        yield Case(f"out/{kind}/regions", ["regions", video, "-o", o], expect=exp, subprocess_only=True)
+                   expect=plot_exp)
+        yield Case(f"out/{kind}/regions", ["regions", video, "-o", o], expect=exp)
         yield Case(f"out/{kind}/play-log", ["play", ok, "--port", "sim", "--no-audio", "--end", "0.1", "--log", o],
-                   expect=plot_exp, subprocess_only=True)
+                   expect=plot_exp)
         if kind not in ("folder",):
             yield Case(f"out/{kind}/analyse", ["analyse", video, "--regions", str(fx["head.regions.toml"]), "-o", o, "--no-plots"],
-                       expect=exp, subprocess_only=True)
-        yield Case(f"out/{kind}/edit-new", ["edit", o, "--new"], expect=exp, subprocess_only=True)
+                       expect=exp)
+        yield Case(f"out/{kind}/edit-new", ["edit", o, "--new"], expect=exp)
     yield Case("out/analyse-exists-file", ["analyse", video, "--regions", regions, "-o", ok], subprocess_only=True)
     yield Case("out/render-self", ["render", ok, "-o", ok], subprocess_only=True)
     yield Case("out/simulate-regions-is-show", ["simulate", ok, "-o", str(out / "x.avi"), "--regions-out", ok],

@@ -18,6 +18,7 @@ from typing import Any
 
 from animatronic.errors import UserError
 from animatronic.fileio import atomic_write_text, read_user_text
+from animatronic.limits import MAX_DURATION_S, MAX_KEYS, MAX_TRACKS
 from animatronic.rig import Rig, load_rig
 from animatronic.show import writer
 from animatronic.show.generators import check_params, plain_params
@@ -77,6 +78,11 @@ def show_from_dict(
     show = Show(**read_fields(r, (), data, Show, extra=("format",)))
     if "bus" in data:
         show.bus = Bus(**read_fields(r, ("bus",), r.table(("bus",), data["bus"]), Bus))
+        from animatronic.servo.controltable import BAUD_CODES
+
+        if show.bus.baud not in BAUD_CODES.values():
+            raise r.error(("bus", "baud"), f"servos cannot run at {show.bus.baud} baud; "
+                          f"choose one of {', '.join(map(str, BAUD_CODES.values()))}")
 
     if rig is None:
         try:
@@ -102,7 +108,10 @@ def show_from_dict(
 
     folder = None if str(file).startswith("<") else Path(file).parent
     names: set[str] = set()
-    for i, raw in enumerate(r.array(("tracks",), data.get("tracks", []))):
+    tracks = r.array(("tracks",), data.get("tracks", []))
+    if len(tracks) > MAX_TRACKS:
+        raise r.error(("tracks",), f"{len(tracks)} tracks; a show has at most {MAX_TRACKS}")
+    for i, raw in enumerate(tracks):
         tr = _track(r, ("tracks", i), raw, rig, folder)
         if tr.name in names:
             raise r.error(("tracks", i, "name"), f"track name {tr.name!r} is used twice")
@@ -148,11 +157,14 @@ def _keys(r: Reader, p: KeyPath, raw: Any, tr: Track, rig: Rig) -> list[Key]:
     lo, hi = key_range(tr, rig)
     out: list[Key] = []
     prev = -math.inf
-    for j, k in enumerate(r.array(p, raw)):
+    keys = r.array(p, raw)
+    if len(keys) > MAX_KEYS:
+        raise r.error(p, f"{len(keys)} keyframes; a track has at most {MAX_KEYS}")
+    for j, k in enumerate(keys):
         kp = p + (j,)
         if not isinstance(k, list) or not 2 <= len(k) <= 3:
             raise r.error(kp, f"expected [time, value] or [time, value, easing], got {k!r}")
-        kt = r.number(kp, k[0])
+        kt = r.number(kp, k[0], hi=MAX_DURATION_S)
         if kt < 0:
             raise r.error(kp, f"keyframe time {kt:g} s is negative")
         if kt <= prev:

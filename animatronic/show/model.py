@@ -15,6 +15,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from animatronic.limits import MAX_DURATION_S, MAX_RATE_HZ, MIN_RATE_HZ
 from animatronic.show.schema import key
 
 __all__ = [
@@ -106,10 +107,10 @@ class Channel:
     id: int = key(kind="int", required=True, lo=0, hi=252, write="always", help="Dynamixel id (or Maestro channel)")
     zero: float = key(2048.0, kind="number", write="always", help="position (ticks) where the string is just taut")
     direction: int = key(1, kind="int", choices=("1", "-1"), write="always", help="which way pulls")
-    spool_radius_mm: float = key(10.0, kind="number", lo=0, lo_open=True, write="always", unit="mm", help="ticks = zero + direction × mm / (2π r) × 4096")
-    ticks_per_mm: float | None = key(None, kind="number", lo=0, lo_open=True, help="instead of the spool radius")
+    spool_radius_mm: float = key(10.0, kind="number", lo=0.1, hi=1000, write="always", unit="mm", help="ticks = zero + direction × mm / (2π r) × 4096")
+    ticks_per_mm: float | None = key(None, kind="number", lo=0.01, hi=1e5, help="instead of the spool radius")
     zero_us: float = key(1500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby (PWM) servo: pulse at zero pull")
-    us_per_mm: float | None = key(None, kind="number", lo=0, lo_open=True, help="hobby servo: µs per mm (default from the spool radius, 1000 µs per 90°)")
+    us_per_mm: float | None = key(None, kind="number", lo=0.01, hi=1e4, help="hobby servo: µs per mm (default from the spool radius, 1000 µs per 90°)")
     min: float = key(0.0, kind="number", write="always", help="lowest position (ticks)")
     max: float = key(4095.0, kind="number", write="always", help="highest position (ticks)")
     min_us: float = key(500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby servo: shortest pulse")
@@ -140,7 +141,8 @@ class Bus:
     """Where ``play`` sends frames by default."""
 
     port: str = key("sim", kind="string", write="always", help="default port for `play` (`sim`, a serial port, `maestro:PATH`)")
-    baud: int = key(1_000_000, kind="int", lo=1200, write="always", help="baud rate")
+    baud: int = key(1_000_000, kind="int", lo=9600, hi=4_500_000, write="always",
+                    help="baud rate: 9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000 or 4500000")
     lead_ms: float = key(0.0, kind="number", lo=-1000, hi=1000, write="always", unit="ms", help="servo frames this much ahead of the audio")
 
 
@@ -169,8 +171,8 @@ class Show:
 
     title: str = key("", kind="string", write="set", help="shown by `info` and the editor")
     rig: str = key("head", kind="string", write="always", help="built-in rig name, or the path of a .rig file (relative to the show)")
-    rate: float = key(100.0, kind="number", lo=1.0, hi=1000.0, write="always", unit="Hz", help="frames per second")
-    duration: float | None = key(None, kind="number", lo=0, lo_open=True, write="set", unit="s", help="length; by default the audio's, or the last keyframe")
+    rate: float = key(100.0, kind="number", lo=MIN_RATE_HZ, hi=MAX_RATE_HZ, write="always", unit="Hz", help="frames per second")
+    duration: float | None = key(None, kind="number", lo=0, lo_open=True, hi=MAX_DURATION_S, write="set", unit="s", help="length; by default the audio's, or the last keyframe")
     audio: str | None = key(None, kind="string", key="path", table="audio", required=True, write="set", help="the audio file, relative to the show file")
     audio_sha256: str | None = key(None, kind="sha256", key="sha256", table="audio", write="set", help="content hash of the audio; a mismatch is a warning")
     bus: Bus = key(Bus, kind="table", record=Bus, write="always", help="where `play` sends frames")

@@ -1,0 +1,211 @@
+"""Issue 12's promise over a corpus of hostile inputs (see tests/hostile.py).
+
+Bad input never gives a traceback: one line naming the file and the place, exit status 2,
+nothing written; every playback exit at rest. The fast suite runs every case that can run
+in this process, plus a sample of those that need their own process (special files,
+signals, terminals); ``-m slow`` runs the whole corpus, each case in a fresh process.
+"""
+
+from __future__ import annotations
+
+import os
+import pty
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from animatronic.cli import main
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from hostile import OK_SHOW, build, judge, run_case, run_in_process  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("hostile")
+    return folder, build(folder)
+
+
+def _report(failed: list[tuple[str, list[str], str]]) -> str:
+    lines = []
+    for name, why, err in failed:
+        tail = [ln for ln in err.strip().splitlines() if ln.strip()][-2:]
+        lines.append(f"{name}: {', '.join(why)}: {' | '.join(t[:160] for t in tail)}")
+    return "\n".join(lines)
+
+
+@pytest.mark.parametrize("group", ["show/", "msg/", "opt/", "audio/", "special/", "out/"])
+def test_in_process_cases_keep_the_promise(corpus, group, capsys, monkeypatch):
+    folder, cases = corpus
+    monkeypatch.chdir(folder)
+    todo = [c for c in cases if c.name.startswith(group) and not c.subprocess_only]
+    assert todo, group
+    failed = []
+    for case in todo:
+        status, err = run_in_process(case, main, capsys)
+        why = judge(case, status, err)
+        if why:
+            failed.append((case.name, why, err))
+    assert not failed, f"{len(failed)} of {len(todo)} broke the promise:\n" + _report(failed)
+
+
+#: Cases that need a process of their own, one of each kind (the whole lot: -m slow).
+SAMPLE = [
+    "special/fifo_rig/check", "special/loop_audio/play", "special/regen-audio-fifo", "special/edit-audio-file-fifo",
+    "out/render-self", "msg/calibrate-no-tty", "msg/edit-no-tty", "show/title-10mb/info", "show/comment-40mb/check",
+]
+
+
+@pytest.mark.realtime
+def test_a_sample_of_the_subprocess_cases_keeps_the_promise(corpus):
+    folder, cases = corpus
+    by_name = {c.name: c for c in cases}
+    env = dict(os.environ, COLUMNS="120")
+    failed = []
+    for name in SAMPLE:
+        if name not in by_name:  # device nodes need root
+            continue
+        o = run_case(by_name[name], cwd=folder, env=env)
+        if not o.ok:
+            failed.append((name, o.failures, o.stderr))
+    assert not failed, _report(failed)
+
+
+@pytest.mark.slow
+def test_the_whole_corpus_in_fresh_processes(corpus):
+    from concurrent.futures import ThreadPoolExecutor
+
+    folder, cases = corpus
+    env = dict(os.environ, COLUMNS="120")
+    plain = [c for c in cases if c.signal is None]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        outcomes = list(pool.map(lambda c: run_case(c, cwd=folder, env=env), plain))
+    outcomes += [run_case(c, cwd=folder, env=env) for c in cases if c.signal is not None]
+    failed = [(o.case.name, o.failures, o.stderr) for o in outcomes if not o.ok]
+    assert not failed, f"{len(failed)} of {len(outcomes)} broke the promise:\n" + _report(failed)
+
+
+# -- a closed terminal ----------------------------------------------------------------------
+
+
+def _on_a_terminal(argv: list[str], stderr_path: Path, cwd: Path) -> tuple[subprocess.Popen, int]:
+    """Start ``animatronic argv`` with a pseudo-terminal as its controlling terminal
+    (stdin, stdout) and stderr to a file; returns the process and the master side."""
+    master, slave = pty.openpty()
+
+    def become_session_leader() -> None:
+        import fcntl
+        import termios
+
+        os.setsid()
+        fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "animatronic", *argv], stdin=slave, stdout=slave, stderr=stderr_path.open("w"),
+        cwd=cwd, preexec_fn=become_session_leader, close_fds=True,
+    )
+    os.close(slave)
+    return proc, master
+
+
+def _wait_for(path: Path, text: str, timeout: float = 30.0) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if text in path.read_text(encoding="utf-8", errors="replace"):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{text!r} never came: {path.read_text(errors='replace')[-500:]}")
+
+
+@pytest.mark.realtime
+def test_closing_the_terminal_ends_play_at_rest_with_the_report(tmp_path):
+    show = tmp_path / "long.show"
+    show.write_text(OK_SHOW.replace("rate = 100", "rate = 100\nduration = 30"), encoding="utf-8")
+    log, err = tmp_path / "frames.csv", tmp_path / "err.txt"
+    proc, master = _on_a_terminal(["play", str(show), "--port", "sim", "--no-audio", "--log", str(log)], err, tmp_path)
+    try:
+        _wait_for(err, "playing ")
+        time.sleep(1.0)
+        os.close(master)  # the terminal goes away: the kernel sends SIGHUP to its session
+        status = proc.wait(timeout=30)
+    finally:
+        proc.kill()
+    text = err.read_text(encoding="utf-8")
+    assert status == 128 + signal.SIGHUP, text
+    assert "stopped by SIGHUP; servos at rest" in text and "Traceback" not in text
+    assert "frames sent:" in text
+    assert log.exists() and len(log.read_text().splitlines()) > 50  # the report and the log were written
+
+
+@pytest.mark.realtime
+def test_nohup_keeps_playing_after_sighup(tmp_path):
+    show = tmp_path / "short.show"
+    show.write_text(OK_SHOW, encoding="utf-8")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import signal, sys; signal.signal(signal.SIGHUP, signal.SIG_IGN); "
+         "from animatronic.cli import main; sys.exit(main(sys.argv[1:]))",
+         "play", str(show), "--port", "sim", "--no-audio"],
+        stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+    )
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err  # ignored, as nohup asks: the show played to its end
+    assert "stopped by" not in err
+
+
+@pytest.mark.realtime
+def test_sighup_during_a_save_leaves_no_temporary_file(tmp_path):
+    """SIGTERM/SIGHUP unwind like Ctrl-C: the atomic writer removes its temporary file."""
+    show = tmp_path / "long.show"
+    show.write_text(OK_SHOW.replace("rate = 100", "rate = 1000\nduration = 1400"), encoding="utf-8")
+    out = tmp_path / "big.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "animatronic", "render", str(show), "-o", str(out)],
+                            stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    end = time.monotonic() + 60
+    while not list(tmp_path.glob(".big.csv.*.tmp")) and proc.poll() is None and time.monotonic() < end:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the render finished before the signal")
+    assert proc.returncode == 128 + signal.SIGHUP, err
+    assert "animatronic: stopped by SIGHUP" in err and "Traceback" not in err
+    assert not out.exists() and not list(tmp_path.glob(".big.csv.*.tmp"))
+
+
+def test_a_killed_save_leaves_a_temporary_file_that_the_next_save_removes(tmp_path):
+    from animatronic.fileio import atomic_write_text
+
+    target = tmp_path / "x.show"
+    code = ("import os, sys\nfrom animatronic.fileio import atomic_write\n"
+            f"with atomic_write({str(target)!r}, 'w') as fh:\n    fh.write('half')\n    fh.flush()\n    os._exit(9)\n")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 9  # killed mid-save: no clean-up ran
+    stale = list(tmp_path.glob(".x.show.*.tmp"))
+    assert len(stale) == 1 and not target.exists()
+    atomic_write_text(target, "whole\n")
+    assert target.read_text() == "whole\n"
+    assert not list(tmp_path.glob(".x.show.*.tmp"))
+
+
+def test_a_save_in_progress_elsewhere_is_left_alone(tmp_path):
+    """The temporary file of a save that is still running is locked: not a leftover."""
+    from animatronic.fileio import atomic_write, remove_stale_temporaries
+
+    target = tmp_path / "x.show"
+    with atomic_write(target, "w") as fh:
+        fh.write("in progress")
+        fh.flush()
+        child = subprocess.run(
+            [sys.executable, "-c", f"from animatronic.fileio import remove_stale_temporaries as r; print(len(r({str(target)!r})))"],
+            capture_output=True, text=True,
+        )
+        assert child.stdout.strip() == "0"
+        assert len(list(tmp_path.glob(".x.show.*.tmp"))) == 1
+    assert target.read_text() == "in progress" and remove_stale_temporaries(target) == []
