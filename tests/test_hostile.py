@@ -94,9 +94,9 @@ def test_the_whole_corpus_in_fresh_processes(corpus):
 # -- a closed terminal ----------------------------------------------------------------------
 
 
-def _on_a_terminal(argv: list[str], stderr_path: Path, cwd: Path) -> tuple[subprocess.Popen, int]:
+def _on_a_terminal(argv: list[str], stderr_path: Path | None, cwd: Path) -> tuple[subprocess.Popen, int]:
     """Start ``animatronic argv`` with a pseudo-terminal as its controlling terminal
-    (stdin, stdout) and stderr to a file; returns the process and the master side."""
+    (stdin, stdout; stderr too, or to a file); returns the process and the master side."""
     master, slave = pty.openpty()
 
     def become_session_leader() -> None:
@@ -107,7 +107,8 @@ def _on_a_terminal(argv: list[str], stderr_path: Path, cwd: Path) -> tuple[subpr
         fcntl.ioctl(0, termios.TIOCSCTTY, 0)
 
     proc = subprocess.Popen(
-        [sys.executable, "-m", "animatronic", *argv], stdin=slave, stdout=slave, stderr=stderr_path.open("w"),
+        [sys.executable, "-m", "animatronic", *argv], stdin=slave, stdout=slave,
+        stderr=slave if stderr_path is None else stderr_path.open("w"),
         cwd=cwd, preexec_fn=become_session_leader, close_fds=True,
     )
     os.close(slave)
@@ -209,3 +210,74 @@ def test_a_save_in_progress_elsewhere_is_left_alone(tmp_path):
         assert child.stdout.strip() == "0"
         assert len(list(tmp_path.glob(".x.show.*.tmp"))) == 1
     assert target.read_text() == "in progress" and remove_stale_temporaries(target) == []
+
+
+def _read_until(master: int, text: bytes, timeout: float = 40.0) -> bytes:
+    import select
+
+    buf = b""
+    end = time.monotonic() + timeout
+    while text not in buf and time.monotonic() < end:
+        r, _, _ = select.select([master], [], [], 0.2)
+        if r:
+            try:
+                buf += os.read(master, 65536)
+            except OSError:
+                break
+    return buf
+
+
+JAW_OPEN = OK_SHOW.replace("rate = 100", "rate = 100\nduration = 30").replace(
+    '[0.0, 0.0, "linear"],\n  [0.5, 1.0, "linear"],\n  [1.0, 0.0, "linear"],', '[0.0, 1.0, "linear"],\n  [30.0, 1.0, "linear"],')
+
+
+@pytest.mark.realtime
+def test_closing_the_terminal_ends_the_live_editor_with_the_servos_at_rest(tmp_path):
+    from animatronic.servo.sim import VirtualBus
+
+    show = tmp_path / "t.show"
+    show.write_text(JAW_OPEN, encoding="utf-8")
+    with VirtualBus(range(1, 10), positions={i: 2048 for i in range(1, 10)}) as vb:
+        proc, master = _on_a_terminal(["edit", str(show), "--port", vb.port, "--no-audio"], None, tmp_path)
+        try:
+            assert _read_until(master, b"jaw"), "the editor never drew"
+            time.sleep(1.0)
+            os.write(master, b" ")  # play: the jaw opens (string e, servo 5)
+            end = time.monotonic() + 20
+            while vb.snapshot()[5]["goal"] < 2100 and time.monotonic() < end:
+                _read_until(master, b"\x00", timeout=0.2)
+            assert vb.snapshot()[5]["goal"] >= 2100, vb.snapshot()[5]
+            os.close(master)  # the terminal goes away: SIGHUP
+            status = proc.wait(timeout=40)
+        finally:
+            proc.kill()
+        goals = {i: s["goal"] for i, s in vb.snapshot().items()}
+    assert status == 128 + signal.SIGHUP
+    assert goals[5] == 2048, goals  # eased back to rest (zero pull), torque left on
+    assert show.read_text(encoding="utf-8") == JAW_OPEN
+
+
+@pytest.mark.realtime
+def test_closing_the_terminal_ends_calibration_at_rest_and_leaves_the_show(tmp_path):
+    from animatronic.servo.sim import VirtualBus
+
+    show = tmp_path / "t.show"
+    show.write_text(OK_SHOW, encoding="utf-8")
+    with VirtualBus(range(1, 10), positions={i: 2048 for i in range(1, 10)}) as vb:
+        proc, master = _on_a_terminal(["servos", "calibrate", str(show), "--port", vb.port, "--string", "e"], None, tmp_path)
+        try:
+            assert _read_until(master, b"taut"), "the calibration screen never drew"
+            time.sleep(0.5)
+            os.write(master, b"\x1b[A")  # jog up (coarse): the servo leaves where it was
+            end = time.monotonic() + 20
+            while vb.snapshot()[5]["goal"] == 2048 and time.monotonic() < end:
+                _read_until(master, b"\x00", timeout=0.2)
+            assert vb.snapshot()[5]["goal"] != 2048
+            os.close(master)
+            status = proc.wait(timeout=40)
+        finally:
+            proc.kill()
+        goal = vb.snapshot()[5]["goal"]
+    assert status == 130  # interrupted: nothing written
+    assert goal == 2048  # back where it was
+    assert show.read_text(encoding="utf-8") == OK_SHOW

@@ -178,6 +178,41 @@ def port(text: str) -> str:
     return spec
 
 
+class TerminalGone:
+    """What to do when the terminal hangs up (SIGHUP): point the standard streams that
+    were the terminal at ``/dev/null``. A full-screen program (Textual) otherwise blocks
+    for good on its output queue once writes to the dead terminal fail, and the servos
+    would never get to rest. Made before the program starts, called from the handler."""
+
+    def __init__(self) -> None:
+        import os
+
+        self.fds = [fd for fd in (0, 1, 2) if _isatty(fd)]
+        self._os = os
+
+    def __call__(self) -> None:
+        os = self._os
+        try:
+            null = os.open(os.devnull, os.O_RDWR)
+        except OSError:
+            return
+        for fd in self.fds:
+            try:
+                os.dup2(null, fd)
+            except OSError:
+                pass
+        os.close(null)
+
+
+def _isatty(fd: int) -> bool:
+    import os
+
+    try:
+        return os.isatty(fd)
+    except OSError:
+        return False
+
+
 def require_terminal(what: str, *, file=None) -> None:
     """Refuse to start a full-screen program without a terminal (it would draw into a
     pipe and wait for keys that never come)."""

@@ -119,10 +119,15 @@ def _run_with_servos(app, show, rig, bus) -> int:
 
     from animatronic.commands.play import STOP_SIGNALS, HangupSafe
 
+    from animatronic.commands.common import TerminalGone
+
     stopped: list[int] = []
+    gone = TerminalGone()
 
     def on_signal(signum: int, _frame: object) -> None:
         stopped.append(signum)
+        if signum == signal.SIGHUP:
+            gone()
         try:
             loop = asyncio.get_running_loop()
         except RuntimeError:

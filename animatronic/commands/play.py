@@ -163,7 +163,13 @@ def run(args: argparse.Namespace) -> int:
     player = Player(sync.source, bus, frames, lead=lead, end=args.end, monitor_hz=args.monitor_hz,
                     clock_timeout=None if sync.role == "remote" else 5.0)
 
+    from animatronic.commands.common import TerminalGone
+
+    gone = TerminalGone()
+
     def on_signal(signum: int, _frame: object) -> None:
+        if signum == signal.SIGHUP:
+            gone()  # the terminal is gone: the report goes nowhere rather than failing
         interrupted.append(signum)
         player.stop(abort=len(interrupted) > 1)
 

@@ -443,7 +443,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     from animatronic.show.file import loads_show
     from animatronic.tui.calibrate import CalibrateApp
 
-    from animatronic.commands.common import require_terminal
+    from animatronic.commands.common import TerminalGone, require_terminal
     from animatronic.commands.play import STOP_SIGNALS, HangupSafe
     from animatronic.errors import UserError
 
@@ -472,8 +472,14 @@ def _calibrate(args: argparse.Namespace) -> int:
                        fine=max(1, args.fine), coarse=max(1, args.coarse), torque_off_at_end=args.torque_off_at_end)
     # Ctrl-C, SIGTERM and SIGHUP (the terminal closed) all end it the same way: the
     # servo back to rest, torque as configured, the show unchanged, the report.
-    old = {s: signal.signal(s, lambda *_: app.request_abort()) for s in STOP_SIGNALS
-           if signal.getsignal(s) is not signal.SIG_IGN}
+    gone = TerminalGone()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        if signum == signal.SIGHUP:
+            gone()
+        app.request_abort()
+
+    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         result = app.run()
     finally:
