@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from animatronic.audio.features import features_from_array
-from animatronic.audio.generators import GENERATORS, generate_tracks, run_generator
+from animatronic.audio.generators import GENERATORS, run_generator
 from animatronic.errors import UserError
+from animatronic.pipeline import generated_values as generate_tracks
 from animatronic.pipeline import render_show
 from animatronic.show import load_show
 
@@ -266,3 +267,9 @@ def test_jaw_speed_limit(speech):
     f = features_from_array(speech.samples, speech.samplerate)
     jaw = run_generator("jaw", f, {"max_speed": 20.0})
     assert np.abs(np.diff(jaw)).max() <= 20.0 / 100 + 1e-9
+
+
+def test_every_generator_kind_has_code_and_a_schema():
+    from animatronic.show.generators import GENERATOR_SCHEMAS
+
+    assert list(GENERATORS) == list(GENERATOR_SCHEMAS)

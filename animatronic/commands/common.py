@@ -11,22 +11,15 @@ from animatronic.errors import ShowWarning, UserError
 from animatronic.limits import (
     MAX_DURATION_S, MAX_INT_DIGITS, MAX_LEAD_MS, MAX_NUMBER, MAX_RATE_HZ, MAX_SEED, MAX_VIDEO_FPS, MIN_RATE_HZ,
 )
-from animatronic.rig import Rig
-from animatronic.show import Show, load_show
 
 __all__ = [
-    "add_show_argument", "open_show", "print_warnings", "number", "show_time", "frame_rate", "lead_ms", "seed",
+    "add_show_argument", "print_warnings", "number", "show_time", "frame_rate", "lead_ms", "seed",
     "duration", "video_fps", "udp_port", "baud", "port", "require_terminal", "positive_float", "nonneg_float", "check_span",
 ]
 
 
 def add_show_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("show", metavar="SHOW", help="the show file (*.show)")
-
-
-def open_show(path: str) -> tuple[Show, Rig]:
-    """Load a show, or raise :class:`UserError` naming the file and the place."""
-    return load_show(path)
 
 
 def print_warnings(warnings: Iterable[ShowWarning], *, file=None) -> int:

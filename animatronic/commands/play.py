@@ -110,9 +110,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from animatronic.commands import play_sync
     from animatronic.fileio import check_output_path
-    from animatronic.pipeline import render_show
     from animatronic.playback.player import Player, bus_frames, servo_channels
-    from animatronic.render import channels_for
     from animatronic.servo import EXIT_FAULT, BusError, make_bus, port_units
     from animatronic.show import load_show
 
@@ -130,7 +128,9 @@ def run(args: argparse.Namespace) -> int:
     if args.log:
         protect = tuple(p for p in (Path(args.show), show.audio_path()) if p is not None)
         log_path = check_output_path(args.log, protect=protect)
-    result = render_show(show, rig, rate=args.rate)
+    from animatronic.commands.progress import render_with_progress
+
+    result = render_with_progress(show, rig, rate=args.rate)
     check_span(args.start, args.end, result.duration, file=args.show)
     at = args.start or 0.0
     lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0
@@ -144,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
     except BaseException:
         transport.close()
         raise
-    channels = channels_for(show, rig)
+    channels = result.channels
     spec = args.port or show.bus.port
     bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=servo_channels(channels, port_units(spec)))
     try:
@@ -228,8 +228,8 @@ def run(args: argparse.Namespace) -> int:
         sync.close()
         bus.close(torque_off=args.torque_off_at_end)
         transport.close()
-        for s, h in old.items():
-            signal.signal(s, h)
+        for signum, handler in old.items():
+            signal.signal(signum, handler)
 
 
 def open_transport(args: argparse.Namespace, show, err):
