@@ -54,8 +54,10 @@ def parse_toml(text: str, *, file: str | os.PathLike[str]) -> dict[str, Any]:
         m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
         line = int(m.group(1)) if m else None
         msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", msg)
-        if line is not None and _at_end(text, line, m):
+        if "end of document" in msg or (line is not None and _at_end(text, line, m)):
+            msg = msg.replace(" (at end of document)", " at the end of the file")
             msg += _unclosed(text)
+            line = line or text.count("\n") + (not text.endswith("\n"))
         raise UserError(f"not valid TOML: {msg}", file=file, line=line) from None
     except RecursionError:
         line = _first_line(text, re.compile(r"[\[{]\s*[\[{]\s*[\[{]"))

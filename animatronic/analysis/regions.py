@@ -63,6 +63,8 @@ class Region:
     string: str | None = None
     label: str = ""
     component: str | None = None
+    #: Line of its ``box`` in the regions file (for messages).
+    line: int | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)
@@ -120,7 +122,7 @@ class Regions:
             if not r.box.inside(width, height):
                 raise UserError(
                     f"box {r.box.as_list()} reaches outside the {width}x{height} frame", file=self.path,
-                    where=f"regions.{r.name}.box",
+                    where=f"regions.{r.name}.box", line=r.line,
                 )
         if out.background is not None and not out.background.inside(width, height):
             raise UserError(
@@ -174,7 +176,7 @@ def loads_regions(text: str, *, file: str | os.PathLike[str] = "<regions>") -> R
         string = r.string(path + ("string",), t["string"]) if "string" in t else None
         label = r.string(path + ("label",), t["label"]) if "label" in t else ""
         comp = r.string(path + ("component",), t["component"], choices=COMPONENTS, what="component") if "component" in t else None
-        regions.append(Region(name=name, box=box, string=string, label=label, component=comp))
+        regions.append(Region(name=name, box=box, string=string, label=label, component=comp, line=r.line_of(path + ("box",))))
     return Regions(
         regions=tuple(regions), background=background, size=size,  # type: ignore[arg-type]
         path=Path(file) if not str(file).startswith("<") else None,

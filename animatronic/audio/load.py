@@ -79,6 +79,11 @@ def check_audio(path: str | os.PathLike[str]) -> AudioInfo:
     info = audio_info(path)
     if info.frames <= 0:
         raise UserError("audio file has no samples", file=info.path)
+    from animatronic.limits import MAX_DURATION_S
+
+    if info.duration > MAX_DURATION_S:
+        raise UserError(f"the audio lasts {info.duration / 3600:.1f} hours; the longest show is {MAX_DURATION_S / 3600:g} hours",
+                        file=info.path)
     if not MIN_SR <= info.samplerate <= MAX_SR:
         raise UserError(
             f"sample rate {info.samplerate} Hz is not supported (expected {MIN_SR // 1000}..{MAX_SR // 1000} kHz)",

@@ -70,7 +70,7 @@ def show_from_dict(
     """Validate parsed TOML data and build a :class:`Show` (and load its rig)."""
     r = Reader(data, file=file, text=text)
     if "format" not in data:
-        raise r.error((), f'missing format version; the first line should be format = "{SHOW_FORMAT}"')
+        raise UserError(f'missing format version; the first line should be format = "{SHOW_FORMAT}"', file=file, line=1)
     fmt = data["format"]
     if fmt != SHOW_FORMAT:
         if isinstance(fmt, str) and fmt.startswith("animatronic-show/"):
