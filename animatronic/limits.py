@@ -11,8 +11,13 @@ from __future__ import annotations
 __all__ = [
     "MAX_DURATION_S", "MAX_RATE_HZ", "MIN_RATE_HZ", "MAX_FRAMES", "MAX_FILE_BYTES", "MAX_NESTING",
     "MAX_STRING_CHARS", "MAX_NUMBER", "MAX_INT_DIGITS", "MAX_VIDEO_FPS", "MAX_LEAD_MS", "MAX_DELAY_MS",
-    "MAX_SEED", "MAX_KEYS", "MAX_TRACKS",
+    "MAX_SEED", "MAX_KEYS", "MAX_TRACKS", "SERVO_BAUDS",
 ]
+
+#: Baud rates a show's bus may name: those a Dynamixel X-series servo runs at (the Baud Rate
+#: codes 0..7 of its control table, ``servo.controltable.BAUD_CODES``; a test keeps the two
+#: equal). Declared here because the show file is checked by the core, which knows no servo.
+SERVO_BAUDS: tuple[int, ...] = (9600, 57_600, 115_200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000)
 
 #: Longest show (and largest keyframe time, --start, --end, --show-offset): 4 hours.
 MAX_DURATION_S = 4 * 3600.0

@@ -60,3 +60,12 @@ def test_the_warm_up_compiles_every_kernel_a_command_uses(tmp_path) -> None:
     for argv in (["new", "s.show", "--audio", "v.wav"], ["render", "s.show", "-o", "s.csv"]):
         subprocess.run([sys.executable, "-m", "animatronic", *argv], env=env, check=True, capture_output=True, cwd=tmp_path)
     assert set(tmp_path.rglob("*.nbc")) == before
+
+
+def test_the_core_and_the_servo_layer_agree_on_baud_rates() -> None:
+    # The show file's check (core) cannot import the servo layer, so the rates are declared
+    # twice; this keeps them one list.
+    from animatronic.limits import SERVO_BAUDS
+    from animatronic.servo.controltable import BAUD_CODES
+
+    assert SERVO_BAUDS == tuple(BAUD_CODES.values())

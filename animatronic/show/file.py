@@ -79,11 +79,11 @@ def show_from_dict(
     show = Show(**read_fields(r, (), data, Show, extra=("format",)))
     if "bus" in data:
         show.bus = Bus(**read_fields(r, ("bus",), r.table(("bus",), data["bus"]), Bus))
-        from animatronic.servo.controltable import BAUD_CODES
+        from animatronic.limits import SERVO_BAUDS
 
-        if show.bus.baud not in BAUD_CODES.values():
+        if show.bus.baud not in SERVO_BAUDS:
             raise r.error(("bus", "baud"), f"servos cannot run at {show.bus.baud} baud; "
-                          f"choose one of {', '.join(map(str, BAUD_CODES.values()))}")
+                          f"choose one of {', '.join(map(str, SERVO_BAUDS))}")
 
     if rig is None:
         try:
