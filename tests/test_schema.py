@@ -307,3 +307,40 @@ def test_a_save_that_reuses_the_loaded_data_writes_the_same_text(commented: Path
     save_show(show2)
     assert "rate = 100\n" in commented.read_text(encoding="utf-8")  # the show's value, in the file's text
     assert "# My show" in commented.read_text(encoding="utf-8")
+
+
+def test_regen_set_keeps_comments_and_number_style(tmp_path: Path) -> None:
+    import numpy as np
+    import soundfile as sf
+
+    from animatronic.cli import main
+
+    sr = 16000
+    t = np.arange(2 * sr) / sr
+    sf.write(tmp_path / "v.wav", (0.3 * np.sin(2 * np.pi * 150 * t) * (np.sin(2 * np.pi * 2 * t) > 0)).astype(np.float32), sr)
+    text = textwrap.dedent(
+        """\
+        format = "animatronic-show/1"
+        rig = "head"
+
+        [audio]
+        path = "v.wav"
+
+        [[tracks]]
+        name = "jaw"   # the mouth
+        control = "jaw"
+
+        [tracks.generator]
+        kind = "jaw"
+        lead_ms = 150   # an integer, as the user wrote it
+        attack_ms = 20.0
+        """
+    )
+    p = tmp_path / "r.show"
+    p.write_text(text, encoding="utf-8")
+    assert main(["regen", str(p), "--set", "lead_ms=120", "--set", "attack_ms=25", "-q"]) == 0
+    out = p.read_text(encoding="utf-8")
+    assert 'name = "jaw"   # the mouth\n' in out
+    assert "lead_ms = 120   # an integer, as the user wrote it\n" in out
+    assert "attack_ms = 25.0\n" in out
+    assert "sha256 = " in out  # regen records the audio's hash
