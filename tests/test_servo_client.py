@@ -292,3 +292,14 @@ def test_the_end_of_a_late_fast_reply_before_the_next_one_is_skipped(bus):
     serial._pending.appendleft(Reply(bus.clock.now() + 1e-6, late.data[:8 + 2 * 8]))  # two parts of three
     got, missing = bus.sync_read([1, 2, 3], 132, 4, fast=True)
     assert missing == [] and {i: int.from_bytes(d, "little") for i, d in got.items()} == {1: 2048, 2: 1000, 3: 3000}
+
+
+def test_scan_finds_protocol_1_servos_id_by_id():
+    bus = open_bus({1: 512, 4: 2048, 7: 2048}, models={1: 12, 4: 29, 7: 1200}, protocols={7: 1})
+    found = bus.scan(protocol=1, ids=range(0, 10))
+    assert [(s.id, s.model_name, s.firmware, s.position) for s in found] == [
+        (1, "AX-12A", 24, 512), (4, "MX-28", 39, 2048), (7, "XL330-M288", 46, 2048),
+    ]
+    assert found[0].extra["ccw_angle_limit"] == 1023 and found[2].extra["operating_mode"] == 3
+    assert bus.scan() == []  # none of them speaks 2.0
+    bus.close()

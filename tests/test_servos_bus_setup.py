@@ -196,3 +196,10 @@ def test_servos_sim_serves_protocol_1_servos():
     finally:
         proc.kill()
     assert proc.returncode == 0 and "Traceback" not in err
+
+
+@pytest.mark.realtime
+def test_scan_protocol_1_on_the_sim(capsys):
+    assert main(["servos", "scan", "--port", "sim", "--protocol", "1", "--ids", "1-12"]) == 0
+    out = capsys.readouterr().out
+    assert "9 servos" in out and out.count("│ AX-12A │") == 9 and "joint │ 0..1023" in out

@@ -97,12 +97,13 @@ def _with_bus(args: argparse.Namespace, what: str, fn):
         bus.close()
 
 
-def open_port(args: argparse.Namespace, *, sim_ids: list[int] | None = None):
-    """Open the bus of ``args.port`` (a virtual bus gets ``sim_ids``, default 1–9)."""
+def open_port(args: argparse.Namespace, *, sim_ids: list[int] | None = None, protocol: int = 2):
+    """Open the bus of ``args.port`` (a virtual bus gets ``sim_ids``, default 1–9: XL330s,
+    or AX-12As for ``protocol`` 1)."""
     from animatronic.servo import ServoChannel, make_bus
 
     ids = sim_ids or list(range(1, 10))
-    channels = [ServoChannel(id=i) for i in ids]
+    channels = [ServoChannel(id=i, protocol=protocol, rest=512 if protocol == 1 else 2048) for i in ids]
     bus = make_bus(args.port, baud=args.baud, channels=channels)
     bus.open()
     return bus
@@ -113,6 +114,10 @@ def open_port(args: argparse.Namespace, *, sim_ids: list[int] | None = None):
 
 def _scan_arguments(p: argparse.ArgumentParser) -> None:
     add_port_arguments(p)
+    p.add_argument("--protocol", type=int, choices=(1, 2), default=2, metavar="1|2",
+                   help="2 (default): one broadcast ping finds every X-series servo; 1: AX/MX servos "
+                        "with Protocol 1.0, pinged id by id (no broadcast ping in 1.0)")
+    p.add_argument("--ids", metavar="LIST", help="only these ids, e.g. 1-20 (default: all, 0..252)")
 
 
 def _scan(args: argparse.Namespace) -> int:
@@ -122,8 +127,9 @@ def _scan(args: argparse.Namespace) -> int:
     from animatronic.servo import EXIT_FAULT, BusError
     from animatronic.servo.dynamixel import DynamixelBus, latency_advice, latency_timer
 
+    ids = parse_ids(args.ids) if args.ids else None
     try:
-        bus = open_port(args)
+        bus = open_port(args, protocol=args.protocol)
     except BusError as exc:
         print(f"animatronic: error: {exc}", file=sys.stderr)
         return EXIT_FAULT
@@ -132,7 +138,7 @@ def _scan(args: argparse.Namespace) -> int:
             print("animatronic: error: scan needs a Dynamixel bus (a Maestro cannot list its servos)", file=sys.stderr)
             return EXIT_FAULT
         try:
-            found = bus.scan()
+            found = bus.scan(protocol=args.protocol, ids=ids)
         except BusError as exc:
             print(f"animatronic: error: {exc}", file=sys.stderr)
             return EXIT_FAULT
@@ -146,12 +152,13 @@ def _scan(args: argparse.Namespace) -> int:
                 t.add_column(col, justify="left" if col in ("model", "limits") else "right")
             for s in found:
                 x = s.extra
-                limits = f"{x['min_position_limit']}..{x['max_position_limit']}" if "min_position_limit" in x else ""
+                lo, hi = x.get("min_position_limit", x.get("cw_angle_limit")), x.get("max_position_limit", x.get("ccw_angle_limit"))
+                mode = x.get("operating_mode", "" if "cw_angle_limit" not in x else "wheel" if lo == hi == 0 else "joint")
+                volts = x.get("present_input_voltage", x.get("present_voltage"))
                 t.add_row(
                     str(s.id), s.model_name, str(s.firmware), "" if s.position is None else str(s.position),
-                    "on" if s.torque else "off", str(x.get("operating_mode", "")), limits,
-                    f"{x['present_input_voltage'] / 10:.1f}" if "present_input_voltage" in x else "",
-                    str(x.get("present_temperature", "")),
+                    "on" if s.torque else "off", str(mode), "" if lo is None else f"{lo}..{hi}",
+                    "" if volts is None else f"{volts / 10:.1f}", str(x.get("present_temperature", "")),
                 )
             console.print(t)
         if bus.kind != "sim":
@@ -506,7 +513,9 @@ def _calibrate(args: argparse.Namespace) -> int:
 SUBCOMMANDS: list[Subcommand] = [
     Subcommand("scan", "list the servos on a bus (id, model, firmware, position, limits)",
                "Broadcast-ping a Dynamixel bus and read each servo's model, firmware, present "
-               "position, torque, operating mode, position limits, voltage and temperature.",
+               "position, torque, operating mode, position limits, voltage and temperature. "
+               "--protocol 1 finds AX/MX servos with Protocol 1.0 instead, pinging id by id "
+               "(about 1.5 s for all 253 ids with the latency timer at 1 ms; --ids narrows it).",
                _scan_arguments, _scan),
     Subcommand("monitor", "a live table of every servo: position, goal, load, voltage, temperature, errors",
                "Show what each Dynamixel servo is doing, refreshed live (Ctrl-C stops), or once "

@@ -410,16 +410,39 @@ class DynamixelBus(ServoBus):
                 return int(model)
         return None
 
-    def scan(self) -> list[ServoInfo]:
-        with self._patient():
-            return self._scan()
+    def scan(self, *, protocol: int = 2, ids: Sequence[int] | None = None) -> list[ServoInfo]:
+        """Every servo that answers, with what can be read about it.
 
-    def _scan(self) -> list[ServoInfo]:
+        Protocol 2.0: one broadcast ping (``ids`` filters what it found). Protocol 1.0 has
+        no broadcast ping: each id of ``ids`` (default 0..252) is pinged once with the
+        adapter's own short timeout (on a pseudo-terminal 10 ms more, not the set-up's
+        100 ms, which would make a sweep of 253 ids take a minute).
+        """
+        if protocol == 1:
+            port = self._port
+            slack = getattr(port, "slack_ms", None)
+            if slack is not None:
+                port.slack_ms = min(slack, 10.0)  # type: ignore[union-attr]
+            try:
+                found = {i: (m, 0) for i in (range(253) if ids is None else ids)
+                         if (m := self.ping(i, tries=1, protocol=1)) is not None}
+            finally:
+                if slack is not None:
+                    port.slack_ms = slack  # type: ignore[union-attr]
+        else:
+            found = {i: v for i, v in self.ping_all().items() if ids is None or i in ids}
+        with self._patient():
+            return self._scan(found)
+
+    def _scan(self, found: dict[int, tuple[int, int]]) -> list[ServoInfo]:
         out = []
-        for dxl_id, (model, firmware) in sorted(self.ping_all().items()):
+        for dxl_id, (model, firmware) in sorted(found.items()):
             tab = self.table(dxl_id)
-            names = [k for k in ("operating_mode", "min_position_limit", "max_position_limit", "present_input_voltage",
-                                 "present_temperature", "return_delay_time") if tab.has(k)]
+            if not firmware:
+                firmware = self.read(dxl_id, "firmware_version") or 0
+            names = [k for k in ("operating_mode", "min_position_limit", "max_position_limit", "cw_angle_limit",
+                                 "ccw_angle_limit", "present_input_voltage", "present_voltage", "present_temperature",
+                                 "return_delay_time") if tab.has(k)]
             out.append(ServoInfo(
                 id=dxl_id, model=model, model_name=ct.model_name(model), firmware=firmware,
                 position=self.read(dxl_id, "present_position"), torque=bool(self.read(dxl_id, "torque_enable")),
