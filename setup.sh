@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One-time set-up on a fresh Debian/Ubuntu machine (safe to re-run; a re-run is quick):
-#   - Debian packages: espeak-ng (speech for the tests and the example narration), tmux;
+#   - Debian packages: espeak-ng (speech for the tests and the example narration), tmux,
+#     libltc11 (reference LTC encoder for the timecode tests);
 #   - a virtual environment in .venv with animatronic and its test tools.
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -8,6 +9,8 @@ cd "$(dirname "$0")"
 need=()
 command -v espeak-ng >/dev/null 2>&1 || need+=(espeak-ng)
 command -v tmux >/dev/null 2>&1 || need+=(tmux)
+# libltc: its LTC encoder is the reference the tests check our timecode decoder against.
+{ ldconfig -p 2>/dev/null | grep -q 'libltc\.so\.11'; } || need+=(libltc11)
 if [ ${#need[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ]; then sudo=""; elif command -v sudo >/dev/null 2>&1; then sudo="sudo"; else sudo=none; fi
   if [ "$sudo" = none ]; then

@@ -136,7 +136,7 @@ def test_remote_jumps_for_a_large_offset_and_stops_when_the_master_goes_silent()
     assert remote.when(41.0) is not None  # 1.95 s since the last packet (4.9 s)
     timer.sleep_until(6.95)
     assert remote.when(41.0) is None  # 2.05 s: the master is lost
-    assert "no packet from the master for 2 s" in remote.report_lines()[-1]
+    assert "nothing from the master for 2 s" in remote.report_lines()[-1]
     assert remote.position() == pytest.approx(41.9, abs=1e-5)  # held where it was last heard
 
 

@@ -104,7 +104,7 @@ def test_a_remote_ends_at_rest_when_the_master_is_killed(tmp_path):
                 m.kill()
         t, g = b1.goal_frames(IDS)
     assert r.returncode == 0, err
-    assert "sync: no packet from the master for 1 s" in err and "the clock stopped before the end" in err
+    assert "sync: nothing from the master for 1 s" in err and "the clock stopped before the end" in err
     at_rest = np.flatnonzero(np.all(g == REST, axis=1))
     assert len(at_rest) and at_rest[-1] == len(g) - 1
     assert t[-1] - killed < 1.0 + 0.5 + 3.0  # the timeout, the ease to rest, and slack for a loaded machine

@@ -196,7 +196,7 @@ def open_transport(args: argparse.Namespace, show, err):
     """The audio transport ``play`` plays on (the system clock without audio or as a remote)."""
     from animatronic.playback.audio import Transport, load_audio
 
-    if args.no_audio or args.sync == "remote":
+    if args.no_audio or args.sync in ("remote", "ltc"):
         return Transport(None, device=None)
     if show.audio_path() is None:
         print("note: the show has no audio; the servos play on the system clock", file=err)

@@ -19,19 +19,25 @@ Many figures, one clock (FPP MultiSync, UDP port 32320):
                    offsets slewed (at most 5 % fast or slow), large ones (> 0.25 s) jumped,
                    no packet for --sync-timeout s ends the show at rest. A remote plays no
                    audio (the master does). Joining late eases into the frame now due.
+  --sync ltc       chase SMPTE linear timecode read from --ltc-file (an LTC recording,
+                   taken in real time as an input would deliver it): show time = timecode
+                   - --ltc-offset; slewed, jumped and lost like a remote's clock.
 """
 
 
 def register(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("MultiSync (FPP)")
-    g.add_argument("--sync", choices=["master", "remote"], help="be a MultiSync master, or follow one (see below)")
+    g.add_argument("--sync", choices=["master", "remote", "ltc"], help="be a MultiSync master, follow one, or chase LTC (see below)")
     g.add_argument("--sync-to", nargs="+", metavar="HOST[:PORT]",
                    help="master: send to these hosts (default: multicast 239.70.80.80:32320)")
     g.add_argument("--sync-port", type=int, default=32320, metavar="PORT", help="remote: UDP port to listen on (default 32320)")
     g.add_argument("--sync-bind", default="0.0.0.0", metavar="ADDR", help="remote: address to listen on (default: all)")
     g.add_argument("--sync-name", metavar="NAME", help="sequence name sent/followed (default: the show's name + .fseq)")
     g.add_argument("--sync-timeout", type=positive_float, default=2.0, metavar="S",
-                   help="remote: end at rest after S seconds without a packet (default 2)")
+                   help="remote, ltc: end at rest after S seconds without a packet or timecode (default 2)")
+    g.add_argument("--ltc-file", metavar="AUDIO", help="ltc: the LTC recording to chase (wav, flac, ...)")
+    g.add_argument("--ltc-offset", default="0", metavar="HH:MM:SS[:FF]",
+                   help="ltc: the timecode of show time 0 (default 0; FF counted at 30 fps)")
 
 
 @dataclass
@@ -78,6 +84,15 @@ def validate(args: argparse.Namespace) -> None:
         args.sync_targets = resolve_targets(args.sync_to)
     elif args.sync_to:
         raise UserError("--sync-to is for a master; a remote listens on --sync-port", where="--sync-to")
+    if args.sync == "ltc":
+        from animatronic.sync.ltc import parse_timecode
+
+        if not args.ltc_file:
+            raise UserError("--sync ltc needs --ltc-file AUDIO (the timecode to chase)", where="--ltc-file")
+        try:
+            args.ltc_offset_s = parse_timecode(args.ltc_offset)
+        except ValueError as exc:
+            raise UserError(str(exc), where="--ltc-offset") from None
 
 
 def seq_name(args: argparse.Namespace, show_path: str) -> str:
@@ -106,6 +121,18 @@ def make_source(args: argparse.Namespace, show, transport, rate: float) -> SyncS
         where = ", ".join(f"{h}:{p}" for h, p in targets)
         return SyncSetup(master, "master", master=master, closers=[sock.close, master.close],
                          description=f"MultiSync master of {name!r} to {where}")
+    if args.sync == "ltc":
+        from animatronic.playback.audio import load_audio
+        from animatronic.sync.ltc import LtcChase
+        from animatronic.sync.remote import RemoteClock
+
+        samples, sr = load_audio(args.ltc_file)
+        clock = RemoteClock([], rate=rate, timeout=args.sync_timeout)
+        clock.source_name = "the timecode"
+        chase = LtcChase(samples, sr, clock, offset=args.ltc_offset_s)
+        clock.on_start = chase.start  # the recording comes in once the servos wait for it
+        return SyncSetup(clock, "remote", remote=clock, closers=[chase.close],
+                         description=f"chasing LTC from {args.ltc_file} (show 0 = {args.ltc_offset})")
     from animatronic.sync.net import listener_socket
     from animatronic.sync.remote import Listener, RemoteClock
 

@@ -54,6 +54,8 @@ class RemoteClock:
         self.slew = float(slew)
         self.jump_s = float(jump_s)
         self.timer = timer
+        #: What drives the clock, for the report ("the master", "the timecode").
+        self.source_name = "the master"
         self.epoch = 0
         self.jumps = 0
         self.accepted = {"start": 0, "stop": 0, "sync": 0, "open": 0}
@@ -68,6 +70,8 @@ class RemoteClock:
         self._last = 0.0
         self._held = 0.0  # position shown while not running
         self._lock = threading.Lock()
+        #: Called once by :meth:`start`.
+        self.on_start = None
 
     # -- packets in ----------------------------------------------------------------------
 
@@ -105,6 +109,11 @@ class RemoteClock:
             seconds = pkt.seconds
             if pkt.file_type == SEQ and seconds <= 1e-4 and pkt.frame > 0:
                 seconds = pkt.frame / self.rate
+            self._sample(seconds, now)
+
+    def sample(self, seconds: float, now: float) -> None:
+        """The master's show is at ``seconds`` at monotonic ``now`` (an LTC frame, a Sync)."""
+        with self._lock:
             self._sample(seconds, now)
 
     def _sample(self, seconds: float, now: float) -> None:
@@ -153,12 +162,16 @@ class RemoteClock:
                 if self._state is not None and now - self._last > self.timeout:
                     self._held = self._last + self._offset(self._last)
                     self._state = None
-                    self.stopped_by = f"no packet from the master for {self.timeout:g} s"
+                    self.stopped_by = f"nothing from {self.source_name} for {self.timeout:g} s"
             return False
         return True
 
     def start(self, at: float = 0.0, *, preroll: float = 0.0) -> None:
-        """The master starts the show; nothing to do here."""
+        """The player is ready (eased in, waiting); the master starts the show. Runs
+        :attr:`on_start` once (an LTC recording starts "playing in" then)."""
+        hook, self.on_start = self.on_start, None
+        if hook is not None:
+            hook()
 
     def stop(self) -> None:
         """The player is done with the clock; packets keep being counted."""
@@ -191,11 +204,11 @@ class RemoteClock:
         if len(e):
             signed = np.asarray(self.errors[1:], float) * 1e3
             lines.append(
-                f"offset to the master: mean {signed.mean():+.3f} ms, p99 {np.percentile(e, 99):.3f} ms, "
+                f"offset to {self.source_name}: mean {signed.mean():+.3f} ms, p99 {np.percentile(e, 99):.3f} ms, "
                 f"max {e.max():.3f} ms over {len(e)} syncs" + (f"; {self.jumps} jumps" if self.jumps else "")
             )
-        elif self.accepted["sync"] == 0:
-            lines.append("no sync packet from the master was heard")
+        elif self.accepted["sync"] == 0 and not self.errors:
+            lines.append(f"nothing was heard from {self.source_name}")
         if self.ignored:
             lines.append("ignored packets: " + ", ".join(f"{n} {k}" for k, n in sorted(self.ignored.items())))
         if self.stopped_by:
