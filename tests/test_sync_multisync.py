@@ -162,3 +162,31 @@ def test_remote_frame_number_when_seconds_are_zero():
     remote = RemoteClock(["a.fseq"], rate=40, timer=timer)
     remote.feed(encode(SYNC, SEQ, "a.fseq", 80, 0.0), 0.0)  # an old master: frame only
     assert remote.position(0.0) == pytest.approx(2.0)
+
+
+@pytest.mark.realtime
+def test_listener_stamps_packets_when_they_arrived_not_when_read():
+    import socket
+    import time
+
+    from animatronic.sync.remote import Listener
+
+    remote = RemoteClock(["a.fseq"])
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    listener = Listener(sock, remote)
+    out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    t0 = time.monotonic()
+    out.sendto(encode(SYNC, SEQ, "a.fseq", 0, 0.0), sock.getsockname())
+    time.sleep(0.5)  # the packet waits in the socket while the player is still setting up
+    listener.start()
+    try:
+        wait = time.monotonic() + 5
+        while remote.when(0.0) is None and time.monotonic() < wait:
+            time.sleep(0.01)
+        assert listener.kernel_stamps
+        # Show time 0 was when the packet arrived (t0), not 0.5 s later when it was read.
+        assert remote.when(0.0) == pytest.approx(t0, abs=0.02)
+    finally:
+        listener.close()
+        out.close()

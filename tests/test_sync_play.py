@@ -52,33 +52,78 @@ def wait_for(pred, timeout: float) -> None:
         time.sleep(0.05)
 
 
+RELAY = r"""
+import os, signal, socket, sys
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))  # a network does not wait behind the CPU hog
+except OSError:
+    pass
+on = []
+signal.signal(signal.SIGUSR1, lambda *a: on.append(1))
+rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+rx.bind(("127.0.0.1", 0))
+print(rx.getsockname()[1], flush=True)
+to = ("127.0.0.1", int(sys.argv[1]))
+while True:
+    try:
+        data = rx.recv(4096)
+    except InterruptedError:
+        continue
+    if on:
+        rx.sendto(data, to)
+"""
+
+
+class LateRelay:
+    """Forwards the master's packets to a remote only from :meth:`open` on: the remote is
+    set up and waiting, and hears the master for the first time mid-show (as a remote started
+    late does), however long a loaded machine takes to start a process. A process of its own
+    at real-time priority, so that it forwards at once on a busy machine."""
+
+    def __init__(self, to_port: int) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-c", RELAY, str(to_port)], stdout=subprocess.PIPE, text=True)
+        self.port = int(self.proc.stdout.readline())
+
+    def open(self) -> None:
+        self.proc.send_signal(signal.SIGUSR1)
+
+    def close(self) -> None:
+        self.proc.kill()
+        self.proc.wait()
+
+
 @pytest.mark.realtime
 def test_two_remotes_follow_the_master_one_joining_late(tmp_path):
-    show = write_show(tmp_path, 4.0, audio=False)
+    show = write_show(tmp_path, 6.0, audio=False)
     ticks = render_ticks(show, tmp_path)
     ports = [free_port(), free_port()]
+    relay = LateRelay(ports[1])
     logs = [tmp_path / f"l{i}.csv" for i in range(3)]
+    procs = []
     with VirtualBus(IDS) as b0, VirtualBus(IDS) as b1, VirtualBus(IDS) as b2:
-        r1 = play(show, b1.port, logs[1], *remote_args(ports[0]))
         try:
-            wait_for(lambda: b1.count() > 0, 20)  # remote 1 is set up (its ease-in is on the bus)
-            m = play(show, b0.port, logs[0], "--sync", "master", "--sync-to", *(f"127.0.0.1:{p}" for p in ports))
-            wait_for(lambda: b0.count() > 60, 20)  # the master's show is under way
+            procs.append(play(show, b1.port, logs[1], *remote_args(ports[0])))
+            procs.append(play(show, b2.port, logs[2], *remote_args(ports[1])))
+            wait_for(lambda: b1.count() > 0 and b2.count() > 0, 60)  # both remotes set up, waiting
+            procs.insert(0, play(show, b0.port, logs[0], "--sync", "master", "--sync-to",
+                                 f"127.0.0.1:{ports[0]}", f"127.0.0.1:{relay.port}"))
+            wait_for(lambda: len(b0.goal_frames(IDS)[0]) > 80, 60)  # the master's show is under way
             time.sleep(1.0)
-            r2 = play(show, b2.port, logs[2], *remote_args(ports[1]))  # ≈ 1.5 s late
-            errs = [p.communicate(timeout=60)[1] for p in (m, r1, r2)]
+            relay.open()  # remote 2 hears the master from here on: ≈ 1.5 s late
+            errs = [p.communicate(timeout=90)[1] for p in procs]
         finally:
-            for p in (r1,):
+            for p in procs:
                 p.kill()
+            relay.close()
         recs = [b.goal_frames(IDS) for b in (b0, b1, b2)]
-    assert [p.returncode for p in (m, r1, r2)] == [0, 0, 0], errs
+    assert [p.returncode for p in procs] == [0, 0, 0], errs
     assert "MultiSync master of 't.fseq' to 127.0.0.1:" in errs[0]
     arr = [frame_arrivals(t, g, ticks, frames_of(lg)) for (t, g), lg in zip(recs, logs)]
     a1, a2 = agreement(arr[0], arr[1]), agreement(arr[0], arr[2])
-    assert a1["frames"] >= 350 and a1["p99"] < 20.0, a1  # bench/sync.py: ≈ 1.2 ms at load 9
+    assert a1["frames"] >= 500 and a1["p99"] < 20.0, a1  # bench/sync.py: ≈ 1.2 ms at load 9
     joined = int(np.flatnonzero(~np.isnan(arr[2]))[0])
-    assert 100 < joined < 350 and "joined the running clock at" in errs[2]
-    assert a2["frames"] >= 0.8 * (401 - joined) and a2["p99"] < 20.0, a2
+    assert 100 < joined < 550 and "joined the running clock at" in errs[2]
+    assert a2["frames"] >= 0.8 * (601 - joined) and a2["p99"] < 20.0, a2
     assert "offset to the master: mean" in errs[1] and "sync: the master stopped" in errs[1]
     for (_, g) in recs:
         assert np.array_equal(g[-1], REST)
@@ -94,7 +139,7 @@ def test_a_remote_ends_at_rest_when_the_master_is_killed(tmp_path):
         try:
             wait_for(lambda: b1.count() > 0, 20)
             m = play(show, b0.port, tmp_path / "m.csv", "--sync", "master", "--sync-to", f"127.0.0.1:{port}")
-            wait_for(lambda: b0.count() > 150, 20)
+            wait_for(lambda: len(b0.goal_frames(IDS)[0]) > 150, 30)
             m.send_signal(signal.SIGKILL)
             killed = time.monotonic()
             _, err = r.communicate(timeout=30)
@@ -108,7 +153,7 @@ def test_a_remote_ends_at_rest_when_the_master_is_killed(tmp_path):
     at_rest = np.flatnonzero(np.all(g == REST, axis=1))
     assert len(at_rest) and at_rest[-1] == len(g) - 1
     assert t[-1] - killed < 1.0 + 0.5 + 3.0  # the timeout, the ease to rest, and slack for a loaded machine
-    assert len(g) < 700  # it did not play the 8 s show to its end
+    assert frames_of(tmp_path / "r.csv")[-1] < 700  # it did not play the 8 s show to its end
 
 
 def test_sync_options_that_are_wrong_exit_2(tmp_path, capsys):

@@ -17,7 +17,11 @@ another sequence are ignored and counted in :attr:`RemoteClock.ignored`, never r
 
 from __future__ import annotations
 
+import socket
+import struct
+import sys
 import threading
+import time
 from collections import deque
 from collections.abc import Iterable
 
@@ -225,8 +229,18 @@ def _offset(st: tuple[float, float, float, float, float], now: float) -> float:
     return c0 if now <= r0 else c0 + rate * (now - r0)
 
 
+#: Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS; Python's socket module does not name it).
+_SO_TIMESTAMPNS = 35
+
+
 class Listener:
-    """A thread that feeds every datagram on ``sock`` to ``clock.feed`` until closed."""
+    """A thread that feeds every datagram on ``sock`` to ``clock.feed`` until closed.
+
+    Each datagram is stamped with the kernel's receive time (``SO_TIMESTAMPNS``, moved onto
+    the monotonic clock) where the OS gives one, not with the moment this thread got to it:
+    a thread held up by a busy machine, or packets queued while the player was still setting
+    up, must not look like a master that is behind.
+    """
 
     def __init__(self, sock, clock: RemoteClock, *, timer: Timer = MONOTONIC) -> None:
         self.sock = sock
@@ -234,21 +248,39 @@ class Listener:
         self.timer = timer
         self._stop = threading.Event()
         self.sock.settimeout(0.2)
+        self.kernel_stamps = False
+        if timer is MONOTONIC and sys.platform.startswith("linux"):
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self.kernel_stamps = True
+            except OSError:
+                pass
         self._thread = threading.Thread(target=self._run, name="animatronic-multisync", daemon=True)
 
     def start(self) -> "Listener":
         self._thread.start()
         return self
 
+    def _arrival(self, anc) -> float:
+        now = self.timer.now()
+        for level, kind, data in anc:
+            if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= 16:
+                sec, nsec = struct.unpack_from("@ll", data)
+                # Realtime → monotonic: the two clocks read together now.
+                t = sec + nsec * 1e-9 - (time.time() - time.monotonic())
+                if now - 5.0 < t <= now + 1e-3:
+                    return t
+        return now
+
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                data = self.sock.recv(4096)
+                data, anc, _flags, _addr = self.sock.recvmsg(4096, 64)
             except TimeoutError:
                 continue
             except OSError:
                 return
-            self.clock.feed(data, self.timer.now())
+            self.clock.feed(data, self._arrival(anc) if self.kernel_stamps else self.timer.now())
 
     def close(self) -> None:
         self._stop.set()
