@@ -11,22 +11,15 @@ from animatronic.errors import ShowWarning, UserError
 from animatronic.limits import (
     MAX_DURATION_S, MAX_INT_DIGITS, MAX_LEAD_MS, MAX_NUMBER, MAX_RATE_HZ, MAX_SEED, MAX_VIDEO_FPS, MIN_RATE_HZ,
 )
-from animatronic.rig import Rig
-from animatronic.show import Show, load_show
 
 __all__ = [
-    "add_show_argument", "open_show", "print_warnings", "number", "show_time", "frame_rate", "lead_ms", "seed",
+    "add_show_argument", "print_warnings", "number", "show_time", "frame_rate", "lead_ms", "seed",
     "duration", "video_fps", "udp_port", "baud", "port", "require_terminal", "positive_float", "nonneg_float", "check_span",
 ]
 
 
 def add_show_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("show", metavar="SHOW", help="the show file (*.show)")
-
-
-def open_show(path: str) -> tuple[Show, Rig]:
-    """Load a show, or raise :class:`UserError` naming the file and the place."""
-    return load_show(path)
 
 
 def print_warnings(warnings: Iterable[ShowWarning], *, file=None) -> int:
@@ -176,6 +169,41 @@ def port(text: str) -> str:
     if not tty:
         raise argparse.ArgumentTypeError(f"{path} is a character device but not a serial port")
     return spec
+
+
+class TerminalGone:
+    """What to do when the terminal hangs up (SIGHUP): point the standard streams that
+    were the terminal at ``/dev/null``. A full-screen program (Textual) otherwise blocks
+    for good on its output queue once writes to the dead terminal fail, and the servos
+    would never get to rest. Made before the program starts, called from the handler."""
+
+    def __init__(self) -> None:
+        import os
+
+        self.fds = [fd for fd in (0, 1, 2) if _isatty(fd)]
+        self._os = os
+
+    def __call__(self) -> None:
+        os = self._os
+        try:
+            null = os.open(os.devnull, os.O_RDWR)
+        except OSError:
+            return
+        for fd in self.fds:
+            try:
+                os.dup2(null, fd)
+            except OSError:
+                pass
+        os.close(null)
+
+
+def _isatty(fd: int) -> bool:
+    import os
+
+    try:
+        return os.isatty(fd)
+    except OSError:
+        return False
 
 
 def require_terminal(what: str, *, file=None) -> None:

@@ -15,6 +15,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from animatronic.limits import MAX_DURATION_S, MAX_RATE_HZ, MIN_RATE_HZ
 from animatronic.show.schema import key
 
 __all__ = [
@@ -30,9 +31,9 @@ __all__ = [
     "SERVO_MODELS",
 ]
 
-#: Segment easings, applied from a key to the next.
-EASINGS: tuple[str, ...] = ("step", "linear", "smooth", "ease-in", "ease-out")
-Easing = Literal["step", "linear", "smooth", "ease-in", "ease-out"]
+#: Segment easings, applied from a key to the next (``bezier`` with the key's handles).
+EASINGS: tuple[str, ...] = ("step", "linear", "smooth", "ease-in", "ease-out", "bezier")
+Easing = Literal["step", "linear", "smooth", "ease-in", "ease-out", "bezier"]
 
 #: Dynamixel X-series: 4096 positions per turn.
 TICKS_PER_TURN = 4096
@@ -48,11 +49,17 @@ SERVO_MODELS: dict[str, float] = {
 @dataclass
 class Key:
     """One keyframe: at time ``t`` (s) the track has value ``v``; ``ease`` shapes the
-    segment from this key to the next."""
+    segment from this key to the next.
+
+    ``handles`` (bezier only) are ``(x1, y1, x2, y2)`` as in CSS ``cubic-bezier``: x as a
+    fraction of the segment's duration (0..1), y of its change in value; written
+    ``[t, v, "bezier", [x1, y1, x2, y2]]`` in the show file.
+    """
 
     t: float
     v: float
     ease: Easing = "smooth"
+    handles: tuple[float, float, float, float] | None = None
 
 
 @dataclass
@@ -97,6 +104,14 @@ class Track:
         e = np.fromiter((EASINGS.index(k.ease) for k in self.keys), np.int8, n)
         return t, v, e
 
+    def key_handles(self) -> np.ndarray | None:
+        """Bezier handles per key, shape ``(n, 4)`` (NaN rows for other easings), or None
+        when no key is a bezier one."""
+        if not any(k.handles is not None for k in self.keys):
+            return None
+        nan = (math.nan,) * 4
+        return np.array([k.handles if k.handles is not None else nan for k in self.keys], float)
+
     def last_key_time(self) -> float:
         return self.keys[-1].t if self.keys else 0.0
 
@@ -114,10 +129,10 @@ class Channel:
     id: int = key(kind="int", required=True, lo=0, hi=252, write="always", help="Dynamixel id (or Maestro channel)")
     zero: float = key(2048.0, kind="number", write="always", help="position (ticks) where the string is just taut")
     direction: int = key(1, kind="int", choices=("1", "-1"), write="always", help="which way pulls")
-    spool_radius_mm: float = key(10.0, kind="number", lo=0, lo_open=True, write="always", unit="mm", help="ticks = zero + direction × mm / (2π r) × 4096")
-    ticks_per_mm: float | None = key(None, kind="number", lo=0, lo_open=True, help="instead of the spool radius")
+    spool_radius_mm: float = key(10.0, kind="number", lo=0.1, hi=1000, write="always", unit="mm", help="ticks = zero + direction × mm / (2π r) × 4096")
+    ticks_per_mm: float | None = key(None, kind="number", lo=0.01, hi=1e5, help="instead of the spool radius")
     zero_us: float = key(1500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby (PWM) servo: pulse at zero pull")
-    us_per_mm: float | None = key(None, kind="number", lo=0, lo_open=True, help="hobby servo: µs per mm (default from the spool radius, 1000 µs per 90°)")
+    us_per_mm: float | None = key(None, kind="number", lo=0.01, hi=1e4, help="hobby servo: µs per mm (default from the spool radius, 1000 µs per 90°)")
     min: float = key(0.0, kind="number", write="always", help="lowest position (ticks)")
     max: float = key(4095.0, kind="number", write="always", help="highest position (ticks)")
     min_us: float = key(500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby servo: shortest pulse")
@@ -155,7 +170,8 @@ class Bus:
     """Where ``play`` sends frames by default."""
 
     port: str = key("sim", kind="string", write="always", help="default port for `play` (`sim`, a serial port, `maestro:PATH`)")
-    baud: int = key(1_000_000, kind="int", lo=1200, write="always", help="baud rate")
+    baud: int = key(1_000_000, kind="int", lo=9600, hi=4_500_000, write="always",
+                    help="baud rate: 9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000 or 4500000")
     lead_ms: float = key(0.0, kind="number", lo=-1000, hi=1000, write="always", unit="ms", help="servo frames this much ahead of the audio")
 
 
@@ -184,14 +200,16 @@ class Show:
 
     title: str = key("", kind="string", write="set", help="shown by `info` and the editor")
     rig: str = key("head", kind="string", write="always", help="built-in rig name, or the path of a .rig file (relative to the show)")
-    rate: float = key(100.0, kind="number", lo=1.0, hi=1000.0, write="always", unit="Hz", help="frames per second")
-    duration: float | None = key(None, kind="number", lo=0, lo_open=True, write="set", unit="s", help="length; by default the audio's, or the last keyframe")
+    rate: float = key(100.0, kind="number", lo=MIN_RATE_HZ, hi=MAX_RATE_HZ, write="always", unit="Hz", help="frames per second")
+    duration: float | None = key(None, kind="number", lo=0, lo_open=True, hi=MAX_DURATION_S, write="set", unit="s", help="length; by default the audio's, or the last keyframe")
     audio: str | None = key(None, kind="string", key="path", table="audio", required=True, write="set", help="the audio file, relative to the show file")
     audio_sha256: str | None = key(None, kind="sha256", key="sha256", table="audio", write="set", help="content hash of the audio; a mismatch is a warning")
     bus: Bus = key(Bus, kind="table", record=Bus, write="always", help="where `play` sends frames")
     channels: dict[str, Channel] = key({}, kind="tables", record=Channel, help="one per string: how mm of pull become servo units")
     tracks: list[Track] = key([], kind="array", record=Track, help="the tracks, in order")
     path: Path | None = field(default=None, compare=False, repr=False)
+    #: The file's text and data as last read or written (lets a save skip parsing it again).
+    source: tuple[str, dict[str, Any]] | None = field(default=None, compare=False, repr=False)
 
     @property
     def folder(self) -> Path:
