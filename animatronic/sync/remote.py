@@ -23,7 +23,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
@@ -75,7 +75,7 @@ class RemoteClock:
         self._held = 0.0  # position shown while not running
         self._lock = threading.Lock()
         #: Called once by :meth:`start`.
-        self.on_start = None
+        self.on_start: Callable[[], object] | None = None
 
     # -- packets in ----------------------------------------------------------------------
 
