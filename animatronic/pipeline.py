@@ -7,6 +7,7 @@ same frames.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,7 +17,7 @@ from animatronic.rig import Rig
 from animatronic.render import Frames, frame_times, render
 from animatronic.show.model import Show
 
-__all__ = ["show_duration", "audio_warnings", "generated_values", "render_show", "RenderResult"]
+__all__ = ["show_duration", "audio_warnings", "generated_values", "render_show", "check_show", "RenderResult"]
 
 
 def show_duration(show: Show) -> float:
@@ -103,24 +104,53 @@ class RenderResult:
     warnings: list[ShowWarning] = field(default_factory=list)
 
 
-def render_show(show: Show, rig: Rig, *, rate: float | None = None, check_hash: bool = True) -> RenderResult:
+def render_show(
+    show: Show, rig: Rig, *, rate: float | None = None, check_hash: bool = True,
+    generated: Mapping[str, np.ndarray] | None = None, duration: float | None = None,
+) -> RenderResult:
     """Render a loaded show: duration → generators → frames.
+
+    Parameters
+    ----------
+    generated : mapping of track name to np.ndarray, optional
+        Generator output already computed on the show's frame grid (the editor keeps it
+        while you edit); without it the generators run.
+    duration : float, optional
+        The show's length, when already known.
 
     Returns
     -------
     RenderResult
         The frames and every warning (audio hash, limits).
     """
-    duration = show_duration(show)
+    duration = show_duration(show) if duration is None else duration
     rate = float(rate or show.rate)
     check_frames(show, duration, rate)
     t = frame_times(duration, rate)
-    gen = generated_values(show, rig, t)
+    gen = generated_values(show, rig, t) if generated is None else generated
     frames = render(show, rig, duration=duration, rate=rate, generated=gen)
     late = [
         ShowWarning(f"track {tr.name!r} has keys after the end of the show ({tr.last_key_time():.2f} s > {duration:.2f} s); "
-                    "they are not rendered", kind="keys")
+                    "they are not rendered", kind="keys", start=duration, end=tr.last_key_time())
         for tr in show.tracks if tr.last_key_time() > duration + 1e-9
     ]
     warnings = (audio_warnings(show) if check_hash else []) + late + frames.warnings
     return RenderResult(frames=frames, duration=duration, warnings=warnings)
+
+
+def check_show(
+    show: Show, rig: Rig, *, generated: Mapping[str, np.ndarray] | None = None, duration: float | None = None,
+    check_hash: bool = True,
+) -> RenderResult:
+    """What ``animatronic check`` reports: the render's warnings (keys past the end, control
+    sums clamped, travel, speed, force) and the channels' limits in servo ticks.
+
+    The editor's live warnings call this with its generated tracks, so they are the very
+    warnings ``check`` prints.
+    """
+    from animatronic.render import channels_for, to_units
+
+    result = render_show(show, rig, generated=generated, duration=duration, check_hash=check_hash)
+    _, unit_warnings = to_units(result.frames, channels_for(show, rig), "ticks")
+    result.warnings = result.warnings + unit_warnings
+    return result

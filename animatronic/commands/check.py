@@ -24,15 +24,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from animatronic.pipeline import render_show
-    from animatronic.render import channels_for, to_units
+    from animatronic.pipeline import check_show
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
-    result = render_show(show, rig)
-    _, unit_warnings = to_units(result.frames, channels_for(show, rig), "ticks")
-    warnings = result.warnings + unit_warnings
-    n = print_warnings(warnings, file=None)
+    result = check_show(show, rig)  # the same checker as the editor's live warnings
+    n = print_warnings(result.warnings, file=None)
     tracks = len(show.tracks)
     print(
         f"{args.show}: ok — {result.duration:.2f} s, {tracks} track{'s' * (tracks != 1)}, "

@@ -30,7 +30,9 @@ from animatronic.tui.inspector import Inspector, parse_number, parse_value
 from animatronic.tui.screens import AddTrackScreen, GestureScreen, NameScreen
 from animatronic.tui.state import EditorState
 from animatronic.tui.status import StatusLine
+from animatronic.tui.preview import FacePreview
 from animatronic.tui.timeline import GUTTER, MIN_TIME_CELLS, Timeline
+from animatronic.tui.warnings import WarningsList, warning_tracks
 
 if TYPE_CHECKING:
     from animatronic.tui.app import EditorApp
@@ -56,6 +58,8 @@ class MainScreen(EditorState):
     MainScreen Timeline { width: 1fr; height: 1fr; }
     MainScreen #side { width: 36; height: 1fr; }
     MainScreen #side Inspector { width: 1fr; height: 1fr; }
+    MainScreen WarningsList { display: none; }
+    MainScreen FacePreview { display: none; }
     """
 
     BINDINGS = [
@@ -100,6 +104,8 @@ class MainScreen(EditorState):
         _b("i", "mark_in", "Set the in point (span start)"),
         _b("o", "mark_out", "Set the out point (span end)"),
         _b("I", "toggle_inspector", "Show or hide the inspector"),
+        _b("p", "toggle_preview", "Show or hide the face preview (the simulated head at the playhead)"),
+        _b("w", "toggle_warnings", "Show or hide the warnings list (what check says; enter jumps to one)"),
         _b("enter", "inspect", "Edit the selection in the inspector"),
         _b("escape", "escape", "Back to the timeline; one key selected"),
         _b("ctrl+z", "undo", "Undo (many levels)", short="Undo"),
@@ -120,7 +126,9 @@ class MainScreen(EditorState):
         with Horizontal(id="main"):
             with Vertical(id="left"):
                 yield Timeline(self, id="timeline")
+                yield WarningsList(self, id="warnings")
             with Vertical(id="side"):
+                yield FacePreview(self, id="preview")
                 yield Inspector(self, id="inspector")
         yield StatusLine(self, playing=lambda: app.transport.playing, device=lambda: app.transport.description, id="status")
         yield Footer()
@@ -160,14 +168,28 @@ class MainScreen(EditorState):
     def watch_inspector_shown(self) -> None:
         self._layout()
 
+    def watch_preview_shown(self, shown: bool) -> None:
+        self.query_one(FacePreview).display = shown
+        self._layout()
+        if shown:
+            self.query_one(FacePreview).draw()
+
+    def watch_warnings_shown(self, shown: bool) -> None:
+        self.query_one(WarningsList).display = shown
+
+    def inspector_visible(self) -> bool:
+        if self.inspector_shown is not None:
+            return self.inspector_shown
+        return self.size.width >= GUTTER + MIN_TIME_CELLS + SIDE_WIDTH
+
     def _layout(self) -> None:
         """Inspector beside the timeline when there is room for both; never less than
-        the timeline's minimum unless asked for."""
+        the timeline's minimum unless asked for. The face preview sits above it."""
         w = self.size.width
         need = GUTTER + MIN_TIME_CELLS
-        shown = self.inspector_shown if self.inspector_shown is not None else w >= need + SIDE_WIDTH
         side = self.query_one("#side")
-        side.display = shown
+        self.inspector.display = self.inspector_visible()
+        side.display = self.inspector.display or self.preview_shown
         side.styles.width = max(min(SIDE_WIDTH, w - need), _SIDE_MIN)
         footer = self.query_one(Footer)
         footer.compact = w < 100
@@ -209,6 +231,37 @@ class MainScreen(EditorState):
 
     def _start_check(self) -> None:
         self._check_timer = None
+        # A snapshot: edits replace track objects, so a shallow copy cannot change under
+        # the thread. Generated tracks go in with what the editor has (stale or none yet:
+        # the check runs again when they are computed).
+        rate = self.show.rate
+        n = int(np.floor(self.duration * rate + 1e-9)) + 1
+        generated = {}
+        for tr in self.show.tracks:
+            if tr.generator is not None:
+                v = self.generated_for(tr)
+                generated[tr.name] = v if v is not None and len(v) == n else np.zeros(n)
+        show = dataclasses.replace(self.show, tracks=list(self.show.tracks))
+        solo = self.playback_show() if self.solo else None
+        self._check(show, generated, solo)
+
+    @work(thread=True, exclusive=True, group="check")
+    def _check(self, show: Any, generated: dict, solo: Any) -> None:
+        from animatronic.pipeline import check_show, render_show
+
+        try:
+            result = check_show(show, self.editor.rig, generated=generated, duration=self.duration, check_hash=False)
+            pose = result.frames
+            if solo is not None:  # the preview moves as the servos would: with solo
+                pose = render_show(solo, self.editor.rig, generated=generated, duration=self.duration, check_hash=False).frames
+        except UserError as exc:
+            self._app.call_from_thread(self.notify, f"check: {exc}", severity="warning")
+            return
+        self._app.call_from_thread(self._checked, tuple(result.warnings), pose)
+
+    def _checked(self, warnings: tuple, pose: Any) -> None:
+        self.warnings = warnings
+        self.pose = pose
 
     # -- workers: waveform, mouth classes, generated tracks ----------------------------------------
 
@@ -385,16 +438,20 @@ class MainScreen(EditorState):
         self.mark_out = None if self.mark_out == self.playhead else self.playhead
 
     def action_toggle_inspector(self) -> None:
-        self.inspector_shown = not self.query_one("#side").display
+        self.inspector_shown = not self.inspector.display
 
     def action_toggle_preview(self) -> None:
         self.preview_shown = not self.preview_shown
 
     def action_toggle_warnings(self) -> None:
         self.warnings_shown = not self.warnings_shown
+        if self.warnings_shown:
+            self.query_one(WarningsList).focus()
+        else:
+            self.timeline.focus()
 
     def action_inspect(self) -> None:
-        if not self.query_one("#side").display:
+        if not self.inspector.display:
             self.inspector_shown = True
         target = "#key-v" if self.key is not None else "#track-gain"
         self.inspector.query_one(target, Input).focus()
@@ -570,6 +627,16 @@ class MainScreen(EditorState):
             self.select(track=msg.track, key=msg.key, keys=self.keys if msg.key in self.keys and msg.track == self.track else None)
         if msg.key is not None:
             self.seek(self.show.tracks[msg.track].keys[msg.key].t)
+
+    @on(WarningsList.Jump)
+    def _on_jump(self, msg: WarningsList.Jump) -> None:
+        w = msg.warning
+        named = warning_tracks(w, self.show)
+        if named:
+            self.select(track=named[0])
+        if w.start is not None:
+            self.seek(w.start)
+        self.timeline.focus()
 
     @on(Timeline.RangeSelect)
     def _on_range(self, msg: Timeline.RangeSelect) -> None:

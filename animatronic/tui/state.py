@@ -26,6 +26,7 @@ from animatronic.show.model import Show, Track
 from animatronic.tui.edits import ShowEditor
 
 if TYPE_CHECKING:
+    from animatronic.render import Frames
     from animatronic.tui.timeline import MouthBand
     from animatronic.tui.waveform import Envelope
 
@@ -89,6 +90,8 @@ class EditorState(Screen[None]):
     busy: reactive[str] = reactive("", init=False)
     #: The checker's warnings for the show as it is now (as ``animatronic check`` gives them).
     warnings: reactive[tuple[ShowWarning, ...]] = reactive((), init=False, always_update=True)
+    #: The show as last rendered by the checker (string pulls per frame), for the face preview.
+    pose: reactive[Frames | None] = reactive(None, init=False, always_update=True)
     #: Panels: the inspector (None: by the terminal's width), the face preview, the warnings list.
     inspector_shown: reactive[bool | None] = reactive(None, init=False)
     preview_shown: reactive[bool] = reactive(False, init=False)
