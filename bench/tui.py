@@ -1,4 +1,6 @@
-"""Timeline editor benchmark: repaint time at 200×50 and playhead updates during playback.
+"""Timeline editor benchmark: repaint time at 200×50, playhead updates during playback
+(with and without the face preview), and keystroke latency while a 1-hour show's recovery
+file is written.
 
     .venv/bin/python bench/tui.py [--repeat N] [--play-seconds S]
 
@@ -12,10 +14,15 @@ editor runs headless at 200×50 and we time:
 * a *playhead repaint*: the ruler and the playhead's two columns (what a tick costs);
 * *edit + repaint*: add a keyframe, then the full repaint;
 * *playhead updates per second* while playing through the null audio device (its clock
-  runs at the real audio rate), counted as distinct playhead positions painted.
+  runs at the real audio rate), counted as distinct playhead positions painted; then the
+  same with the face preview on (and the preview's pictures per second);
+* *keystroke latency during a recovery write*: the recovery file of the show written from
+  scratch (every track serialised, as after opening) on the keeper's thread while keys
+  are sent every 20 ms; latency = key sent → its action run, compared with no write.
 
-Target: full repaint ≤ 10 ms, ≥ 30 playhead updates/s. Figures are medians over repeats;
-the CPU time of a repaint is printed too, because on a shared machine the wall time also
+Targets: full repaint ≤ 10 ms, ≥ 30 playhead updates/s with the preview on (preview ≥ 15
+pictures/s), the recovery write never blocks input. Figures are medians over repeats; the
+CPU time of a repaint is printed too, because on a shared machine the wall time also
 counts the time other processes held the cores.
 """
 
@@ -41,6 +48,7 @@ from textual.geometry import Region  # noqa: E402
 from animatronic.pipeline import show_duration  # noqa: E402
 from animatronic.show import load_show  # noqa: E402
 from animatronic.tui.app import EditorApp  # noqa: E402
+from animatronic.tui.preview import FacePreview  # noqa: E402
 from animatronic.tui.timeline import Timeline  # noqa: E402
 
 CONTROLS = ["jaw", "nod", "tilt", "turn", "brow", "breath", "jaw", "nod"]
@@ -94,14 +102,77 @@ CPU: list[float] = []
 def playhead_repaint(tl: Timeline, t: float) -> float:
     """What one tick costs: the ruler line and the two playhead columns."""
     t0 = time.perf_counter()
-    tl.set_playhead(t, follow=False)
+    tl.state.playhead = t
     tl._styles_cache.clear()  # as if those lines had been invalidated
     c = tl.cell_of(t)
     tl.render_lines(Region(0, 0, tl.size.width, 1))
-    from animatronic.tui.timeline import GUTTER
-
-    tl.render_lines(Region(GUTTER + c, 0, 1, tl.size.height))
+    tl.render_lines(Region(tl.gutter_w + c, 0, 1, tl.size.height))
     return time.perf_counter() - t0
+
+
+async def play(app: EditorApp, pilot, seconds: float, start: float) -> dict:
+    """Play through the null device; distinct playhead positions painted per second."""
+    tl = app.timeline
+    painted: list[float] = []
+    tl.on_paint = painted.append
+    app.state.seek(start)
+    await pilot.pause()
+    painted.clear()
+    preview = app.state.query_one(FacePreview)
+    pictures0, ticks0 = preview.pictures, app.playhead_updates
+    t0 = time.monotonic()
+    app.play_pause()
+    await asyncio.sleep(seconds)
+    app.play_pause()
+    wall = time.monotonic() - t0
+    tl.on_paint = None
+    return {"updates_per_s": len(set(painted)) / wall, "ticks_per_s": (app.playhead_updates - ticks0) / wall,
+            "pictures_per_s": (preview.pictures - pictures0) / wall, "wall": wall,
+            "audio_advance": app.transport.position() - start}
+
+
+async def key_latency(app: EditorApp, pilot, *, during_write: bool, n: int = 40) -> tuple[list[float], float]:
+    """Keys sent every 20 ms (scrub right); seconds from sending each to its action running.
+
+    With ``during_write`` the recovery file is written from scratch meanwhile (every track
+    serialised again, the worst case). Returns the latencies and the write's own time.
+    """
+    from textual import events
+
+    screen = app.state
+    ran: list[float] = []
+    scrub = screen.action_scrub
+
+    def timed(cells: int) -> None:
+        ran.append(time.perf_counter())
+        scrub(cells)
+
+    screen.action_scrub = timed  # type: ignore[method-assign]
+    keeper = app.recovery
+    write_s = 0.0
+    try:
+        if during_write:
+            assert keeper is not None
+            keeper.flush()
+            keeper.texts = type(keeper.texts)()  # nothing cached: serialise every track
+            n0 = len(keeper.write_seconds)
+            import dataclasses
+
+            keeper.write(dataclasses.replace(app.show, tracks=list(app.show.tracks)))
+        sent = []
+        for _ in range(n):
+            ev = events.Key("right", None)
+            ev.set_sender(app)
+            sent.append(time.perf_counter())
+            app._driver.send_message(ev)
+            await asyncio.sleep(0.02)
+        await pilot.pause()
+        if during_write:
+            keeper.flush(60)
+            write_s = keeper.write_seconds[n0] if len(keeper.write_seconds) > n0 else float("nan")
+    finally:
+        screen.action_scrub = scrub  # type: ignore[method-assign]
+    return [r - s for s, r in zip(sent, ran)], write_s
 
 
 async def bench_show(path: Path, repeat: int, play_seconds: float) -> dict:
@@ -114,58 +185,53 @@ async def bench_show(path: Path, repeat: int, play_seconds: float) -> dict:
         await pilot.pause()
         out["open_s"] = time.perf_counter() - t_load
         tl = app.timeline
+        st = app.state
         dur = app.duration
         views = {"start": (20.0, 0.0), "middle": (20.0, dur / 2), "end": (20.0, dur - 5), "whole show": (None, 0.0),
                  "zoomed in": (400.0, dur / 3)}
         res = {}
         for name, (cps, t) in views.items():
-            if cps is None:
-                tl.fit()
-            else:
-                tl.cps = cps
-                tl.update_size()
-            tl.scroll_to(x=max(t * tl.cps, 0), animate=False, immediate=True)
+            st.cps = st.fit_cps() if cps is None else cps
+            tl.scroll_to(x=max(t * st.cps, 0), animate=False, immediate=True)
             await pilot.pause()
             CPU.clear()
             times = [full_repaint(tl) for _ in range(repeat)]
             res[name] = (statistics.median(times), min(times), statistics.median(CPU))
         out["full"] = res
-        tl.cps = 20.0
-        tl.update_size()
+        st.cps = 20.0
         tl.scroll_to(x=dur / 2 * 20, animate=False, immediate=True)
         await pilot.pause()
         base = dur / 2 + 1.0
         out["playhead"] = statistics.median(playhead_repaint(tl, base + 0.01 * i) for i in range(repeat))
         edit, edit_cpu = [], []
         for i in range(repeat):
-            tl.set_playhead(base + 0.037 * i + 0.0005, follow=False)
+            st.playhead = base + 0.037 * i + 0.0005
             c0, t0 = time.thread_time(), time.perf_counter()
-            app.action_add_key()
+            st.action_add_key()
             full_repaint(tl)
             edit.append(time.perf_counter() - t0)
             edit_cpu.append(time.thread_time() - c0)
         out["edit"] = (statistics.median(edit), statistics.median(edit_cpu))
-
-        # Playback through the null device: count distinct playhead positions painted.
-        painted: list[float] = []
-        tl.on_paint = painted.append
-        app.timeline.set_playhead(dur / 2)
+        # Let the checker render the edited show (the preview poses from it).
+        await pilot.pause(0.5)
+        await app.workers.wait_for_complete()
         await pilot.pause()
-        painted.clear()
-        t0 = time.monotonic()
-        app.action_play_pause()
-        await asyncio.sleep(play_seconds)
-        app.action_play_pause()
-        wall = time.monotonic() - t0
-        tl.on_paint = None
-        distinct = len(set(painted))
-        out["updates_per_s"] = distinct / wall
-        out["ticks_per_s"] = app.playhead_updates / wall
-        out["audio_advance"] = app.transport.position() - dur / 2
-        out["wall"] = wall
+        out["play"] = await play(app, pilot, play_seconds, dur / 2)
+        st.preview_shown = True
+        await pilot.pause()
+        out["play_preview"] = await play(app, pilot, play_seconds, dur / 2)
+        st.preview_shown = False
         out["transport"] = app.transport.description
+        await pilot.pause()
+        out["keys_idle"], _ = await key_latency(app, pilot, during_write=False)
+        out["keys_write"], out["write_s"] = await key_latency(app, pilot, during_write=True)
         app.editor.mark_saved()
     return out
+
+
+def _ms(xs: list[float]) -> str:
+    xs = sorted(xs)
+    return f"median {statistics.median(xs) * 1e3:.1f} / p90 {xs[int(0.9 * (len(xs) - 1))] * 1e3:.1f} / max {xs[-1] * 1e3:.1f} ms"
 
 
 async def main() -> None:
@@ -189,9 +255,15 @@ async def main() -> None:
                 print(f"    {name:<11} {med * 1e3:6.2f} / {mn * 1e3:6.2f} / {cpu * 1e3:6.2f} ms   {'ok' if med <= 0.010 else 'over 10 ms (wall median)'}")
             print(f"  playhead repaint (ruler + 2 columns): {r['playhead'] * 1e3:.2f} ms")
             print(f"  add a keyframe + full repaint:        {r['edit'][0] * 1e3:.2f} ms (CPU {r['edit'][1] * 1e3:.2f} ms)")
-            print(f"  playback {r['wall']:.2f} s ({r['transport']}): audio clock advanced {r['audio_advance']:.3f} s;")
-            print(f"    {r['updates_per_s']:.1f} playhead updates painted per second ({r['ticks_per_s']:.1f} ticks/s)"
-                  f"   {'ok' if r['updates_per_s'] >= 30 else 'BELOW 30/s'}")
+            for key, what in (("play", "preview off"), ("play_preview", "preview on ")):
+                pr = r[key]
+                extra = f", {pr['pictures_per_s']:.1f} preview pictures/s {'ok' if pr['pictures_per_s'] >= 15 else 'BELOW 15/s'}" if key == "play_preview" else ""
+                print(f"  playback {pr['wall']:.2f} s, {what} ({r['transport']}): audio clock advanced {pr['audio_advance']:.3f} s;")
+                print(f"    {pr['updates_per_s']:.1f} playhead updates painted per second ({pr['ticks_per_s']:.1f} ticks/s)"
+                      f"   {'ok' if pr['updates_per_s'] >= 30 else 'BELOW 30/s'}{extra}")
+            print(f"  keystroke latency (a key every 20 ms): no write {_ms(r['keys_idle'])}")
+            print(f"    while the recovery file is written from scratch ({r['write_s'] * 1e3:.0f} ms on its thread): {_ms(r['keys_write'])}")
+        print(f"\nload after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":

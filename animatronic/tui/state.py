@@ -8,7 +8,9 @@ show (a selection never points past the keys there are, the playhead never leave
 show, the zoom never goes past "whole show"); the widgets *watch* these attributes and
 redraw themselves; the actions of the screen (and of the app) only set them or edit the
 show through :class:`~animatronic.tui.edits.ShowEditor` — the structure of Posting's
-``MainScreen`` and toolong's ``LogLines``.
+``MainScreen`` and toolong's ``LogLines``. They are ``var`` reactives: data, not looks
+(setting one never repaints the whole screen; the widgets that show it repaint what
+changed).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from textual.reactive import reactive
+from textual.reactive import var
 from textual.screen import Screen
 
 from animatronic.errors import ShowWarning
@@ -65,37 +67,37 @@ class EditorState(Screen[None]):
     """
 
     #: Selected track (index into the show's tracks).
-    track: reactive[int] = reactive(0, init=False)
+    track: var[int] = var(0, init=False)
     #: The current keyframe of the selected track (what the inspector shows), or None.
-    key: reactive[int | None] = reactive(None, init=False)
+    key: var[int | None] = var(None, init=False)
     #: Every selected keyframe of the selected track, sorted (holds ``key`` if there is one).
-    keys: reactive[tuple[int, ...]] = reactive((), init=False)
+    keys: var[tuple[int, ...]] = var((), init=False)
     #: The playhead (s).
-    playhead: reactive[float] = reactive(0.0, init=False)
+    playhead: var[float] = var(0.0, init=False)
     #: Zoom: cells per second.
-    cps: reactive[float] = reactive(20.0, init=False)
-    mark_in: reactive[float | None] = reactive(None, init=False)
-    mark_out: reactive[float | None] = reactive(None, init=False)
+    cps: var[float] = var(20.0, init=False)
+    mark_in: var[float | None] = var(None, init=False)
+    mark_out: var[float | None] = var(None, init=False)
     #: Names of the soloed tracks (not saved).
-    solo: reactive[frozenset[str]] = reactive(frozenset(), init=False)
+    solo: var[frozenset[str]] = var(frozenset(), init=False)
     #: The show's edit version (:attr:`ShowEditor.version` as last seen): every edit, undo and redo.
-    version: reactive[int] = reactive(0, init=False)
+    version: var[int] = var(0, init=False)
     #: Generated tracks' output, per track name.
-    generated: reactive[Mapping[str, Generated]] = reactive(dict, init=False, always_update=True)
-    envelope: reactive[Envelope | None] = reactive(None, init=False)
-    mouth: reactive[MouthBand | None] = reactive(None, init=False)
+    generated: var[Mapping[str, Generated]] = var(dict, init=False, always_update=True)
+    envelope: var[Envelope | None] = var(None, init=False)
+    mouth: var[MouthBand | None] = var(None, init=False)
     #: One line about the audio strip ("reading…", "unreadable", "").
-    audio_note: reactive[str] = reactive("", init=False)
+    audio_note: var[str] = var("", init=False)
     #: Long work in the background, for the status line ("analysing audio 40 %").
-    busy: reactive[str] = reactive("", init=False)
+    busy: var[str] = var("", init=False)
     #: The checker's warnings for the show as it is now (as ``animatronic check`` gives them).
-    warnings: reactive[tuple[ShowWarning, ...]] = reactive((), init=False, always_update=True)
+    warnings: var[tuple[ShowWarning, ...]] = var((), init=False, always_update=True)
     #: The show as last rendered by the checker (string pulls per frame), for the face preview.
-    pose: reactive[Frames | None] = reactive(None, init=False, always_update=True)
+    pose: var[Frames | None] = var(None, init=False, always_update=True)
     #: Panels: the inspector (None: by the terminal's width), the face preview, the warnings list.
-    inspector_shown: reactive[bool | None] = reactive(None, init=False)
-    preview_shown: reactive[bool] = reactive(False, init=False)
-    warnings_shown: reactive[bool] = reactive(False, init=False)
+    inspector_shown: var[bool | None] = var(None, init=False)
+    preview_shown: var[bool] = var(False, init=False)
+    warnings_shown: var[bool] = var(False, init=False)
 
     def __init__(self, editor: ShowEditor, duration: float, **kw: Any) -> None:
         super().__init__(**kw)

@@ -28,10 +28,11 @@ class StatusLine(Static):
     """
 
     def __init__(self, state: EditorState, *, playing: Callable[[], bool], device: Callable[[], str], id: str | None = None) -> None:
-        super().__init__("", id=id)
+        super().__init__("", id=id, markup=False)
         self.state = state
         self._playing = playing
         self._device = device
+        self._text = ""
 
     def on_mount(self) -> None:
         for attr in ("playhead", "cps", "track", "key", "keys", "mark_in", "mark_out", "busy", "version", "warnings"):
@@ -70,4 +71,9 @@ class StatusLine(Static):
             parts.append(self._device())
         elif self.size.width < 70:
             parts.insert(1, "? help")
-        self.update(" │ ".join(parts))
+        text = " │ ".join(parts)
+        if text != self._text:
+            # One line of a fixed size: a repaint, never a new layout (this runs with
+            # every move of the playhead).
+            self._text = text
+            self.update(text, layout=False)

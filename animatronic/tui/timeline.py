@@ -131,9 +131,10 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
     def __init__(self, state: EditorState, *, id: str | None = None) -> None:
         super().__init__(id=id)
         self.state = state
-        self._arrays: LRUCache[int, tuple[Track, KeyCurve]] = LRUCache(64)
-        self._rows: LRUCache[int, tuple[tuple, Track, list[Strip]]] = LRUCache(64)
-        self._full: LRUCache[int, tuple[Track, np.ndarray, np.ndarray]] = LRUCache(32)
+        # Per track object (edits replace the tracks they change), as toolong keeps lines.
+        self._arrays: LRUCache[tuple, tuple[Track, KeyCurve]] = LRUCache(64)
+        self._rows: LRUCache[tuple, tuple[Track, list[Strip]]] = LRUCache(64)
+        self._full: LRUCache[tuple, tuple[Track, np.ndarray]] = LRUCache(32)
         self._fixed: dict[str, tuple[tuple, list[Strip]]] = {}
         self._drag: dict[str, Any] | None = None
         self._drag_serial = 0
@@ -297,25 +298,26 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
 
     # -- data per track -------------------------------------------------------------------------
 
-    def _curve_of(self, tr: Track) -> KeyCurve:
-        """The track's keyframe curve, prepared once per track object."""
-        hit = self._arrays.get(id(tr))
+    def _cached(self, cache: LRUCache, key: tuple, tr: Track, make: Callable[[], Any]) -> Any:
+        """``make()`` once per key; the key starts with ``id(tr)``, so the entry also holds
+        ``tr`` (an id can be reused once a track is gone). ``LRUCache.set`` keeps an entry
+        that exists, so a stale one is discarded first."""
+        hit = cache.get(key)
         if hit is not None and hit[0] is tr:
             return hit[1]
-        curve = KeyCurve.of(tr)
-        self._arrays.grow(4 * len(self.editor.show.tracks) + 16)
-        self._arrays.set(id(tr), (tr, curve))
-        return curve
+        value = make()
+        cache.grow(4 * len(self.editor.show.tracks) + 16)
+        cache.discard(key)
+        cache.set(key, (tr, value))
+        return value
+
+    def _curve_of(self, tr: Track) -> KeyCurve:
+        """The track's keyframe curve, prepared once per track object."""
+        return self._cached(self._arrays, (id(tr),), tr, lambda: KeyCurve.of(tr))
 
     def _full_values(self, tr: Track, gen: np.ndarray, rate: float) -> np.ndarray:
         """A generated track's output (generator + keys, × gain) on the show's grid, cached."""
-        hit = self._full.get(id(tr))
-        if hit is not None and hit[0] is tr and hit[1] is gen:
-            return hit[2]
-        full = track_values(tr, np.arange(len(gen)) / rate, gen)
-        self._full.grow(2 * len(self.editor.show.tracks) + 8)
-        self._full.set(id(tr), (tr, gen, full))
-        return full
+        return self._cached(self._full, (id(tr), id(gen)), tr, lambda: track_values(tr, np.arange(len(gen)) / rate, gen))
 
     # -- painting ---------------------------------------------------------------------------------
 
@@ -456,15 +458,9 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
         selected = ti == s.track
         gen = s.generated.get(tr.name)
         muted = s.effective_mute(tr)
-        key = (ti, self.x0, w, g, self.cps, selected, (s.key, s.keys) if selected else None, muted,
+        key = (id(tr), ti, self.x0, w, g, self.cps, selected, (s.key, s.keys) if selected else None, muted,
                tr.name in s.solo, None if gen is None else id(gen), s.duration, self._span_cells(w))
-        hit = self._rows.get(id(tr))
-        if hit is not None and hit[0] == key and hit[1] is tr:
-            return hit[2]
-        strips = self._paint_track(ti, tr, w, width, selected, muted)
-        self._rows.grow(4 * len(self.editor.show.tracks) + 16)
-        self._rows.set(id(tr), (key, tr, strips))
-        return strips
+        return self._cached(self._rows, key, tr, lambda: self._paint_track(ti, tr, w, width, selected, muted))
 
     def _paint_track(self, ti: int, tr: Track, w: int, width: int, selected: bool, muted: bool) -> list[Strip]:
         s = self.state
