@@ -16,9 +16,11 @@ its curve and keyframes, a playhead, an inspector for the selected track, keyfra
 generator, and a status line.
 
   space play/pause    ←/→ scrub (shift: 10×)   home/end  start/end   +/- zoom  f fit
-  ↑/↓ select track    ,/. previous/next key    k add key  x delete key  e easing
-  ctrl+←/→ or </> move key in time   shift+↑/↓ (5 %)  ctrl+↑/↓ or ]/[ (1 %) change its value
+  ↑/↓ select track    ,/. previous/next key    { } ctrl+a v  select several keys
+  k add key  x delete  e easing (… bezier)  ctrl+c/x/v copy/cut/paste (also across shows)
+  ctrl+←/→ or </> move keys in time   shift+↑/↓ (5 %)  ctrl+↑/↓ or ]/[ (1 %) their values
   m mute  s solo  a add track  X remove track  g insert gesture  i/o span  G save gesture
+  p face preview  w live warnings (what 'check' says)  I show/hide the inspector
   ctrl+z undo  ctrl+y redo  ctrl+s save  q quit  ? help  ctrl+p every command
 
 Unsaved edits are copied to .SHOW.recovery beside the show a moment after each edit; if

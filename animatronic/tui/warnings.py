@@ -51,7 +51,7 @@ class WarningsList(OptionList):
     def __init__(self, state: EditorState, *, id: str | None = None) -> None:
         super().__init__(id=id)
         self.state = state
-        self._shown: Sequence[ShowWarning] = ()
+        self._shown: Sequence[ShowWarning] | None = None
 
     def on_mount(self) -> None:
         self.border_title = "warnings (enter jumps; w hides)"
@@ -59,7 +59,7 @@ class WarningsList(OptionList):
 
     def _update(self) -> None:
         ws = self.state.warnings
-        if list(ws) == list(self._shown):
+        if self._shown is not None and list(ws) == list(self._shown):
             return
         self._shown = ws
         highlighted = self.highlighted
@@ -73,5 +73,5 @@ class WarningsList(OptionList):
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         event.stop()
-        if event.option.id is not None:
+        if event.option.id is not None and self._shown:
             self.post_message(self.Jump(self._shown[int(event.option.id)]))
