@@ -26,9 +26,10 @@ from animatronic.curves import sample_keys
 from animatronic.errors import ShowWarning
 from animatronic.rig import Rig
 from animatronic.show.model import Channel, Show, Track
-from animatronic.spans import describe_spans, runs
+from animatronic.signal import limit_in_place, runs
+from animatronic.spans import describe_spans
 
-__all__ = ["Frames", "Units", "UNITS", "frame_times", "track_values", "render", "to_units", "channels_for", "rate_limit"]
+__all__ = ["Frames", "Units", "UNITS", "frame_times", "track_values", "render", "to_units", "channels_for"]
 
 Units = Literal["mm", "ticks", "us", "deg"]
 UNITS: tuple[str, ...] = ("mm", "ticks", "us", "deg")
@@ -109,50 +110,6 @@ def channels_for(show: Show, rig: Rig) -> list[Channel]:
     return out
 
 
-def rate_limit(x: np.ndarray, max_step: np.ndarray) -> np.ndarray:
-    """Limit how fast each column may change per frame.
-
-    Parameters
-    ----------
-    x : np.ndarray, shape=(n, k)
-    max_step : np.ndarray, shape=(k,)
-        Largest change per frame (``max speed / rate``).
-
-    Returns
-    -------
-    np.ndarray, shape=(n, k)
-        ``y[0] = x[0]``, ``y[i] = y[i-1] + clip(x[i] - y[i-1], -step, step)``.
-    """
-    rows = np.ascontiguousarray(np.asarray(x, dtype=float).T)
-    step = np.asarray(max_step, dtype=float)
-    for j in range(rows.shape[0]):
-        _kernel()(rows[j], float(step[j]))
-    return rows.T.copy()
-
-
-_KERNEL = None
-
-
-def _kernel():
-    # A rate limiter is a recursion, so it cannot be a numpy expression; numba compiles it
-    # once (cached on disk) instead of a Python loop over frames.
-    global _KERNEL
-    if _KERNEL is None:
-        import numba
-
-        @numba.njit(cache=True, nogil=True)
-        def kernel(y, step):  # pragma: no cover - compiled
-            for i in range(1, y.shape[0]):
-                d = y[i] - y[i - 1]
-                if d > step:
-                    y[i] = y[i - 1] + step
-                elif d < -step:
-                    y[i] = y[i - 1] - step
-
-        _KERNEL = kernel
-    return _KERNEL
-
-
 def render(
     show: Show,
     rig: Rig,
@@ -198,6 +155,7 @@ def render(
         if tr.control is not None:
             ctrl[tr.control] += v
         else:
+            assert tr.string is not None
             demand[col[tr.string]] += v
         contributors.setdefault(tr.target, []).append((tr, v))
 
@@ -207,12 +165,10 @@ def render(
             continue
         over = (cv > c.hi + 1e-9) | (cv < c.lo - 1e-9)
         if over.any():
-            spans = runs(over)
             names = ", ".join(tr.name for tr, _ in contributors.get(name, []))
-            warnings.append(ShowWarning(
-                f"control {name!r}: tracks {names} add up to {cv[over].min():.2f}..{cv[over].max():.2f}, "
-                f"outside {c.lo:g}..{c.hi:g}, at {describe_spans(t, spans)}; clamped",
-                kind="control", start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
+            warnings.append(_span_warning(
+                t, over, f"control {name!r}: tracks {names} add up to {cv[over].min():.2f}..{cv[over].max():.2f}, "
+                f"outside {c.lo:g}..{c.hi:g}", "; clamped", kind="control",
             ))
         np.clip(cv, c.lo, c.hi, out=cv)
 
@@ -233,51 +189,60 @@ def render(
         over = demand[j] > travel[j] + 1e-9
         if not over.any():
             continue
-        spans = runs(over)
         names = _tracks_on_string(rig, contributors, sid, over)
-        warnings.append(ShowWarning(
-            f"string {sid}: {names} ask up to {demand[j].max():.2f} mm, more than its travel "
-            f"{travel[j]:g} mm, at {describe_spans(t, spans)}; clamped",
-            kind="travel", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
+        warnings.append(_span_warning(
+            t, over, f"string {sid}: {names} ask up to {demand[j].max():.2f} mm, more than its travel {travel[j]:g} mm",
+            "; clamped", kind="travel", string=sid,
         ))
 
     # 4: speed.
     for j, sid in enumerate(ids):
         limit = rig.strings[sid].max_speed_mm_s
-        if sid in show.channels and show.channels[sid].max_speed_mm_s:
-            limit = min(limit, show.channels[sid].max_speed_mm_s)
+        own = show.channels[sid].max_speed_mm_s if sid in show.channels else None
+        if own:
+            limit = min(limit, own)
         if n < 2:
             break
         speed = np.abs(np.diff(pulls[j])) * rate
         fast = speed > limit * (1 + 1e-9)
         if not fast.any():
             continue
-        spans = runs(fast)
         names = _tracks_on_string(rig, contributors, sid, np.concatenate(([False], fast)))
-        warnings.append(ShowWarning(
-            f"string {sid}: {names} ask up to {speed.max():.0f} mm/s, faster than its limit "
-            f"{limit:g} mm/s, at {describe_spans(t[1:], spans)}; slowed down",
-            kind="speed", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1]]),
+        # Speeds are between frames: frame i+1's speed is reached from frame i.
+        warnings.append(_span_warning(
+            t[1:], fast, f"string {sid}: {names} ask up to {speed.max():.0f} mm/s, faster than its limit {limit:g} mm/s",
+            "; slowed down", kind="speed", string=sid, starts=t,
         ))
-        _kernel()(pulls[j], limit / rate)
+        limit_in_place(pulls[j], limit / rate)
 
     # Force: the paper's spring model on what is actually pulled.
+    forces = rig.tension(pulls.T).T
     for j, sid in enumerate(ids):
         spec = rig.strings[sid]
-        force = spec.preload_n + spec.stiffness_n_per_mm * pulls[j]
+        force = forces[j]
         strong = force > spec.max_force_n + 1e-9
         if not strong.any():
             continue
-        spans = runs(strong)
         names = _tracks_on_string(rig, contributors, sid, strong)
-        warnings.append(ShowWarning(
-            f"string {sid}: {names} pull with up to {force.max():.2f} N "
-            f"(k = {spec.stiffness_n_per_mm:g} N/mm), more than its limit {spec.max_force_n:g} N, "
-            f"at {describe_spans(t, spans)}",
-            kind="force", string=sid, start=float(t[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
+        warnings.append(_span_warning(
+            t, strong, f"string {sid}: {names} pull with up to {force.max():.2f} N "
+            f"(k = {spec.stiffness_n_per_mm:g} N/mm), more than its limit {spec.max_force_n:g} N", "", kind="force", string=sid,
         ))
 
     return Frames(t=t, pulls=pulls.T, strings=ids, rate=rate, controls=ctrl, warnings=warnings)
+
+
+def _span_warning(
+    t: np.ndarray, mask: np.ndarray, what: str, then: str, *, kind: str, string: str | None = None,
+    starts: np.ndarray | None = None,
+) -> ShowWarning:
+    """``"<what>, at 1.20–1.45 s, ...<then>"`` for the runs of ``mask`` on the times ``t``
+    (``starts``: the times the first span starts from, if not ``t``)."""
+    spans = runs(mask)
+    return ShowWarning(
+        f"{what}, at {describe_spans(t, spans)}{then}",
+        kind=kind, string=string, start=float((t if starts is None else starts)[spans[0, 0]]), end=float(t[spans[-1, 1] - 1]),
+    )
 
 
 def _tracks_on_string(

@@ -24,11 +24,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from animatronic.commands.progress import render_progress
     from animatronic.pipeline import check_show
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
-    result = check_show(show, rig)  # the same checker as the editor's live warnings
+    with render_progress(show) as bar:
+        result = check_show(show, rig, progress=bar)  # the same checker as the editor's live warnings
     n = print_warnings(result.warnings, file=None)
     tracks = len(show.tracks)
     print(

@@ -27,25 +27,24 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from animatronic.pipeline import render_show
-    from animatronic.render import channels_for, to_units
+    from animatronic.commands.progress import render_with_progress
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
-    result = render_show(show, rig)
-    frames = result.frames
-    channels = channels_for(show, rig)
-    ticks, unit_warnings = to_units(frames, channels, "ticks")
+    result = render_with_progress(show, rig)
+    frames, ticks, unit_warnings = result.in_units("ticks")
+    channels = result.channels
     console = Console(highlight=False)
     if not console.is_terminal:
         console.width = max(console.width, 120)
 
     console.print(f"[bold]{args.show}[/bold]" + (f" — {show.title}" if show.title else ""))
     audio = "none"
-    if show.audio:
+    audio_path = show.audio_path()
+    if audio_path is not None:
         from animatronic.audio.info import audio_info
 
-        ai = audio_info(show.audio_path())
+        ai = audio_info(audio_path)
         audio = f"{show.audio} ({ai.samplerate} Hz, {ai.channels} ch, {ai.duration:.2f} s)"
     console.print(f"audio:    {audio}")
     console.print(f"rig:      {rig.name} ({len(rig.strings)} strings, controls: {', '.join(rig.controls)})")

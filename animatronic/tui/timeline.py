@@ -190,9 +190,6 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
     def cell_of(self, t: float) -> int:
         return int(math.floor(t * self.cps + 1e-9)) - self.x0
 
-    def visible_span(self) -> tuple[float, float]:
-        return self.x0 / self.cps, (self.x0 + self.view_width) / self.cps
-
     def update_size(self) -> None:
         n = len(self.editor.show.tracks)
         # Room below the last track so that every scroll position shows whole tracks.
