@@ -36,6 +36,12 @@ def play(show, port, log, *extra):
     )
 
 
+def frames_on(vb) -> int:
+    """Goal Position frames the virtual bus has received (not set-up packets, whose number
+    depends on the bus code)."""
+    return len(vb.goal_frames(IDS)[0])
+
+
 def frames_of(log: Path) -> np.ndarray:
     with open(log) as fh:
         return np.array([int(r["frame"]) for r in csv.DictReader(fh)], int)
@@ -104,10 +110,10 @@ def test_two_remotes_follow_the_master_one_joining_late(tmp_path):
         try:
             procs.append(play(show, b1.port, logs[1], *remote_args(ports[0])))
             procs.append(play(show, b2.port, logs[2], *remote_args(ports[1])))
-            wait_for(lambda: b1.count() > 0 and b2.count() > 0, 60)  # both remotes set up, waiting
+            wait_for(lambda: frames_on(b1) > 0 and frames_on(b2) > 0, 60)  # both remotes set up, waiting
             procs.insert(0, play(show, b0.port, logs[0], "--sync", "master", "--sync-to",
                                  f"127.0.0.1:{ports[0]}", f"127.0.0.1:{relay.port}"))
-            wait_for(lambda: len(b0.goal_frames(IDS)[0]) > 80, 60)  # the master's show is under way
+            wait_for(lambda: frames_on(b0) > 80, 60)  # the master's show is under way
             time.sleep(1.0)
             relay.open()  # remote 2 hears the master from here on: ≈ 1.5 s late
             errs = [p.communicate(timeout=90)[1] for p in procs]
@@ -137,9 +143,9 @@ def test_a_remote_ends_at_rest_when_the_master_is_killed(tmp_path):
         r = play(show, b1.port, tmp_path / "r.csv", *remote_args(port, timeout=1.0))
         m = None
         try:
-            wait_for(lambda: b1.count() > 0, 20)
+            wait_for(lambda: frames_on(b1) > 0, 20)
             m = play(show, b0.port, tmp_path / "m.csv", "--sync", "master", "--sync-to", f"127.0.0.1:{port}")
-            wait_for(lambda: len(b0.goal_frames(IDS)[0]) > 150, 30)
+            wait_for(lambda: frames_on(b0) > 150, 30)
             m.send_signal(signal.SIGKILL)
             killed = time.monotonic()
             _, err = r.communicate(timeout=30)

@@ -24,14 +24,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from animatronic.commands.progress import render_with_progress
+    from animatronic.commands.progress import render_progress
+    from animatronic.pipeline import check_show
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
-    result = render_with_progress(show, rig)
-    _, _, unit_warnings = result.in_units("ticks")
-    warnings = result.warnings + unit_warnings
-    n = print_warnings(warnings, file=None)
+    with render_progress(show) as bar:
+        result = check_show(show, rig, progress=bar)  # the same checker as the editor's live warnings
+    n = print_warnings(result.warnings, file=None)
     tracks = len(show.tracks)
     print(
         f"{args.show}: ok — {result.duration:.2f} s, {tracks} track{'s' * (tracks != 1)}, "
