@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One-time set-up on a fresh Debian/Ubuntu machine (safe to re-run; a re-run is quick):
-#   - Debian packages: espeak-ng (speech for the tests and the example narration), tmux;
+#   - Debian packages: espeak-ng (speech for the tests and the example narration), tmux,
+#     asterisk-core-sounds-en-wav and alsa-utils (recorded human speech for the mouth tests, 18 MB);
 #   - a virtual environment in .venv with animatronic and its test tools.
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -8,6 +9,8 @@ cd "$(dirname "$0")"
 need=()
 command -v espeak-ng >/dev/null 2>&1 || need+=(espeak-ng)
 command -v tmux >/dev/null 2>&1 || need+=(tmux)
+[ -d /usr/share/asterisk/sounds/en_US_f_Allison ] || need+=(asterisk-core-sounds-en-wav)
+[ -f /usr/share/sounds/alsa/Front_Left.wav ] || need+=(alsa-utils)
 if [ ${#need[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ]; then sudo=""; elif command -v sudo >/dev/null 2>&1; then sudo="sudo"; else sudo=none; fi
   if [ "$sudo" = none ]; then
