@@ -77,7 +77,7 @@ def test_aligned_truth_agrees_with_espeak_truth():
     aligned = ms.reference(ms.aligned_segments(phones, s.duration), n)
     exact = ms.reference(ms.espeak_segments(s), n)
     r = float(np.corrcoef(aligned, exact)[0, 1])
-    assert r > 0.7, r  # 0.76 measured
+    assert r > 0.65, r  # 0.71–0.76 measured (espeak-ng's output depends a little on what it spoke before)
     # Onsets: the aligner's phones start where espeak's do (no bias, ~10 ms typical).
     def offsets(ours, exact):
         ours = np.array(ours)

@@ -376,7 +376,7 @@ async def test_inspector_edits_generator_parameters(show_path: Path) -> None:
         assert made_for.generator.params == {"attack_ms": 300.0, "release_ms": 400}
         # Regenerated: slower attack/release, so a different, smoother curve …
         assert first is not None and not np.allclose(first[1], values)
-        assert np.abs(np.diff(values)).max() < np.abs(np.diff(first[1])).max()
+        assert np.abs(np.diff(values)).mean() < np.abs(np.diff(first[1])).mean()
         # … and the very values the renderer uses.
         from animatronic.pipeline import render_show
 

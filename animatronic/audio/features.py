@@ -10,9 +10,14 @@ Frame ``i`` is centred on ``t = i / FEATURE_RATE`` seconds. The columns:
 
 ============== =====================================================================
 loudness_db    energy in the voice band 100–4000 Hz (dB, full scale ≈ 0)
-envelope       loudness scaled to 0..1 against the file's speech level
+envelope       loudness scaled to 0..1 against the local speech level (the loudest speech
+               within ±1 s, but at least the file's level − 20 dB), so a quiet phrase still
+               opens the mouth
 speech         1 where someone speaks (above the noise gate), else 0
-voiced         1 for voiced frames (periodic, little high-band energy)
+voiced         1 for voiced frames (periodic, with hysteresis; see ``periodicity``)
+periodicity    peak of the normalised autocorrelation at 2–16.7 ms lags (60–500 Hz) of the
+               100–4000 Hz band: ~1 for a steady voice, ~0 for noise; level and bandwidth
+               do not change it
 f0_hz          pitch of voiced frames (``librosa.yin``), 0 elsewhere
 onset          spectral flux of a 40-band log-mel spectrum (onset strength)
 centroid_hz    spectral centroid 100–8000 Hz
@@ -22,7 +27,8 @@ hf_ratio_db    energy 4–8 kHz over the voice band (dB): fricatives are high
 nasal_ratio_db energy 100–400 Hz over the voice band (dB): nasal murmur is high
 mid_ratio_db   energy 1–3 kHz over the voice band (dB): low in closures
 f1_hz, f2_hz   peaks of the cepstrally smoothed spectrum in 250–1000 / 900–2800 Hz
-openness       F1-like jaw-openness estimate, 0..1 (F1 rises as the jaw opens)
+openness       jaw-openness estimate 0..1 from the F1 of an order-10 LPC model of the
+               0–4 kHz band (F1 rises as the jaw opens; telephone audio has that band too)
 nucleus        1 on syllable nuclei (envelope peaks in voiced speech)
 stress         0..1 on nuclei: loudness and pitch above their neighbourhood
 pause          1 in pauses of at least 150 ms
@@ -55,7 +61,7 @@ __all__ = [
 #: Feature frames per second.
 FEATURE_RATE = 100
 #: Bumped whenever the analysis changes, so cached features are recomputed.
-FEATURE_VERSION = 3
+FEATURE_VERSION = 4
 
 _HOP = ANALYSIS_SR // FEATURE_RATE  # 160 samples
 _WIN = 640  # 40 ms: long enough for the autocorrelation of 60 Hz voices
@@ -67,11 +73,11 @@ _YIN_FRAME = 160  # 40 ms
 _FMIN, _FMAX = 60.0, 500.0
 
 RAW_COLUMNS: tuple[str, ...] = (
-    "loudness_db", "f0_raw", "onset", "centroid_hz", "flatness", "low_db",
-    "hf_ratio_db", "nasal_ratio_db", "mid_ratio_db", "f1_hz", "f2_hz",
+    "loudness_db", "f0_raw", "periodicity", "onset", "centroid_hz", "flatness", "low_db",
+    "hf_ratio_db", "nasal_ratio_db", "mid_ratio_db", "f1_hz", "f2_hz", "f1_lpc_hz",
 )
 COLUMNS: tuple[str, ...] = (
-    "loudness_db", "envelope", "speech", "voiced", "f0_hz", "onset", "centroid_hz", "flatness",
+    "loudness_db", "envelope", "speech", "voiced", "periodicity", "f0_hz", "onset", "centroid_hz", "flatness",
     "low_db", "hf_ratio_db", "nasal_ratio_db", "mid_ratio_db", "f1_hz", "f2_hz", "openness",
     "nucleus", "stress", "pause", "phrase_end", "question",
 )
@@ -131,6 +137,23 @@ def _filters() -> tuple[np.ndarray, np.ndarray, np.float32]:
 
 
 @lru_cache(maxsize=1)
+def _acf_setup() -> tuple[np.ndarray, np.ndarray, slice]:
+    """Voice-band weights of the 0–4 kHz half of the power spectrum, the Hann window's
+    own normalised autocorrelation at the lags of 60–500 Hz (to undo its taper), and
+    those lags, at 8 kHz (the voice band needs no more)."""
+    import librosa
+
+    freqs = _filters()[0][: _LPC_N // 2 + 1]
+    band = ((freqs >= 100) & (freqs < 4000)).astype(np.float32)
+    win = librosa.filters.get_window("hann", _WIN, fftbins=True).astype(np.float64)
+    wac = np.correlate(win, win, mode="full")[_WIN - 1 :]
+    sr8 = ANALYSIS_SR // 2
+    lags = slice(int(sr8 / _FMAX), int(sr8 / _FMIN) + 1)
+    w = (wac / wac[0])[2 * lags.start : 2 * lags.stop : 2].astype(np.float32)
+    return band, np.maximum(w, 1e-3), lags
+
+
+@lru_cache(maxsize=1)
 def _band_matrix() -> np.ndarray:
     """Rows: voice 100–4000, low 200–1000, high 4–8 kHz, nasal 100–400, mid 1–3 kHz,
     wide 100–8000 Hz (ones), and the wide band weighted by frequency (for the centroid)."""
@@ -149,6 +172,70 @@ def _bins(freqs: np.ndarray, lo: float, hi: float) -> slice:
 
 def _db(x: np.ndarray) -> np.ndarray:
     return (10.0 * np.log10(np.maximum(x, 1e-12))).astype(np.float32)
+
+
+_LPC_ORDER = 10  # 4 formants below 4 kHz and 2 poles for the spectral tilt
+_LPC_N = 512  # the 0–4 kHz half of the 1024-point spectrum, as an 8 kHz signal's
+
+
+@lru_cache(maxsize=1)
+def _lpc_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cosines that turn the 0–4 kHz power spectrum into the first autocorrelation lags
+    (with pre-emphasis |1 - 0.9 z^-1|^2 and the inverse FFT's edge weights), and the
+    cosines and sines that evaluate an LPC polynomial on the same frequency grid."""
+    half = _LPC_N // 2 + 1
+    w = np.pi * np.arange(half) / (half - 1)
+    emph = 1.0 + 0.9**2 - 2.0 * 0.9 * np.cos(w)
+    edge = np.full(half, 2.0)
+    edge[0] = edge[-1] = 1.0
+    k = np.arange(_LPC_ORDER + 1)
+    cos_r = (np.cos(np.outer(k, w)) * emph * edge / _LPC_N).astype(np.float32)
+    return cos_r, np.cos(np.outer(k, w)).astype(np.float32), (-np.sin(np.outer(k, w))).astype(np.float32)
+
+
+def _lpc_f1(p: np.ndarray) -> np.ndarray:
+    """F1 of every frame from an all-pole (LPC) model of the 0–4 kHz spectrum.
+
+    Linear prediction of order 10 on the autocorrelation of the pre-emphasised 0–4 kHz
+    power spectrum (what an 8 kHz recording has, so telephone and studio audio get the
+    same model); F1 is the first peak of the model's envelope in 200–1100 Hz. Unlike a
+    peak of the smoothed spectrum, the model is not drawn to the strong low harmonics of
+    a high voice.
+
+    Parameters
+    ----------
+    p : np.ndarray, shape=(n_freq, n), dtype=float32
+        Power spectrum of the 1024-point STFT at 16 kHz.
+
+    Returns
+    -------
+    np.ndarray, shape=(n,), dtype=float32
+    """
+    half = _LPC_N // 2 + 1
+    cos_r, cos_e, sin_e = _lpc_tables()
+    # The first lags of the autocorrelation (the inverse FFT of the pre-emphasised power
+    # spectrum), as one matrix product: only 11 of its 512 lags are needed.
+    r = (cos_r @ p[:half]).T.astype(np.float64)
+    lag = np.exp(-0.5 * (2 * np.pi * 60.0 / 8000.0 * np.arange(_LPC_ORDER + 1)) ** 2)  # 60 Hz lag window
+    r = r * lag
+    r[:, 0] = r[:, 0] * 1.0001 + 1e-12
+    # Levinson-Durbin over all frames at once.
+    m = r.shape[0]
+    a = np.zeros((m, _LPC_ORDER + 1))
+    a[:, 0] = 1.0
+    err = r[:, 0].copy()
+    for i in range(1, _LPC_ORDER + 1):
+        k = -(a[:, :i] * r[:, i:0:-1]).sum(axis=1) / err
+        a[:, 1 : i + 1] = a[:, 1 : i + 1] + k[:, None] * a[:, i - 1 :: -1][:, :i]
+        err = err * (1.0 - k * k)
+    a32 = a.astype(np.float32)
+    env = -np.log((a32 @ cos_e) ** 2 + (a32 @ sin_e) ** 2 + 1e-12)  # (m, half): log of the model's envelope
+    hz = np.arange(half) * 8000.0 / _LPC_N
+    peak = np.zeros_like(env, dtype=bool)
+    peak[:, 1:-1] = (env[:, 1:-1] > env[:, :-2]) & (env[:, 1:-1] >= env[:, 2:])
+    in1 = peak & (hz >= 200.0) & (hz <= 1100.0)
+    k1 = np.where(in1.any(axis=1), np.argmax(in1, axis=1), np.argmax(np.where((hz >= 200.0) & (hz <= 1100.0), env, -np.inf), axis=1))
+    return hz[k1].astype(np.float32)
 
 
 def _segment_features(seg: np.ndarray) -> dict[str, np.ndarray]:
@@ -189,13 +276,24 @@ def _segment_features(seg: np.ndarray) -> dict[str, np.ndarray]:
     out["flatness"] = (np.exp(logw.mean(axis=0)) / (wsum / (wide_sl.stop - wide_sl.start))).astype(np.float32)
 
     # Formant-like peaks of the log spectrum smoothed across frequency (the smoothing
-    # removes the pitch harmonics): F1 in 250–1000 Hz, F2 in 900–2800 Hz.
+    # removes most pitch harmonics): F1 in 250–1000 Hz, F2 in 900–2800 Hz; they sort
+    # vowels into mouth classes. The jaw's opening grades vowels by an LPC model's F1.
     lo_sl = _bins(freqs, 100, 3000)
     env = ndimage.gaussian_filter1d(logw[lo_sl.start - wide_sl.start : lo_sl.stop - wide_sl.start], 5.0, axis=0, mode="nearest")
     ef = freqs[lo_sl]
     for name, lo, hi in (("f1_hz", 250, 1000), ("f2_hz", 900, 2800)):
         sl = _bins(ef, lo, hi)
         out[name] = ef[sl][np.argmax(env[sl], axis=0)].astype(np.float32)
+    out["f1_lpc_hz"] = _lpc_f1(p)
+
+    # Periodicity: the autocorrelation is the inverse FFT of the power spectrum (of the
+    # 100–4000 Hz voice band, so hum and hiss do not count); its peak over the lags of 60–500 Hz,
+    # divided by the window's own taper, is near 1 for a periodic voice.
+    band, wac, lags = _acf_setup()
+    import scipy.fft
+
+    acf = scipy.fft.irfft(np.ascontiguousarray((p[: len(band)] * band[:, None]).T), n=_LPC_N, axis=1)  # (n_frames, lag at 8 kHz)
+    out["periodicity"] = np.clip(np.max(acf[:, lags] / wac[None, :], axis=1) / (acf[:, 0] + eps), 0.0, 1.0).astype(np.float32)
 
     mel = mel_fb @ p
     out["onset"] = librosa.onset.onset_strength(S=librosa.power_to_db(mel, ref=1.0, top_db=None), sr=ANALYSIS_SR, center=False).astype(np.float32)
@@ -256,6 +354,21 @@ def _fill_short(mask: np.ndarray, value: bool, shorter_than: int) -> np.ndarray:
     return out
 
 
+def _with_core(mask: np.ndarray, core: np.ndarray) -> np.ndarray:
+    """The runs of ``mask`` that contain at least one ``core`` frame."""
+    r = _runs(mask)
+    if not len(r):
+        return mask.copy()
+    c = np.concatenate(([0], np.cumsum(core & mask)))
+    keep = r[c[r[:, 1]] > c[r[:, 0]]]
+    out = np.zeros(len(mask), bool)
+    delta = np.zeros(len(mask) + 1, np.int64)
+    np.add.at(delta, keep[:, 0], 1)
+    np.add.at(delta, keep[:, 1], -1)
+    out[np.cumsum(delta[:-1]) > 0] = True
+    return out
+
+
 def derive(raw: dict[str, np.ndarray], *, duration: float, clipped: float = 0.0, samplerate: int | None = None) -> Features:
     """Whole-file features from the raw frame features (levels, voicing, syllables, pauses).
 
@@ -289,7 +402,10 @@ def derive(raw: dict[str, np.ndarray], *, duration: float, clipped: float = 0.0,
         warnings.append(f"the audio is sampled at {samplerate} Hz: nothing above {samplerate // 2} Hz, so fricatives are detected less well")
 
     range_db = 30.0
-    envelope = np.clip((db - (ref - range_db)) / range_db, 0.0, 1.0).astype(np.float32)
+    # The local speech level: the loudest frame within ±1 s (about a phrase), but never
+    # below the file's level − 20 dB (so a long silence does not blow up its noise).
+    local_ref = np.maximum(ndimage.maximum_filter1d(db, 2 * FEATURE_RATE + 1, mode="nearest"), ref - 20.0)
+    envelope = np.clip((db - (local_ref - range_db)) / range_db, 0.0, 1.0).astype(np.float32)
     gate = max(ref - 35.0, min(floor + 6.0, ref - 6.0), -75.0)
     speech = (db > gate) & (not silent)
     speech = _fill_short(speech, True, 4)  # blips under 40 ms are not speech
@@ -298,18 +414,22 @@ def derive(raw: dict[str, np.ndarray], *, duration: float, clipped: float = 0.0,
         warnings.append("the audio has no quiet parts (a steady tone or noise?): no pauses found")
 
     hf = raw["hf_ratio_db"]
-    flat = raw["flatness"]
     f0r = raw["f0_raw"]
     # The speaker's own high-band level on loud (vowel) frames: breathy voices have far
     # more energy at 4–8 kHz than others, so voicing and fricatives are judged against it.
     loud = speech & (envelope > 0.7)
     hf_vowel = float(np.median(hf[loud])) if loud.sum() >= 10 else -30.0
     hf_vowel = min(max(hf_vowel, -40.0), -8.0)
-    voiced = speech & (hf < hf_vowel + 8.0) & (flat < 0.3) & (f0r > _FMIN * 1.02) & (f0r < _FMAX * 0.98) & (envelope > 0.2)
+    # Voicing from periodicity with hysteresis: a stretch above 0.45 is voiced when it
+    # reaches 0.6 somewhere (Praat's voicing threshold is 0.45), so the voice does not
+    # drop out inside a vowel; gaps under 30 ms inside voicing are voiced too.
+    per = raw["periodicity"]
+    voiced = _with_core(speech & (per >= 0.45), per >= 0.6)
+    voiced = _fill_short(voiced, False, 3) & speech
     voiced = _fill_short(voiced, True, 3)
     f0 = np.where(voiced, f0r, 0.0).astype(np.float32)
 
-    f1 = raw["f1_hz"]
+    f1 = raw["f1_lpc_hz"]
     openness = np.where(voiced, np.clip((f1 - 250.0) / 500.0, 0.0, 1.0), 0.0).astype(np.float32)
 
     pause = _fill_short(~speech, True, 15)  # pauses are >= 150 ms
@@ -366,6 +486,7 @@ def derive(raw: dict[str, np.ndarray], *, duration: float, clipped: float = 0.0,
         "envelope": envelope,
         "speech": speech.astype(np.float32),
         "voiced": voiced.astype(np.float32),
+        "periodicity": raw["periodicity"],
         "f0_hz": f0,
         "onset": raw["onset"],
         "centroid_hz": raw["centroid_hz"],
