@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from animatronic.errors import UserError
-from animatronic.playback.clock import AudioClock, WallClock
+from animatronic.playback.clock import MONOTONIC, AudioClock, Timer, WallClock
 
 __all__ = ["Transport", "load_audio", "playback_devices", "NULL", "DEFAULT"]
 
@@ -34,8 +34,9 @@ NULL = "null"
 DEFAULT = "default"
 
 
-def load_audio(path: str | os.PathLike[str]) -> tuple[np.ndarray, int]:
-    """Read a whole audio file for playback.
+def load_audio(path: str | os.PathLike[str], *, warnings: list[str] | None = None) -> tuple[np.ndarray, int]:
+    """Read a whole audio file for playback (NaN and infinite samples become silence,
+    with a line in ``warnings``).
 
     Returns
     -------
@@ -50,13 +51,19 @@ def load_audio(path: str | os.PathLike[str]) -> tuple[np.ndarray, int]:
     """
     import soundfile as sf
 
-    p = Path(path)
-    if not p.exists():
-        raise UserError("audio file not found", file=p)
+    from animatronic.fileio import check_input_file
+
+    p = check_input_file(path, what="audio file")
     try:
         data, sr = sf.read(str(p), dtype="float32", always_2d=True)
     except (sf.LibsndfileError, RuntimeError, OSError) as exc:
         raise UserError(f"cannot read audio ({exc}); supported: wav, flac, ogg, aiff", file=p) from None
+    from animatronic.audio.load import NonFinite
+
+    repairs = NonFinite(samplerate=int(sr))
+    data = repairs.add(data, 0)
+    if repairs.count and warnings is not None:
+        warnings.append(repairs.warning() or "")
     if data.shape[1] > 2:
         data = np.stack([data[:, 0::2].mean(axis=1), data[:, 1::2].mean(axis=1)], axis=1).astype(np.float32)
     return np.ascontiguousarray(data), int(sr)
@@ -116,6 +123,8 @@ class Transport:
         holds ahead of the sample being heard).
     record : bool
         Keep every callback's time in :attr:`callback_log` (for the benchmark).
+    timer : Timer
+        The clock of ``device=None`` (default: ``time.monotonic``; tests inject a fake).
 
     Notes
     -----
@@ -133,6 +142,7 @@ class Transport:
         periods: int = 3,
         latency_ms: float | None = None,
         record: bool = False,
+        timer: Timer = MONOTONIC,
     ) -> None:
         if samples is not None and samples.ndim == 1:
             samples = samples[:, None]
@@ -148,7 +158,7 @@ class Transport:
         self.callback_log: list[tuple[float, int]] | None = [] if record else None
         self._device = None
         self._lock = threading.Lock()
-        self._wall = WallClock()
+        self._wall = WallClock(timer)
         self._audio = AudioClock(self.samplerate, self.latency, warmup=periods, log=self.callback_log)
         self._clock: AudioClock | WallClock = self._wall if device is None else self._audio
         self._at = 0.0
