@@ -24,13 +24,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from animatronic.pipeline import render_show
-    from animatronic.render import channels_for, to_units
+    from animatronic.commands.progress import render_with_progress
     from animatronic.show import load_show
 
     show, rig = load_show(args.show)
-    result = render_show(show, rig)
-    _, unit_warnings = to_units(result.frames, channels_for(show, rig), "ticks")
+    result = render_with_progress(show, rig)
+    _, _, unit_warnings = result.in_units("ticks")
     warnings = result.warnings + unit_warnings
     n = print_warnings(warnings, file=None)
     tracks = len(show.tracks)

@@ -175,10 +175,15 @@ def _scan(args: argparse.Namespace) -> int:
 def _sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ids", default="1-9", metavar="LIST", help="servo ids, e.g. 1-9 or 1,2,5 (default 1-9)")
     p.add_argument("--model", default="XL330-M288", metavar="NAME",
-                   help="servo model: XL330-M288, XL330-M077, XL430-W250, XM430-W350, XM430-W210")
+                   help="servo model (its control table from ROBOTIS's model files): XL330-M288, XL330-M077, "
+                        "XL430-W250, 2XL430-W250, XM430-W350, XM430-W210, XM540-W270, XM540-W150; Protocol 1.0: "
+                        "AX-12A, AX-18A, MX-28, MX-64, MX-106 (default XL330-M288)")
     from animatronic.commands.common import baud, number
 
-    p.add_argument("--position", type=number(0, 4095, integer=True), default=2048, metavar="TICKS", help="power-up position (default 2048)")
+    p.add_argument("--protocol", type=int, choices=(1, 2), metavar="1|2",
+                   help="Protocol Type of X-series servos (1: they speak Protocol 1.0 with their X-series table)")
+    p.add_argument("--position", type=number(0, 4095, integer=True), metavar="TICKS",
+                   help="power-up position (default: the middle, 2048; 512 on an AX)")
     p.add_argument("--baud", type=baud, metavar="N",
                    help="the servos' baud rate; a client at another rate is not heard, as on a real bus (default: any rate is heard)")
     p.add_argument("--once", action="store_true", help="print the port and one snapshot, then keep serving without a live view")
@@ -235,9 +240,18 @@ def _sim(args: argparse.Namespace) -> int:
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: stop.set())
     console = Console(highlight=False)
-    with VirtualBus({i: model.number for i in ids}, positions={i: args.position for i in ids}, baud=args.baud) as vb:
+    if args.protocol == 1 and model.protocol == 2:
+        protocols = {i: 1 for i in ids}
+    elif args.protocol == 2 and model.protocol == 1:
+        raise UserError(f"--protocol: the {model.name} speaks Protocol 1.0 only")
+    else:
+        protocols = {}
+    proto = "1.0" if protocols or model.protocol == 1 else "2.0"
+    positions = {i: args.position for i in ids} if args.position is not None else {}
+    with VirtualBus({i: model.number for i in ids}, positions=positions, protocols=protocols,
+                    baud=args.baud) as vb:
         rate = f" at {args.baud} baud" if args.baud else ""
-        print(f"virtual Dynamixel bus on {vb.port}: {len(ids)} × {model.name}, ids {args.ids}{rate}", flush=True)
+        print(f"virtual Dynamixel bus on {vb.port}: {len(ids)} × {model.name} (Protocol {proto}), ids {args.ids}{rate}", flush=True)
         print(f"play on it with: animatronic play SHOW --port {vb.port}   (Ctrl-C here to stop)", flush=True)
 
         def table() -> Table:
@@ -443,7 +457,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     from animatronic.show.file import loads_show
     from animatronic.tui.calibrate import CalibrateApp
 
-    from animatronic.commands.common import require_terminal
+    from animatronic.commands.common import TerminalGone, require_terminal
     from animatronic.commands.play import STOP_SIGNALS, HangupSafe
     from animatronic.errors import UserError
 
@@ -472,8 +486,14 @@ def _calibrate(args: argparse.Namespace) -> int:
                        fine=max(1, args.fine), coarse=max(1, args.coarse), torque_off_at_end=args.torque_off_at_end)
     # Ctrl-C, SIGTERM and SIGHUP (the terminal closed) all end it the same way: the
     # servo back to rest, torque as configured, the show unchanged, the report.
-    old = {s: signal.signal(s, lambda *_: app.request_abort()) for s in STOP_SIGNALS
-           if signal.getsignal(s) is not signal.SIG_IGN}
+    gone = TerminalGone()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        if signum == signal.SIGHUP:
+            gone()
+        app.request_abort()
+
+    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         result = app.run()
     finally:

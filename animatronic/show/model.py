@@ -15,6 +15,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from animatronic.limits import MAX_DURATION_S, MAX_RATE_HZ, MIN_RATE_HZ
 from animatronic.show.schema import key
 
 __all__ = [
@@ -27,24 +28,38 @@ __all__ = [
     "Bus",
     "Show",
     "TICKS_PER_TURN",
+    "SERVO_MODELS",
 ]
 
-#: Segment easings, applied from a key to the next.
-EASINGS: tuple[str, ...] = ("step", "linear", "smooth", "ease-in", "ease-out")
-Easing = Literal["step", "linear", "smooth", "ease-in", "ease-out"]
+#: Segment easings, applied from a key to the next (``bezier`` with the key's handles).
+EASINGS: tuple[str, ...] = ("step", "linear", "smooth", "ease-in", "ease-out", "bezier")
+Easing = Literal["step", "linear", "smooth", "ease-in", "ease-out", "bezier"]
 
 #: Dynamixel X-series: 4096 positions per turn.
 TICKS_PER_TURN = 4096
+#: Servo models a channel may name, and their positions per turn (AX: 1024 over 300°).
+#: The same models as ``animatronic.servo.controltable.MODELS`` (a test keeps them equal).
+SERVO_MODELS: dict[str, float] = {
+    "XL330-M288": 4096, "XL330-M077": 4096, "XL430-W250": 4096, "2XL430-W250": 4096, "XM430-W350": 4096,
+    "XM430-W210": 4096, "XM540-W270": 4096, "XM540-W150": 4096, "AX-12A": 1024 * 360 / 300,
+    "AX-18A": 1024 * 360 / 300, "MX-28": 4096, "MX-64": 4096, "MX-106": 4096,
+}
 
 
 @dataclass
 class Key:
     """One keyframe: at time ``t`` (s) the track has value ``v``; ``ease`` shapes the
-    segment from this key to the next."""
+    segment from this key to the next.
+
+    ``handles`` (bezier only) are ``(x1, y1, x2, y2)`` as in CSS ``cubic-bezier``: x as a
+    fraction of the segment's duration (0..1), y of its change in value; written
+    ``[t, v, "bezier", [x1, y1, x2, y2]]`` in the show file.
+    """
 
     t: float
     v: float
     ease: Easing = "smooth"
+    handles: tuple[float, float, float, float] | None = None
 
 
 @dataclass
@@ -89,6 +104,14 @@ class Track:
         e = np.fromiter((EASINGS.index(k.ease) for k in self.keys), np.int8, n)
         return t, v, e
 
+    def key_handles(self) -> np.ndarray | None:
+        """Bezier handles per key, shape ``(n, 4)`` (NaN rows for other easings), or None
+        when no key is a bezier one."""
+        if not any(k.handles is not None for k in self.keys):
+            return None
+        nan = (math.nan,) * 4
+        return np.array([k.handles if k.handles is not None else nan for k in self.keys], float)
+
     def last_key_time(self) -> float:
         return self.keys[-1].t if self.keys else 0.0
 
@@ -106,23 +129,30 @@ class Channel:
     id: int = key(kind="int", required=True, lo=0, hi=252, write="always", help="Dynamixel id (or Maestro channel)")
     zero: float = key(2048.0, kind="number", write="always", help="position (ticks) where the string is just taut")
     direction: int = key(1, kind="int", choices=("1", "-1"), write="always", help="which way pulls")
-    spool_radius_mm: float = key(10.0, kind="number", lo=0, lo_open=True, write="always", unit="mm", help="ticks = zero + direction × mm / (2π r) × 4096")
-    ticks_per_mm: float | None = key(None, kind="number", lo=0, lo_open=True, help="instead of the spool radius")
+    spool_radius_mm: float = key(10.0, kind="number", lo=0.1, hi=1000, write="always", unit="mm", help="ticks = zero + direction × mm / (2π r) × 4096")
+    ticks_per_mm: float | None = key(None, kind="number", lo=0.01, hi=1e5, help="instead of the spool radius")
     zero_us: float = key(1500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby (PWM) servo: pulse at zero pull")
-    us_per_mm: float | None = key(None, kind="number", lo=0, lo_open=True, help="hobby servo: µs per mm (default from the spool radius, 1000 µs per 90°)")
+    us_per_mm: float | None = key(None, kind="number", lo=0.01, hi=1e4, help="hobby servo: µs per mm (default from the spool radius, 1000 µs per 90°)")
     min: float = key(0.0, kind="number", write="always", help="lowest position (ticks)")
     max: float = key(4095.0, kind="number", write="always", help="highest position (ticks)")
     min_us: float = key(500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby servo: shortest pulse")
     max_us: float = key(2500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby servo: longest pulse")
     max_speed_mm_s: float | None = key(None, kind="number", lo=0, lo_open=True, unit="mm/s", help="speed limit on top of the rig's")
+    protocol: int = key(2, kind="int", choices=("2", "1"), help="Dynamixel protocol: 2 (X-series) or 1 (AX-12A/18A, MX with 1.0 firmware); one port may mix them")
+    model: str | None = key(None, kind="string", write="set", choices=tuple(SERVO_MODELS),
+                            help="servo model expected at this id (checked at start; an AX has 1024 positions over 300°)")
 
     #: µs per degree of a typical hobby servo (1000 µs for 90°) when ``us_per_mm`` is unset.
     US_PER_DEG = 1000.0 / 90.0
 
+    def ticks_per_turn(self) -> float:
+        """Positions per turn of the channel's servo (4096; an AX: 1228.8)."""
+        return SERVO_MODELS.get(self.model or "", TICKS_PER_TURN)
+
     def ticks_per_mm_eff(self) -> float:
         if self.ticks_per_mm is not None:
             return self.ticks_per_mm
-        return TICKS_PER_TURN / (2.0 * math.pi * self.spool_radius_mm)
+        return self.ticks_per_turn() / (2.0 * math.pi * self.spool_radius_mm)
 
     def us_per_mm_eff(self) -> float:
         if self.us_per_mm is not None:
@@ -131,7 +161,7 @@ class Channel:
 
     def deg_per_mm(self) -> float:
         if self.ticks_per_mm is not None:
-            return self.ticks_per_mm * 360.0 / TICKS_PER_TURN
+            return self.ticks_per_mm * 360.0 / self.ticks_per_turn()
         return math.degrees(1.0 / self.spool_radius_mm)
 
 
@@ -140,7 +170,8 @@ class Bus:
     """Where ``play`` sends frames by default."""
 
     port: str = key("sim", kind="string", write="always", help="default port for `play` (`sim`, a serial port, `maestro:PATH`)")
-    baud: int = key(1_000_000, kind="int", lo=1200, write="always", help="baud rate")
+    baud: int = key(1_000_000, kind="int", lo=9600, hi=4_500_000, write="always",
+                    help="baud rate: 9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000 or 4500000")
     lead_ms: float = key(0.0, kind="number", lo=-1000, hi=1000, write="always", unit="ms", help="servo frames this much ahead of the audio")
 
 
@@ -169,14 +200,16 @@ class Show:
 
     title: str = key("", kind="string", write="set", help="shown by `info` and the editor")
     rig: str = key("head", kind="string", write="always", help="built-in rig name, or the path of a .rig file (relative to the show)")
-    rate: float = key(100.0, kind="number", lo=1.0, hi=1000.0, write="always", unit="Hz", help="frames per second")
-    duration: float | None = key(None, kind="number", lo=0, lo_open=True, write="set", unit="s", help="length; by default the audio's, or the last keyframe")
+    rate: float = key(100.0, kind="number", lo=MIN_RATE_HZ, hi=MAX_RATE_HZ, write="always", unit="Hz", help="frames per second")
+    duration: float | None = key(None, kind="number", lo=0, lo_open=True, hi=MAX_DURATION_S, write="set", unit="s", help="length; by default the audio's, or the last keyframe")
     audio: str | None = key(None, kind="string", key="path", table="audio", required=True, write="set", help="the audio file, relative to the show file")
     audio_sha256: str | None = key(None, kind="sha256", key="sha256", table="audio", write="set", help="content hash of the audio; a mismatch is a warning")
     bus: Bus = key(Bus, kind="table", record=Bus, write="always", help="where `play` sends frames")
     channels: dict[str, Channel] = key({}, kind="tables", record=Channel, help="one per string: how mm of pull become servo units")
     tracks: list[Track] = key([], kind="array", record=Track, help="the tracks, in order")
     path: Path | None = field(default=None, compare=False, repr=False)
+    #: The file's text and data as last read or written (lets a save skip parsing it again).
+    source: tuple[str, dict[str, Any]] | None = field(default=None, compare=False, repr=False)
 
     @property
     def folder(self) -> Path:
