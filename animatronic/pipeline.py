@@ -142,7 +142,7 @@ def generated_values(show: Show, rig: Rig, t: np.ndarray, *, progress: Progress 
         source = str(params.get("phonemes", "features"))
         if source not in classes:
             try:
-                classes[source] = mouth_classes(features, source, folder=show.folder, audio=path, progress=progress)
+                classes[source] = mouth_classes(features, source, folder=show.folder, audio=path, transcript=show.transcript_path(), progress=progress)
             except UserError as exc:
                 raise UserError(exc.message, file=exc.file or show.path, where=exc.where or f"tracks[{i}].generator.phonemes", line=exc.line) from None
         values = GENERATORS[tr.generator.kind](features, params, classes[source])

@@ -150,28 +150,26 @@ def write_wav(folder: Path, item: Item) -> Path:
 
 def jaw_for(mode: str, item: Item, path: Path) -> np.ndarray:
     from animatronic.audio.features import features_from_file
-    from animatronic.audio.generators import run_generator
-    from animatronic.show.model import Show
+    from animatronic.audio.generators import mouth_classes, run_generator
 
     if mode == "baseline":
         return baseline_jaw(item.samples, item.samplerate)
     f = features_from_file(path)
     if mode == "default":
         return run_generator("jaw", f)
-    show = Show(audio=str(path.resolve()))
     if mode == "pocketsphinx":
-        return run_generator("jaw", f, {"phonemes": "pocketsphinx"}, show=show)
+        return run_generator("jaw", f, {"phonemes": "pocketsphinx"}, classes=mouth_classes(f, "pocketsphinx", audio=path))
     if mode == "transcript":
         tx = path.with_suffix(".txt")
         tx.write_text(item.text + "\n", encoding="utf-8")
-        return run_generator("jaw", f, {"phonemes": "transcript", "transcript": str(tx)}, show=show)
+        return run_generator("jaw", f, {"phonemes": "transcript"}, classes=mouth_classes(f, "transcript", audio=path, transcript=tx))
     raise ValueError(mode)
 
 
 def transcript_available() -> bool:
-    from animatronic.audio.generators import GENERATORS
+    from animatronic.show.generators import MOUTH_SOURCES
 
-    return any(p.name == "transcript" for p in GENERATORS["jaw"].params)
+    return "transcript" in MOUTH_SOURCES
 
 
 def speed(mode: str, items: list[Item], folder: Path) -> float:
@@ -248,7 +246,7 @@ def main() -> int:
 
     modes = [m for m in args.modes if m != "transcript" or transcript_available()]
     if "transcript" in args.modes and "transcript" not in modes:
-        print("mode transcript: not available in this version (no 'transcript' jaw parameter)")
+        print("mode transcript: not available in this version (no 'transcript' mouth source)")
     la = os.getloadavg()
     print(f"machine: {os.cpu_count()} cores, load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}")
     summary = {}

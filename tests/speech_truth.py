@@ -231,6 +231,35 @@ def align(y16: np.ndarray, words: list[str]) -> list[Phone]:
     return out
 
 
+TRUTH_VERSION = 1
+
+
+def _cached_align(path: Path, y: np.ndarray, sr: int, words: list[str]) -> list[Phone]:
+    """:func:`align`, cached on disk by the recording's bytes and the words (the wide-beam
+    alignment is slow; the truth does not change)."""
+    import hashlib
+    import json
+
+    key = hashlib.sha256(path.read_bytes() + " ".join(words).encode() + f"v{TRUTH_VERSION}".encode()).hexdigest()
+    entry = cache_dir() / "truth" / f"{key}.json"
+    try:
+        return [Phone(*p) for p in json.loads(entry.read_text())]
+    except (OSError, ValueError, TypeError):
+        pass
+    try:
+        phones = align(to_16k(y, sr), words)
+    except RuntimeError:
+        phones = []
+    try:
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        tmp = entry.with_suffix(".part")
+        tmp.write_text(json.dumps([(p.start, p.end, p.name) for p in phones]))
+        tmp.replace(entry)
+    except OSError:
+        pass
+    return phones
+
+
 def load_clip(name: str, path: Path, words: list[str]) -> Clip | None:
     """A recording with its aligned phones (None when a word is not in the dictionary or
     alignment fails)."""
@@ -241,10 +270,7 @@ def load_clip(name: str, path: Path, words: list[str]) -> Clip | None:
     y, sr = sf.read(str(path), dtype="float32", always_2d=False)
     if y.ndim == 2:
         y = y.mean(axis=1)
-    try:
-        phones = align(to_16k(y, sr), words)
-    except RuntimeError:
-        return None
+    phones = _cached_align(path, y, sr, words)
     if not phones:
         return None
     return Clip(name=name, path=path, words=words, samples=y, samplerate=sr, phones=phones)

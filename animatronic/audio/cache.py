@@ -16,9 +16,10 @@ import numpy as np
 from animatronic.audio.features import FEATURE_VERSION, Features, features_from_file
 from animatronic.audio.load import Progress, audio_hash
 
-__all__ = ["cache_dir", "cached_features", "cached_phones", "clear_memo"]
+__all__ = ["cache_dir", "cached_features", "cached_phones", "cached_alignment", "clear_memo"]
 
 PHONES_VERSION = 1
+ALIGN_VERSION = 1
 
 # In-process memo: the editor and `play` re-render often; this keeps it instant.
 _memo: dict[str, object] = {}
@@ -108,5 +109,45 @@ def cached_phones(
     else:
         out = recognise_phones(path, progress=progress)
         _save(entry, {"starts": out[0], "ends": out[1], "phones": np.array(out[2], dtype=str)})
+    _memo[key] = out
+    return out
+
+
+def cached_alignment(
+    audio: str | os.PathLike[str], transcript: str | os.PathLike[str], *, progress: Progress | None = None, use_cache: bool = True
+):
+    """Forced alignment of a transcript file to an audio file (cached by both hashes).
+
+    Returns
+    -------
+    animatronic.audio.align.Alignment
+
+    Raises
+    ------
+    UserError
+        A missing, empty or binary transcript; pocketsphinx missing.
+    """
+    from animatronic.audio.align import AlignedWord, Alignment, align_transcript, read_transcript, transcript_hash
+
+    text = read_transcript(transcript)
+    key = f"{audio_hash(audio)}-{transcript_hash(transcript)}-a{ALIGN_VERSION}"
+    if use_cache and key in _memo:
+        return _memo[key]
+    entry = _entry("align", key)
+    data = _load(entry) if use_cache else None
+    if data is not None and {"starts", "ends", "phones", "words", "word_times", "aligned", "guessed"} <= set(data):
+        times = data["word_times"].reshape(-1, 2)
+        out = Alignment(
+            words=[AlignedWord(str(w), float(a), float(b), bool(ok)) for w, (a, b), ok in zip(data["words"], times, data["aligned"])],
+            starts=data["starts"], ends=data["ends"], phones=[str(p) for p in data["phones"]], guessed=[str(g) for g in data["guessed"]],
+        )
+    else:
+        out = align_transcript(audio, text, progress=progress)
+        _save(entry, {
+            "starts": out.starts, "ends": out.ends, "phones": np.array(out.phones, dtype=str),
+            "words": np.array([w.word for w in out.words], dtype=str),
+            "word_times": np.array([(w.start, w.end) for w in out.words], float).reshape(-1, 2),
+            "aligned": np.array([w.aligned for w in out.words], bool), "guessed": np.array(out.guessed, dtype=str),
+        })
     _memo[key] = out
     return out

@@ -112,11 +112,13 @@ def _rng(seed: int, kind: str) -> np.random.Generator:
 
 
 def mouth_classes(
-    features: Features, source: str, *, folder: Path = Path("."), audio: Path | None = None, progress: Progress | None = None
+    features: Features, source: str, *, folder: Path = Path("."), audio: Path | None = None,
+    transcript: Path | None = None, progress: Progress | None = None,
 ) -> np.ndarray:
-    """Per-frame mouth classes from ``source``: ``"features"``, ``"pocketsphinx"`` (phone
-    recognition on ``audio``) or the path of a Rhubarb TSV / Audacity label file (relative
-    to ``folder``).
+    """Per-frame mouth classes from ``source``: ``"features"``, ``"transcript"`` (the
+    ``transcript`` file aligned to ``audio``; the features where words could not be
+    aligned), ``"pocketsphinx"`` (phone recognition on ``audio``) or the path of a Rhubarb
+    TSV / Audacity label file (relative to ``folder``).
 
     Returns
     -------
@@ -128,6 +130,14 @@ def mouth_classes(
     n = len(features)
     if source == "features":
         return classify(features)
+    if source == "transcript":
+        from animatronic.audio.align import transcript_classes
+        from animatronic.audio.cache import cached_alignment
+
+        if audio is None or transcript is None:
+            raise UserError("phonemes = 'transcript' needs the show's [audio] path and transcript (animatronic regen SHOW --transcript FILE)")
+        al = cached_alignment(audio, transcript, progress=progress)
+        return transcript_classes(al, classify(features), rate=features.rate)
     if source == "pocketsphinx":
         from animatronic.audio.cache import cached_phones
 

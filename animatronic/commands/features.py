@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         check_output_path(args.plot, protect=(audio,))
     check_audio(audio)
     source = args.phonemes
-    features = _analyse(audio, "pocketsphinx" if source == "pocketsphinx" else "features", use_cache=not args.no_cache)
+    features, _ = _analyse(audio, "pocketsphinx" if source == "pocketsphinx" else "features", use_cache=not args.no_cache)
     classes = mouth_classes(features, source, audio=audio.resolve())
     print_warnings(ShowWarning(m, kind="audio") for m in features.warnings)
 

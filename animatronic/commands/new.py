@@ -31,6 +31,13 @@ re-derives them after the audio or the parameters changed.
 --phonemes chooses where the mouth classes come from: 'features' (default, from the
 audio), 'pocketsphinx' (phone recognition, English model, needs the 'phonemes' extra),
 or a Rhubarb Lip Sync TSV / Audacity label file.
+
+--transcript FILE: you have the script (a plain text file of what is said). It is aligned
+to the audio word by word and phone by phone (pocketsphinx forced alignment, its English
+dictionary; words it does not know are spelled by letter rules), and the jaw follows the
+aligned phones: the most faithful mouth. The show records the transcript's path and hash.
+Words that cannot be placed in the audio are reported with their times; the mouth there
+follows the audio features.
 """
 
 
@@ -45,6 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--phonemes", default="features", metavar="SOURCE",
         help="mouth classes from: features (default) | pocketsphinx | FILE.tsv (Rhubarb) | FILE.txt (Audacity labels)",
     )
+    p.add_argument("--transcript", metavar="FILE", help="the words that are said (plain text): the mouth follows them, aligned to the audio")
     p.add_argument("--title", metavar="TEXT", help="show title (default: from the audio's file name)")
     p.add_argument("--rate", type=frame_rate, default=100.0, metavar="HZ", help="frame rate (default: 100)")
     p.add_argument("--plot", metavar="OUT.png", help="also draw the tracks under the waveform to a PNG")
@@ -84,7 +92,19 @@ def run(args: argparse.Namespace) -> int:
     rig_ref = args.rig if not (args.rig.endswith(".rig") or "/" in args.rig) else relative_to(Path(args.rig), folder)
 
     phonemes = args.phonemes
-    if phonemes not in ("features", "pocketsphinx"):
+    transcript = None
+    if args.transcript is not None:
+        from animatronic.audio.align import read_transcript
+
+        if phonemes != "features":
+            raise UserError(f"use --transcript or --phonemes {phonemes}, not both (--transcript sets the mouth's source)")
+        read_transcript(args.transcript)  # an empty or binary file fails now, in one line
+        transcript, phonemes = Path(args.transcript), "transcript"
+        from animatronic.audio.phonemes import pocketsphinx_available
+
+        if not pocketsphinx_available():
+            raise UserError("--transcript needs the pocketsphinx package: pip install 'animatronic[phonemes]'")
+    elif phonemes not in ("features", "pocketsphinx"):
         from animatronic.audio.phonemes import read_label_file
 
         read_label_file(phonemes)  # fail now, with its line, not at render time
@@ -96,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
             raise UserError("--phonemes pocketsphinx needs the pocketsphinx package: pip install 'animatronic[phonemes]'")
 
     t0 = time.perf_counter()
-    features = _analyse(audio_path, phonemes, use_cache=not args.no_cache)
+    features, notes = _analyse(audio_path, phonemes, use_cache=not args.no_cache, transcript=transcript)
     t_analysis = time.perf_counter() - t0
 
     show = Show(
@@ -104,6 +124,10 @@ def run(args: argparse.Namespace) -> int:
         title=args.title if args.title is not None else audio_path.stem.replace("_", " "),
         bus=Bus(port="sim", baud=1_000_000, lead_ms=0.0), channels=default_channels(rig),
     )
+    if transcript is not None:
+        from animatronic.audio.align import transcript_hash
+
+        show.transcript, show.transcript_sha256 = relative_to(transcript, folder), transcript_hash(transcript)
     skipped = []
     for kind in DEFAULT_KINDS:
         if kind not in rig.controls:
@@ -128,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
 
     from animatronic.commands.common import print_warnings
 
-    print_warnings([*(_w(m) for m in features.warnings), *result.warnings])
+    print_warnings([*(_w(m) for m in [*features.warnings, *notes]), *result.warnings])
     if args.plot:
         write_plot(args.plot, show, rig, result)
     if not args.quiet:
@@ -148,8 +172,10 @@ def _w(message: str):
     return ShowWarning(message, kind="audio")
 
 
-def _analyse(audio_path: Path, phonemes: str, *, use_cache: bool):
-    from animatronic.audio.cache import cached_features, cached_phones
+def _analyse(audio_path: Path, phonemes: str, *, use_cache: bool, transcript: Path | None = None):
+    """Features (and phones or the transcript's alignment) into the cache, with progress bars.
+    Returns the features and warnings about the transcript."""
+    from animatronic.audio.cache import cached_alignment, cached_features, cached_phones
     from animatronic.commands.progress import AnalysisProgress
 
     with AnalysisProgress(f"analysing {audio_path.name}") as bar:
@@ -157,7 +183,36 @@ def _analyse(audio_path: Path, phonemes: str, *, use_cache: bool):
     if phonemes == "pocketsphinx":
         with AnalysisProgress(f"recognising phones in {audio_path.name}", min_total=5.0) as bar:
             cached_phones(audio_path, progress=bar, use_cache=use_cache)
-    return features
+    notes: list[str] = []
+    if phonemes == "transcript" and transcript is not None:
+        with AnalysisProgress(f"aligning {transcript.name} to {audio_path.name}", min_total=5.0) as bar:
+            al = cached_alignment(audio_path, transcript, progress=bar, use_cache=use_cache)
+        notes = transcript_notes(al, transcript)
+    return features, notes
+
+
+def transcript_notes(al, transcript: Path) -> list[str]:
+    """What the artist should know about an alignment: words not placed, words guessed."""
+    notes = []
+    spans = al.unaligned_spans()
+    if al.words and not any(w.aligned for w in al.words):
+        notes.append(
+            f"{transcript}: the transcript does not match the audio: none of its {len(al.words)} words could be aligned "
+            f"({al.words[0].start:.2f}–{al.words[-1].end:.2f} s); the mouth follows the audio features"
+        )
+    elif spans:
+        n = sum(len(text.split()) for _, _, text in spans)
+        shown = "; ".join(f"{a:.2f}–{b:.2f} s \"{_clip(text)}\"" for a, b, text in spans[:5])
+        more = f" and {len(spans) - 5} more spans" if len(spans) > 5 else ""
+        notes.append(f"{transcript}: {n} words could not be aligned: {shown}{more}; the mouth there follows the audio features")
+    if al.guessed:
+        shown = ", ".join(al.guessed[:8]) + (f" and {len(al.guessed) - 8} more" if len(al.guessed) > 8 else "")
+        notes.append(f"{transcript}: not in the dictionary, spelled by letter rules: {shown}")
+    return notes
+
+
+def _clip(text: str, most: int = 40) -> str:
+    return text if len(text) <= most else text[: most - 1] + "…"
 
 
 def default_channels(rig) -> dict:
@@ -184,6 +239,8 @@ def _header(args: argparse.Namespace, audio: Path) -> str:
         cmd += f" --rig {args.rig}"
     if args.phonemes != "features":
         cmd += f" --phonemes {args.phonemes}"
+    if args.transcript is not None:
+        cmd += f" --transcript {Path(args.transcript).name}"
     return (
         f"# Made by: {cmd}\n"
         "# Generated tracks store only their parameters; edit them here, then run\n"

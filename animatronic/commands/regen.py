@@ -19,6 +19,7 @@ exactly as they are; comments in the show file are kept too.
   animatronic regen life_of_pi.show --audio my_voice.wav  point the show at other audio
   animatronic regen life_of_pi.show --track jaw --set lead_ms=120 --set envelope=0.7
   animatronic regen life_of_pi.show --track jaw --set phonemes=pocketsphinx
+  animatronic regen life_of_pi.show --transcript life_of_pi.txt   the jaw follows the script
 
 --set KEY=VALUE changes a generator parameter of the selected tracks (all generated
 tracks without --track); VALUE is a TOML value (numbers, true/false, "strings",
@@ -32,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--track", action="append", metavar="NAME", help="only this generated track (repeatable)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="set a generator parameter (repeatable)")
     p.add_argument("--audio", metavar="AUDIO", help="use this audio file from now on")
+    p.add_argument("--transcript", metavar="FILE", help="the words that are said (plain text): align them and let the jaw follow them (phonemes = \"transcript\")")
     p.add_argument("--plot", metavar="OUT.png", help="also draw the tracks under the waveform to a PNG")
     p.add_argument("--no-cache", action="store_true", help="analyse the audio again even if it is in the cache")
     p.add_argument("-n", "--dry-run", action="store_true", help="check and report, but do not save")
@@ -112,6 +114,23 @@ def run(args: argparse.Namespace) -> int:
     if audio is None:
         raise UserError("the show has no [audio] path; give one with --audio", file=args.show)
     check_audio(audio)
+    if args.transcript:
+        from animatronic.audio.align import read_transcript
+
+        read_transcript(args.transcript)  # an empty or binary file fails now, in one line
+        new = relative_to(Path(args.transcript), show.folder)
+        if new != show.transcript:
+            changes.append(f"transcript {show.transcript!r} → {new!r}" if show.transcript else f"transcript {new!r}")
+            show.transcript = new
+        jaws = [tr for tr in selected if tr.generator is not None and tr.generator.kind == "jaw"]
+        if not jaws:
+            raise UserError("--transcript: no selected track has a jaw generator", file=args.show)
+        for tr in jaws:
+            gen = tr.generator
+            assert gen is not None
+            if gen.params.get("phonemes") != "transcript":
+                changes.append(f"{tr.name}: phonemes {gen.params.get('phonemes', 'features')!r} → 'transcript'")
+                gen.params["phonemes"] = "transcript"
 
     for item in args.set:
         key, sep, raw = item.partition("=")
@@ -151,13 +170,29 @@ def run(args: argparse.Namespace) -> int:
         changes.append(f"audio content changed (sha256 {new_hash[:12]}…)" if show.audio_sha256 else f"audio hash recorded ({new_hash[:12]}…)")
         show.audio_sha256 = new_hash
 
-    uses_ps = any(tr.generator is not None and tr.generator.params.get("phonemes") == "pocketsphinx" for tr in generated)
+    sources = {tr.generator.params.get("phonemes") for tr in generated if tr.generator is not None}
+    notes: list[str] = []
+    if "transcript" in sources:
+        from animatronic.audio.align import read_transcript, transcript_hash
+
+        tpath = show.transcript_path()
+        if tpath is None:
+            raise UserError("a jaw track has phonemes = 'transcript' but the show has no [audio] transcript; give one with --transcript FILE", file=args.show)
+        read_transcript(tpath)
+        t_hash = transcript_hash(tpath)
+        if t_hash != show.transcript_sha256:
+            changes.append(f"transcript content changed (sha256 {t_hash[:12]}…)" if show.transcript_sha256 else f"transcript hash recorded ({t_hash[:12]}…)")
+            show.transcript_sha256 = t_hash
     t0 = time.perf_counter()
-    features = _analyse(audio, "pocketsphinx" if uses_ps else "features", use_cache=not args.no_cache)
+    if "pocketsphinx" in sources:
+        _analyse(audio, "pocketsphinx", use_cache=not args.no_cache)
+    features, notes = _analyse(
+        audio, "transcript" if "transcript" in sources else "features", use_cache=not args.no_cache, transcript=show.transcript_path(),
+    )
     took = time.perf_counter() - t0
     # Only the selected tracks need regenerating, but a full render checks the whole show.
     result = render_show(show, rig, check_hash=False)
-    print_warnings([*(ShowWarning(m, kind="audio") for m in features.warnings), *result.warnings])
+    print_warnings([*(ShowWarning(m, kind="audio") for m in [*features.warnings, *notes]), *result.warnings])
 
     if not args.dry_run and changes:
         save_show(show)

@@ -39,7 +39,7 @@ DEFAULT_OPENNESS: dict[str, float] = {
 }
 
 #: Where mouth classes come from, besides the path of a label file.
-MOUTH_SOURCES: tuple[str, ...] = ("features", "pocketsphinx")
+MOUTH_SOURCES: tuple[str, ...] = ("features", "pocketsphinx", "transcript")
 
 ParamKind = Literal["number", "int", "string", "table", "source"]
 
@@ -93,7 +93,7 @@ def _seed(s: int) -> Param:
 GENERATOR_SCHEMAS: dict[str, GeneratorSchema] = {
     "jaw": GeneratorSchema(
         "jaw", "mouth opening from the voice: per mouth class × loudness", (
-            Param("phonemes", "features", kind="source", help="features | pocketsphinx | path of a Rhubarb TSV / Audacity label file"),
+            Param("phonemes", "features", kind="source", help="features | transcript (the [audio] transcript, aligned) | pocketsphinx | path of a Rhubarb TSV / Audacity label file"),
             _lead(80.0),
             Param("attack_ms", 15.0, lo=0.0, hi=1000.0, help="time constant of opening (ms)"),
             Param("release_ms", 30.0, lo=0.0, hi=1000.0, help="time constant of closing (ms)"),

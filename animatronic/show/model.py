@@ -185,6 +185,9 @@ class Show:
         Path of the audio file, relative to the show file's folder.
     audio_sha256 : str or None
         Content hash recorded when the audio was chosen; a mismatch is a warning.
+    transcript, transcript_sha256 : str or None
+        The text file of what is said (relative to the show) and its hash, for
+        ``phonemes = "transcript"`` (forced alignment, :mod:`animatronic.audio.align`).
     rig : str
         Built-in rig name (``"head"``) or path of a rig file relative to the show.
     rate : float
@@ -204,6 +207,8 @@ class Show:
     duration: float | None = key(None, kind="number", lo=0, lo_open=True, hi=MAX_DURATION_S, write="set", unit="s", help="length; by default the audio's, or the last keyframe")
     audio: str | None = key(None, kind="string", key="path", table="audio", required=True, write="set", help="the audio file, relative to the show file")
     audio_sha256: str | None = key(None, kind="sha256", key="sha256", table="audio", write="set", help="content hash of the audio; a mismatch is a warning")
+    transcript: str | None = key(None, kind="string", key="transcript", table="audio", write="set", help="what is said in the audio (a text file, relative to the show); the jaw's `phonemes = \"transcript\"` aligns it")
+    transcript_sha256: str | None = key(None, kind="sha256", key="transcript_sha256", table="audio", write="set", help="content hash of the transcript when it was aligned")
     bus: Bus = key(Bus, kind="table", record=Bus, write="always", help="where `play` sends frames")
     channels: dict[str, Channel] = key({}, kind="tables", record=Channel, help="one per string: how mm of pull become servo units")
     tracks: list[Track] = key([], kind="array", record=Track, help="the tracks, in order")
@@ -220,6 +225,13 @@ class Show:
         if self.audio is None:
             return None
         p = Path(self.audio)
+        return p if p.is_absolute() else self.folder / p
+
+    def transcript_path(self) -> Path | None:
+        """Path of the transcript (relative paths resolve from the show), or None."""
+        if self.transcript is None:
+            return None
+        p = Path(self.transcript)
         return p if p.is_absolute() else self.folder / p
 
     def track(self, name: str) -> Track:

@@ -55,8 +55,19 @@ def mouth_band(show: Show, *, progress: Progress | None = None) -> MouthBand | N
     from animatronic.audio.mouth import CLASSES
 
     features = cached_features(path, progress=progress)
-    codes = np.asarray(mouth_classes(features, "features"), np.int8)
-    return MouthBand(t=np.arange(len(codes)) / features.rate, codes=codes, names=CLASSES, colors=MOUTH_COLORS)
+    # The jaw's own source (the aligned transcript, ...) when the show has one, so the band
+    # shows what the jaw follows; the transcript's aligned words are written over it.
+    source = next((tr.generator.params.get("phonemes", "features") for tr in show.tracks if tr.generator is not None and tr.generator.kind == "jaw"), "features")
+    words: list[tuple[float, str]] = []
+    transcript = show.transcript_path()
+    if source == "transcript" and transcript is not None:
+        from animatronic.audio.cache import cached_alignment
+
+        words = [(w.start, w.word) for w in cached_alignment(path, transcript).words if w.aligned]
+    elif source not in ("features", "transcript"):
+        source = "features"  # pocketsphinx or label files: the features band, quick to show
+    codes = np.asarray(mouth_classes(features, source, audio=path, transcript=transcript), np.int8)
+    return MouthBand(t=np.arange(len(codes)) / features.rate, codes=codes, names=CLASSES, colors=MOUTH_COLORS, words=words)
 
 
 def generate(show: Show, rig: Rig, t: np.ndarray, *, progress: Progress | None = None) -> dict[str, np.ndarray]:

@@ -71,12 +71,15 @@ class MouthBand:
     """Mouth classes along the audio, drawn as a thin coloured band.
 
     ``codes[i]`` is the class from ``t[i]`` (s) on; ``names`` and ``colors`` are per code.
+    ``words`` (start s, text) are written over the band where they fit: the transcript's
+    aligned words (voices, issue 10).
     """
 
     t: np.ndarray
     codes: np.ndarray
     names: Sequence[str]
     colors: Sequence[str]
+    words: Sequence[tuple[float, str]] = ()
 
 
 class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
@@ -434,14 +437,22 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
             codes = np.where(centres <= self.state.duration, m.codes[idx], -1)
             starts = np.flatnonzero(np.concatenate(([True], codes[1:] != codes[:-1])))
             ends = np.concatenate((starts[1:], [w]))
+            chars = [" "] * w
+            for s in starts:  # each run of a class starts with its initial: readable without colour
+                c = int(codes[s])
+                if 0 < c < len(m.names):
+                    chars[s] = m.names[c][0]
+            # Aligned words over the band, each up to the cell before the next word.
+            cells = [int((t0 * self.cps) - self.x0) for t0, _ in m.words]
+            for k, (x, (_, word)) in enumerate(zip(cells, m.words)):
+                stop = min(w, cells[k + 1] - 1 if k + 1 < len(cells) else w)
+                for j, ch in enumerate(word[: max(stop - x, 0)]):
+                    if 0 <= x + j < w:
+                        chars[x + j] = ch
             for s, e in zip(starts, ends):
                 c = int(codes[s])
-                if c <= 0:  # rest (or past the end): no band
-                    segs.append(Segment(" " * (e - s), _style(None, _BG)))
-                    continue
-                # Each run of a class starts with the class's initial: readable without colour.
-                text = (m.names[c][0] + " " * (e - s - 1)) if c < len(m.names) else " " * (e - s)
-                segs.append(Segment(text, _style("#000000", m.colors[c % len(m.colors)])))
+                style = _style(None, _BG) if c <= 0 else _style("#000000", m.colors[c % len(m.colors)])  # rest / past the end: no band
+                segs.append(Segment("".join(chars[s:e]), style))
         strip = Strip(segs).adjust_cell_length(width, _style(None, _BG))
         self._fixed["mouth"] = (key, [strip])
         return strip

@@ -1,0 +1,144 @@
+"""`new --transcript` / `regen --transcript`: the script aligned to the audio drives the jaw."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+import mouth_score as ms
+import speech_truth as st
+from animatronic.audio.align import align_transcript, letter_phones, read_transcript, transcript_words
+from animatronic.audio.features import features_from_array, features_from_file
+from animatronic.audio.generators import mouth_classes, run_generator
+from animatronic.cli import main
+from animatronic.errors import UserError
+from animatronic.show import load_show
+from audio_truth import TEXT_B, speak, write_speech
+
+GETPIN = st.ASTERISK_DIR / "conf-getpin.wav"
+GETPIN_TEXT = "Please enter the conference pin number."
+
+
+def test_transcript_words():
+    assert transcript_words("Press 1 to mute—or 2! [laughs] It's Bob's 3D-printed rig & <beep> 162%") == [
+        "press", "one", "to", "mute", "or", "two", "it's", "bob's", "three", "d", "printed", "rig", "and",
+        "one", "hundred", "sixty", "two", "percent",
+    ]
+    assert transcript_words("2026") == ["two", "thousand", "twenty", "six"]
+    assert transcript_words("Ça va, Zoë?") == ["ça", "va", "zoë"]
+
+
+def test_letter_rules_put_vowels_and_closures_where_the_letters_are():
+    assert letter_phones("blorptastic") == ["B", "L", "AO", "R", "P", "T", "AE", "S", "T", "IH", "K"]
+    assert letter_phones("stone") == ["S", "T", "AA", "N"]  # silent final e
+    assert letter_phones("bottle")[:3] == ["B", "AA", "T"]  # a double consonant is one sound
+    assert letter_phones("zzz") == ["Z"]
+
+
+@pytest.mark.parametrize("content,message", [
+    (b"", "has no words"), (b"  \n...  \n", "has no words"), (b"\x7fELF\x02\x01\x00\x00", "not a text file"),
+    (b"caf\xe9 ol\xe9", "not a UTF-8 text file"),
+])
+def test_bad_transcripts(tmp_path, content, message):
+    p = tmp_path / "t.txt"
+    p.write_bytes(content)
+    with pytest.raises(UserError, match=message) as err:
+        read_transcript(p)
+    assert err.value.file == str(p)
+
+
+def test_alignment_of_a_prompt():
+    al = align_transcript(GETPIN, GETPIN_TEXT)
+    assert [w.word for w in al.words] == transcript_words(GETPIN_TEXT)
+    assert all(w.aligned for w in al.words) and not al.guessed
+    assert al.words[0].start < 0.1 and 2.0 < al.words[-1].end < 2.4
+    assert np.all(np.diff(al.starts) >= 0) and np.all(al.ends > al.starts)
+    assert "M" in al.phones and "B" in al.phones  # "number"
+
+
+def test_unknown_words_are_spelled_and_still_aligned():
+    al = align_transcript(GETPIN, "Please enter the conference blorp number.")
+    assert al.guessed == ["blorp"]
+    assert [w.word for w in al.words][4] == "blorp"
+    assert sum(w.aligned for w in al.words) >= 5
+
+
+def test_transcript_mouth_on_real_and_espeak_speech(tmp_path):
+    """The jaw from the aligned script follows the truth more closely than the features do."""
+    clips, _ = st.dev_set(full=False, names=["conf-getpin", "privacy-prompt", "dir-nomatch", "followme/options"])
+    pooled_t, pooled_f = ms.Counts(), ms.Counts()
+    for c in clips:
+        tx = tmp_path / "t.txt"
+        tx.write_text(" ".join(c.words), encoding="utf-8")
+        f = features_from_file(c.path)
+        cls = mouth_classes(f, "transcript", audio=c.path, transcript=tx)
+        segs = ms.aligned_segments(c.phones, c.duration)
+        pooled_t.add(ms.score(run_generator("jaw", f, {"phonemes": "transcript"}, classes=cls), segs))
+        pooled_f.add(ms.score(run_generator("jaw", f), segs))
+    r_t, r_f = pooled_t.best()[0], pooled_f.best()[0]
+    assert r_t >= 0.8 and r_t > r_f + 0.05, (r_t, r_f)
+    assert pooled_t.closure_rate >= 0.9 and pooled_t.vowel_closed_rate <= 0.05
+
+    # espeak-ng: an independent truth (the same aligner is not the judge here).
+    s = speak(TEXT_B)
+    audio = write_speech(tmp_path / "b.wav", s)
+    tx = tmp_path / "b.txt"
+    tx.write_text(TEXT_B, encoding="utf-8")
+    f = features_from_array(s.samples, s.samplerate)
+    cls = mouth_classes(f, "transcript", audio=audio, transcript=tx)
+    c = ms.score(run_generator("jaw", f, {"phonemes": "transcript"}, classes=cls), ms.espeak_segments(s))
+    assert c.best()[0] >= 0.7 and c.closure_rate >= 0.85
+
+
+def test_new_and_regen_with_a_transcript(tmp_path, capsys):
+    audio = tmp_path / "voice.wav"
+    shutil.copy(GETPIN, audio)
+    (tmp_path / "script.txt").write_text(GETPIN_TEXT + "\n", encoding="utf-8")
+    show_path = tmp_path / "a.show"
+    assert main(["new", str(show_path), "--audio", str(audio), "--transcript", str(tmp_path / "script.txt"), "-q"]) == 0
+    show, _ = load_show(show_path)
+    assert show.transcript == "script.txt" and len(show.transcript_sha256) == 64
+    assert show.track("jaw").generator.params["phonemes"] == "transcript"
+    assert "could not be aligned" not in capsys.readouterr().err
+
+    # Another text: a warning naming the span, and still a mouth (from the features).
+    (tmp_path / "other.txt").write_text("The tiger sleeps under the canvas while the sea is flat and grey all day long.", encoding="utf-8")
+    assert main(["regen", str(show_path), "--transcript", str(tmp_path / "other.txt")]) == 0
+    err = capsys.readouterr().err
+    assert "other.txt" in err and ("could not be aligned" in err or "does not match the audio" in err)
+    assert " s " in err or " s)" in err  # times of the span
+    show, rig = load_show(show_path)
+    assert show.transcript == "other.txt"
+    from animatronic.pipeline import render_show
+
+    jaw = render_show(show, rig).frames.controls["jaw"]
+    assert jaw.max() > 0.3  # the mouth still moves
+
+
+def test_empty_or_binary_transcript_is_one_line_exit_2(tmp_path, capsys):
+    audio = tmp_path / "voice.wav"
+    shutil.copy(GETPIN, audio)
+    (tmp_path / "empty.txt").write_text("\n", encoding="utf-8")
+    (tmp_path / "bin.txt").write_bytes(bytes(range(256)))
+    for name in ("empty.txt", "bin.txt"):
+        assert main(["new", str(tmp_path / "a.show"), "--audio", str(audio), "--transcript", str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and name in err[0] and "Traceback" not in err[0]
+        assert not (tmp_path / "a.show").exists()
+    assert main(["new", str(tmp_path / "a.show"), "--audio", str(audio), "--transcript", str(tmp_path / "empty.txt"), "--phonemes", "pocketsphinx"]) == 2
+
+
+def test_mouth_band_shows_the_aligned_words(tmp_path):
+    from animatronic.tui.audio_link import mouth_band
+
+    audio = tmp_path / "voice.wav"
+    shutil.copy(GETPIN, audio)
+    (tmp_path / "script.txt").write_text(GETPIN_TEXT, encoding="utf-8")
+    show_path = tmp_path / "a.show"
+    assert main(["new", str(show_path), "--audio", str(audio), "--transcript", str(tmp_path / "script.txt"), "-q"]) == 0
+    show, _ = load_show(show_path)
+    band = mouth_band(show)
+    assert [w for _, w in band.words] == transcript_words(GETPIN_TEXT)
+    assert band.words[0][0] < 0.1 and all(a < b for (a, _), (b, _) in zip(band.words, band.words[1:]))
