@@ -13,7 +13,7 @@ functions of features and parameters). Long analyses report progress through the
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,7 +24,8 @@ from animatronic.rig import Rig
 from animatronic.show.file import generator_params, located_error
 from animatronic.show.model import Channel, Show
 
-__all__ = ["show_duration", "audio_warnings", "generated_values", "render_show", "RenderResult", "channels_for", "Progress"]
+__all__ = ["show_duration", "audio_warnings", "generated_values", "render_show", "check_show", "RenderResult", "channels_for",
+           "Progress"]
 
 #: ``progress(seconds_done, seconds_total)`` while the audio is analysed.
 Progress = Callable[[float, float], None]
@@ -191,7 +192,8 @@ class RenderResult:
 
 
 def render_show(
-    show: Show, rig: Rig, *, rate: float | None = None, check_hash: bool = True, progress: Progress | None = None
+    show: Show, rig: Rig, *, rate: float | None = None, check_hash: bool = True, progress: Progress | None = None,
+    generated: Mapping[str, np.ndarray] | None = None, duration: float | None = None,
 ) -> RenderResult:
     """Render a loaded show: duration → generators → frames.
 
@@ -199,22 +201,43 @@ def render_show(
     ----------
     progress : callable, optional
         ``progress(seconds_done, seconds_total)`` while the audio is analysed.
+    generated : mapping of track name to np.ndarray, optional
+        Generator output already computed on the show's frame grid (the editor keeps it
+        while you edit); without it the generators run.
+    duration : float, optional
+        The show's length, when already known.
 
     Returns
     -------
     RenderResult
         The frames, every warning (audio hash, limits) and the channels.
     """
-    duration = show_duration(show)
+    duration = show_duration(show) if duration is None else duration
     rate = float(rate or show.rate)
     check_frames(show, duration, rate)
     t = frame_times(duration, rate)
-    gen = generated_values(show, rig, t, progress=progress)
+    gen = generated_values(show, rig, t, progress=progress) if generated is None else generated
     frames = render(show, rig, duration=duration, rate=rate, generated=gen)
     late = [
         ShowWarning(f"track {tr.name!r} has keys after the end of the show ({tr.last_key_time():.2f} s > {duration:.2f} s); "
-                    "they are not rendered", kind="keys")
+                    "they are not rendered", kind="keys", start=duration, end=tr.last_key_time())
         for tr in show.tracks if tr.last_key_time() > duration + 1e-9
     ]
     warnings = (audio_warnings(show) if check_hash else []) + late + frames.warnings
     return RenderResult(frames=frames, duration=duration, warnings=warnings, channels=channels_for(show, rig))
+
+
+def check_show(
+    show: Show, rig: Rig, *, generated: Mapping[str, np.ndarray] | None = None, duration: float | None = None,
+    check_hash: bool = True, progress: Progress | None = None,
+) -> RenderResult:
+    """What ``animatronic check`` reports: the render's warnings (keys past the end, control
+    sums clamped, travel, speed, force) and the channels' limits in servo ticks.
+
+    The editor's live warnings call this with its generated tracks, so they are the very
+    warnings ``check`` prints.
+    """
+    result = render_show(show, rig, generated=generated, duration=duration, check_hash=check_hash, progress=progress)
+    _, _, unit_warnings = result.in_units("ticks")
+    result.warnings = result.warnings + unit_warnings
+    return result
