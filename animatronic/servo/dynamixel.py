@@ -414,18 +414,19 @@ class DynamixelBus(ServoBus):
         """Every servo that answers, with what can be read about it.
 
         Protocol 2.0: one broadcast ping (``ids`` filters what it found). Protocol 1.0 has
-        no broadcast ping: each id of ``ids`` (default 0..252) is pinged once with the
-        adapter's own short timeout (on a pseudo-terminal 10 ms more, not the set-up's
-        100 ms, which would make a sweep of 253 ids take a minute).
+        no broadcast ping: each id of ``ids`` (default 0..252; twice when ``ids`` are
+        given) is pinged with the adapter's own short timeout (on a pseudo-terminal 25 ms
+        more, not the set-up's 100 ms, which would make a sweep of 253 ids take minutes).
         """
         if protocol == 1:
             port = self._port
             slack = getattr(port, "slack_ms", None)
             if slack is not None:
-                port.slack_ms = min(slack, 10.0)  # type: ignore[union-attr]
+                port.slack_ms = min(slack, 25.0)  # type: ignore[union-attr]
             try:
+                tries = 1 if ids is None else 2
                 found = {i: (m, 0) for i in (range(253) if ids is None else ids)
-                         if (m := self.ping(i, tries=1, protocol=1)) is not None}
+                         if (m := self.ping(i, tries=tries, protocol=1)) is not None}
             finally:
                 if slack is not None:
                     port.slack_ms = slack  # type: ignore[union-attr]
