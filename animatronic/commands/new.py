@@ -71,6 +71,10 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.rig import load_rig
     from animatronic.show.model import Bus, Generator, Show, Track
 
+    from animatronic.limits import MAX_STRING_CHARS
+
+    if args.title is not None and (len(args.title) > MAX_STRING_CHARS or "\x00" in args.title):
+        raise UserError(f"--title: at most {MAX_STRING_CHARS} characters, no NUL")
     show_path = Path(args.show)
     audio_path = Path(args.audio)
     check_output_path(show_path, protect=(audio_path,))

@@ -229,7 +229,7 @@ def located_error(show: Show, path: KeyPath, message: str) -> UserError:
     line = None
     if show.path is not None:
         try:
-            text = show.path.read_text(encoding="utf-8")
+            text = read_user_text(show.path, what="show file")
             line = Reader(parse_toml(text, file=show.path), file=show.path, text=text).line_of(path)
         except (OSError, ValueError, UserError):
             line = None
@@ -362,9 +362,9 @@ def save_show(show: Show, path: str | os.PathLike[str] | None = None) -> Path:
     if target is None:
         raise ValueError("save_show needs a path for a show that was not loaded from a file")
     try:
-        old = target.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
-        old = ""
+        old = read_user_text(target, what="show file")
+    except UserError:
+        old = ""  # none yet (or not a file we can read): a fresh text
     text, data = _updated(show, old)
     atomic_write_text(target, text)
     show.path = target

@@ -23,7 +23,7 @@ import numpy as np
 
 from animatronic.curves import sample_keys
 from animatronic.errors import UserError
-from animatronic.fileio import atomic_write_text
+from animatronic.fileio import atomic_write_text, read_user_text
 from animatronic.rig import Rig
 from animatronic.show.file import read_handles
 from animatronic.show.model import EASINGS, Key, Show
@@ -130,10 +130,7 @@ def load_gesture(path: str | os.PathLike[str]) -> Gesture:
         Unreadable file or invalid content, naming the file, line and key.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"cannot read gesture file: {exc}", file=p) from None
+    text = read_user_text(p, what="gesture file")  # regular files only, one-line errors
     data = parse_toml(text, file=p)
     r = Reader(data, file=p, text=text)
     r.check_keys((), data, ["format", "name", "description", "values", "parts"], required=["format", "name", "parts"])

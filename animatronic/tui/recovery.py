@@ -24,7 +24,7 @@ from datetime import datetime
 from pathlib import Path
 
 from animatronic.errors import UserError
-from animatronic.fileio import atomic_write_text
+from animatronic.fileio import atomic_write_text, read_user_text
 from animatronic.rig import Rig
 from animatronic.show import Show, Track, dumps_show, loads_show
 from animatronic.show.file import TrackTextCache
@@ -101,7 +101,7 @@ def read_recovery(show_path: Path, rig: Rig, path: Path | None = None) -> Recove
     if not p.exists():
         return None
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_user_text(p, what="recovery file")  # a regular file only: a FIFO would hang
         show, _ = loads_show(text, file=p, rig=rig)
     except (OSError, UnicodeDecodeError, UserError):
         return None
@@ -114,7 +114,7 @@ def read_recovery(show_path: Path, rig: Rig, path: Path | None = None) -> Recove
 def recovery_problem(path: Path, rig: Rig) -> str | None:
     """Why a recovery file cannot be read (None if it can)."""
     try:
-        loads_show(path.read_text(encoding="utf-8"), file=path, rig=rig)
+        loads_show(read_user_text(path, what="recovery file"), file=path, rig=rig)
     except (OSError, UnicodeDecodeError) as exc:
         return str(exc)
     except UserError as exc:
