@@ -281,3 +281,24 @@ def test_closing_the_terminal_ends_calibration_at_rest_and_leaves_the_show(tmp_p
     assert status == 130  # interrupted: nothing written
     assert goal == 2048  # back where it was
     assert show.read_text(encoding="utf-8") == OK_SHOW
+
+
+@pytest.mark.realtime
+def test_closing_the_terminal_keeps_the_editors_unsaved_edits(tmp_path):
+    show = tmp_path / "t.show"
+    show.write_text(OK_SHOW, encoding="utf-8")
+    proc, master = _on_a_terminal(["edit", str(show), "--no-audio"], None, tmp_path)
+    try:
+        assert _read_until(master, b"jaw"), "the editor never drew"
+        time.sleep(1.0)
+        os.write(master, b"\x1b[C\x1b[C\x1b[C")  # move the playhead off the first key
+        time.sleep(0.5)
+        os.write(master, b"k")  # add a key there: an unsaved edit
+        time.sleep(1.5)
+        os.close(master)
+        status = proc.wait(timeout=40)
+    finally:
+        proc.kill()
+    assert status == 128 + signal.SIGHUP
+    assert show.read_text(encoding="utf-8") == OK_SHOW  # not saved behind the user's back
+    assert (tmp_path / ".t.show.recovery").exists()  # offered at the next 'animatronic edit'

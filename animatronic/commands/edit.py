@@ -104,16 +104,14 @@ def run(args: argparse.Namespace) -> int:
     notes = [str(w) for w in audio_warnings(show)]
     device = None if args.no_audio else args.audio_device
     app = EditorApp(show, rig, duration=duration, audio_device=device, gesture_folder=args.gestures, bus=bus, notes=notes)
-    if bus is None:
-        app.run()
-        return 0
-    return _run_with_servos(app, show, rig, bus)
+    return _run_editor(app, show, rig, bus)
 
 
-def _run_with_servos(app, show, rig, bus) -> int:
-    """Run the editor with live servos; however it ends (quit, Ctrl-C, SIGTERM, SIGHUP
-    from a closed terminal, a crash) the servos ease to the rest pose, torque stays as
-    configured, and a line says so. The editor's recovery file keeps unsaved edits."""
+def _run_editor(app, show, rig, bus) -> int:
+    """Run the editor. SIGTERM and SIGHUP (a closed terminal) flush unsaved edits to the
+    recovery file and leave it (exit 143 / 129). With live servos, however it ends (quit,
+    a signal, a crash) the servos ease to the rest pose, torque stays as configured, and a
+    line says so."""
     import asyncio
     import signal
 
@@ -134,9 +132,16 @@ def _run_with_servos(app, show, rig, bus) -> int:
             return
         loop.call_soon_threadsafe(_hang_up, app)
 
+    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS[1:] if signal.getsignal(s) is not signal.SIG_IGN}
+    if bus is None:
+        try:
+            app.run()
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+        return 128 + stopped[0] if stopped else 0
     real_close = bus.close
     bus.close = lambda **_: None  # the editor closes its transport; the servos rest first
-    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS[1:] if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         app.run()
     finally:
