@@ -11,7 +11,7 @@ from __future__ import annotations
 __all__ = [
     "MAX_DURATION_S", "MAX_RATE_HZ", "MIN_RATE_HZ", "MAX_FRAMES", "MAX_FILE_BYTES", "MAX_NESTING",
     "MAX_STRING_CHARS", "MAX_NUMBER", "MAX_INT_DIGITS", "MAX_VIDEO_FPS", "MAX_LEAD_MS", "MAX_DELAY_MS",
-    "MAX_SEED", "MAX_KEYS", "MAX_TRACKS", "SERVO_BAUDS",
+    "MAX_SEED", "MAX_KEYS", "MAX_TRACKS", "MAX_RIG_STRINGS", "MAX_RIG_CONTROLS", "SERVO_BAUDS",
 ]
 
 #: Baud rates a show's bus may name: those a Dynamixel X-series servo runs at (the Baud Rate
@@ -46,3 +46,6 @@ MAX_SEED = 2**32 - 1
 #: Keyframes in one track, and tracks in one show.
 MAX_KEYS = 1_000_000
 MAX_TRACKS = 1000
+#: Strings and controls of a rig (every frame holds a value per string).
+MAX_RIG_STRINGS = 64
+MAX_RIG_CONTROLS = 64

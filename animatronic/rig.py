@@ -161,6 +161,12 @@ def parse_rig(text: str, *, file: str | Path, source: str = "") -> Rig:
     stable = r.table(("strings",), data["strings"])
     if not stable:
         raise r.error(("strings",), "a rig needs at least one string")
+    from animatronic.limits import MAX_RIG_CONTROLS, MAX_RIG_STRINGS
+
+    if len(stable) > MAX_RIG_STRINGS:
+        raise r.error(("strings",), f"{len(stable)} strings; a rig has at most {MAX_RIG_STRINGS}")
+    if len(r.table(("controls",), data.get("controls", {}))) > MAX_RIG_CONTROLS:
+        raise r.error(("controls",), f"{len(data['controls'])} controls; a rig has at most {MAX_RIG_CONTROLS}")
     for sid, raw in stable.items():
         p = ("strings", sid)
         t = r.table(p, raw)

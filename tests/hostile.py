@@ -526,6 +526,14 @@ def _messages(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
     rig = folder / "big.rig"
     rig.write_text(f'format = "animatronic-rig/1"\n[strings.a]\ntravel_mm = {BIG}\nstiffness_n_per_mm = 1\nmax_force_n = 1\nmax_speed_mm_s = 1\n')
     yield Case("msg/rig-bignum", ["rig", str(rig)], mentions="big.rig")
+    rig3 = folder / "wide.rig"
+    rig3.write_text('format = "animatronic-rig/1"\n' + "".join(
+        f"[strings.s{i}]\ntravel_mm = 1\nstiffness_n_per_mm = 1\nmax_force_n = 1\nmax_speed_mm_s = 1\n" for i in range(5000)))
+    wide = folder / "wide.show"
+    wide.write_text(OK_SHOW.replace('rig = "head"', 'rig = "wide.rig"').replace("rate = 100", "rate = 100\nduration = 10")
+                    .split("[channels.e]")[0])
+    yield Case("msg/rig-5000-strings", ["render", str(wide), "-o", str(out / "wide.csv")], outputs=[out / "wide.csv"],
+               mentions="wide.rig")
     rig2 = folder / "nest.rig"
     rig2.write_text('format = "animatronic-rig/1"\ndescription = ' + nested(3000, "array") + '\n')
     yield Case("msg/rig-nested", ["rig", str(rig2)], mentions="nest.rig")
