@@ -583,7 +583,7 @@ def run_case(case: Case, *, cwd: Path | None = None, env: dict[str, str] | None 
     cmd = [sys.executable, "-m", "animatronic", *case.argv]
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            cwd=cwd, env=env, start_new_session=True)
+                            cwd=cwd, env=env, start_new_session=True, preexec_fn=_default_signals)
     status: int | None
     try:
         if case.signal is not None:
@@ -601,6 +601,14 @@ def run_case(case: Case, *, cwd: Path | None = None, env: dict[str, str] | None 
     if case.signal is not None:
         text = getattr(proc, "_early", "") + text
     return Outcome(case, status, text, seconds, judge(case, status, text))
+
+
+def _default_signals() -> None:
+    """A run starts with SIGINT and SIGHUP at their defaults, as from a terminal: a runner
+    started under nohup or in the background would hand down 'ignored' (which play and
+    calibrate rightly respect)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
 def _wait_playing(proc: subprocess.Popen, delay: float, timeout: float) -> None:
