@@ -136,7 +136,7 @@ def test_remote_jumps_for_a_large_offset_and_stops_when_the_master_goes_silent()
     assert remote.when(41.0) is not None  # 1.95 s since the last packet (4.9 s)
     timer.sleep_until(6.95)
     assert remote.when(41.0) is None  # 2.05 s: the master is lost
-    assert "no packet from the master for 2 s" in remote.report_lines()[-1]
+    assert "nothing from the master for 2 s" in remote.report_lines()[-1]
     assert remote.position() == pytest.approx(41.9, abs=1e-5)  # held where it was last heard
 
 
@@ -162,3 +162,31 @@ def test_remote_frame_number_when_seconds_are_zero():
     remote = RemoteClock(["a.fseq"], rate=40, timer=timer)
     remote.feed(encode(SYNC, SEQ, "a.fseq", 80, 0.0), 0.0)  # an old master: frame only
     assert remote.position(0.0) == pytest.approx(2.0)
+
+
+@pytest.mark.realtime
+def test_listener_stamps_packets_when_they_arrived_not_when_read():
+    import socket
+    import time
+
+    from animatronic.sync.remote import Listener
+
+    remote = RemoteClock(["a.fseq"])
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    listener = Listener(sock, remote)
+    out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    t0 = time.monotonic()
+    out.sendto(encode(SYNC, SEQ, "a.fseq", 0, 0.0), sock.getsockname())
+    time.sleep(0.5)  # the packet waits in the socket while the player is still setting up
+    listener.start()
+    try:
+        wait = time.monotonic() + 5
+        while remote.when(0.0) is None and time.monotonic() < wait:
+            time.sleep(0.01)
+        assert listener.kernel_stamps
+        # Show time 0 was when the packet arrived (t0), not 0.5 s later when it was read.
+        assert remote.when(0.0) == pytest.approx(t0, abs=0.02)
+    finally:
+        listener.close()
+        out.close()

@@ -9,7 +9,7 @@ notice a servo that stopped answering: one Fast Sync Read (0x8A, one status pack
 all) where every servo supports it (X-series, firmware 45 and later), else a Sync Read
 (one status packet each), and a READ per 1.0 servo (1.0 has no Sync Read).
 
-At start each servo is pinged, its Return Delay Time set to 0 (the factory 500 µs per
+At start each servo is pinged (one by one: a broadcast ping waits ~0.8 s for 252 ids), its Return Delay Time set to 0 (the factory 500 µs per
 reply would eat the frame budget), put in position mode with its position limits from
 the channel (EEPROM: only with torque off, and only written when different, to spare the
 EEPROM), given a speed limit, a Bus Watchdog (X-series), and torque.
@@ -436,10 +436,8 @@ class DynamixelBus(ServoBus):
     def _configure(self, channels: Sequence[ServoChannel], speeds: np.ndarray | None, watchdog_ms: float) -> list[int]:
         self.channels = list(channels)
         self.errors = {ch.id: ServoErrors() for ch in self.channels}
-        found = set(self.ping_all()) if any(ch.protocol == 2 for ch in self.channels) else set()
-        for ch in self.channels:
-            if ch.protocol == 1 and self.ping(ch.id, tries=2, protocol=1) is not None:
-                found.add(ch.id)
+        # Unicast pings: the ids are known, and a broadcast ping waits ~0.8 s for 252 of them.
+        found = {ch.id for ch in self.channels if self.ping(ch.id, tries=2, protocol=ch.protocol) is not None}
         missing = [ch.id for ch in self.channels if ch.id not in found]
         self.active = np.array([ch.id in found for ch in self.channels], dtype=bool)
         problems: list[str] = []
@@ -638,37 +636,56 @@ class DynamixelBus(ServoBus):
     def _read_fast(self, want: set[int], length: int, got: dict[int, bytes], deadline: float | None) -> bool:
         """Read the one status packet of a Fast Sync Read into ``got``: each servo's part
         (``error, id, data, CRC``) counts once its CRC (over the packet up to there)
-        checks, so the parts before a missing servo are kept. Returns whether it was cut
-        short by ``deadline``."""
+        checks, so the parts before a missing servo are kept. Returns whether the read
+        says nothing of the servos still missing (cut short by ``deadline``, or a broken
+        reply)."""
         port = self._port
         buf = bytearray()
-        cut = False
         part = length + 4
+        head = b"\xff\xff\xfd\x00\xfe"
         while True:
-            start = buf.find(b"\xff\xff\xfd\x00\xfe")
+            start = buf.find(head)
             if start > 0:
                 del buf[:start]
             if len(buf) >= 8 and buf[7] != 0x55:
                 del buf[:1]
                 continue
             if len(buf) >= 8:
-                total = 7 + (buf[5] | buf[6] << 8)
-                off = 8 + len(got) * part
-                while off + part <= len(buf):
-                    seg = buf[off : off + part]
-                    if crc16(buf[: off + part - 2]) != (seg[-2] | seg[-1] << 8) or seg[1] not in want:
-                        self._count_corrupt(seg[1] if seg[1] in self.errors else None)
-                        return cut
-                    got[seg[1]] = bytes(seg[2 : 2 + length])
-                    if seg[0] & 0x80 and seg[1] in self.errors:
-                        self.errors[seg[1]].hardware += 1
-                    off += part
-                if len(buf) >= total or not want - got.keys():
-                    return cut
+                verdict = self._fast_parts(buf, want, part, length, got)
+                if verdict == "again":
+                    continue
+                if verdict == "broken":
+                    return True
+                if len(buf) >= 7 + (buf[5] | buf[6] << 8) or not want - got.keys():
+                    return False
             ready, cut = self._wait(deadline)
             if not ready:
                 return cut
             buf += port.ser.read(port.ser.in_waiting or 1)
+
+    def _fast_parts(self, buf: bytearray, want: set[int], part: int, length: int, got: dict[int, bytes]) -> str:
+        """Take the parts of ``buf`` (a fast status packet from its header) not yet in
+        ``got``: ``"ok"``, ``"again"`` (it began with the end of a late reply to an earlier
+        read: dropped, ``got`` cleared) or ``"broken"``."""
+        head = buf[:5]
+        off = 8 + len(got) * part
+        while off + part <= len(buf):
+            seg = buf[off : off + part]
+            if crc16(buf[: off + part - 2]) != (seg[-2] | seg[-1] << 8) or seg[1] not in want:
+                nxt = buf.find(head, 1)
+                if 0 < nxt <= off + part:
+                    # The end of a late reply to an earlier read came first (a busy
+                    # machine): start again at the packet that follows it.
+                    del buf[:nxt]
+                    got.clear()
+                    return "again"
+                self._count_corrupt(seg[1] if seg[1] in self.errors else None)
+                return "broken"
+            got[seg[1]] = bytes(seg[2 : 2 + length])
+            if seg[0] & 0x80 and seg[1] in self.errors:
+                self.errors[seg[1]].hardware += 1
+            off += part
+        return "ok"
 
     def _read_each(self, ids: Sequence[int], deadline: float | None) -> tuple[dict[int, bytes], list[int]]:
         """Present Position of Protocol 1.0 servos, one READ each, while time allows."""

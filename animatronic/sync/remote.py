@@ -17,9 +17,13 @@ another sequence are ignored and counted in :attr:`RemoteClock.ignored`, never r
 
 from __future__ import annotations
 
+import socket
+import struct
+import sys
 import threading
+import time
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
@@ -54,6 +58,8 @@ class RemoteClock:
         self.slew = float(slew)
         self.jump_s = float(jump_s)
         self.timer = timer
+        #: What drives the clock, for the report ("the master", "the timecode").
+        self.source_name = "the master"
         self.epoch = 0
         self.jumps = 0
         self.accepted = {"start": 0, "stop": 0, "sync": 0, "open": 0}
@@ -68,6 +74,8 @@ class RemoteClock:
         self._last = 0.0
         self._held = 0.0  # position shown while not running
         self._lock = threading.Lock()
+        #: Called once by :meth:`start`.
+        self.on_start: Callable[[], object] | None = None
 
     # -- packets in ----------------------------------------------------------------------
 
@@ -105,6 +113,11 @@ class RemoteClock:
             seconds = pkt.seconds
             if pkt.file_type == SEQ and seconds <= 1e-4 and pkt.frame > 0:
                 seconds = pkt.frame / self.rate
+            self._sample(seconds, now)
+
+    def sample(self, seconds: float, now: float) -> None:
+        """The master's show is at ``seconds`` at monotonic ``now`` (an LTC frame, a Sync)."""
+        with self._lock:
             self._sample(seconds, now)
 
     def _sample(self, seconds: float, now: float) -> None:
@@ -153,12 +166,16 @@ class RemoteClock:
                 if self._state is not None and now - self._last > self.timeout:
                     self._held = self._last + self._offset(self._last)
                     self._state = None
-                    self.stopped_by = f"no packet from the master for {self.timeout:g} s"
+                    self.stopped_by = f"nothing from {self.source_name} for {self.timeout:g} s"
             return False
         return True
 
     def start(self, at: float = 0.0, *, preroll: float = 0.0) -> None:
-        """The master starts the show; nothing to do here."""
+        """The player is ready (eased in, waiting); the master starts the show. Runs
+        :attr:`on_start` once (an LTC recording starts "playing in" then)."""
+        hook, self.on_start = self.on_start, None
+        if hook is not None:
+            hook()
 
     def stop(self) -> None:
         """The player is done with the clock; packets keep being counted."""
@@ -191,11 +208,11 @@ class RemoteClock:
         if len(e):
             signed = np.asarray(self.errors[1:], float) * 1e3
             lines.append(
-                f"offset to the master: mean {signed.mean():+.3f} ms, p99 {np.percentile(e, 99):.3f} ms, "
+                f"offset to {self.source_name}: mean {signed.mean():+.3f} ms, p99 {np.percentile(e, 99):.3f} ms, "
                 f"max {e.max():.3f} ms over {len(e)} syncs" + (f"; {self.jumps} jumps" if self.jumps else "")
             )
-        elif self.accepted["sync"] == 0:
-            lines.append("no sync packet from the master was heard")
+        elif self.accepted["sync"] == 0 and not self.errors:
+            lines.append(f"nothing was heard from {self.source_name}")
         if self.ignored:
             lines.append("ignored packets: " + ", ".join(f"{n} {k}" for k, n in sorted(self.ignored.items())))
         if self.stopped_by:
@@ -212,8 +229,18 @@ def _offset(st: tuple[float, float, float, float, float], now: float) -> float:
     return c0 if now <= r0 else c0 + rate * (now - r0)
 
 
+#: Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS; Python's socket module does not name it).
+_SO_TIMESTAMPNS = 35
+
+
 class Listener:
-    """A thread that feeds every datagram on ``sock`` to ``clock.feed`` until closed."""
+    """A thread that feeds every datagram on ``sock`` to ``clock.feed`` until closed.
+
+    Each datagram is stamped with the kernel's receive time (``SO_TIMESTAMPNS``, moved onto
+    the monotonic clock) where the OS gives one, not with the moment this thread got to it:
+    a thread held up by a busy machine, or packets queued while the player was still setting
+    up, must not look like a master that is behind.
+    """
 
     def __init__(self, sock, clock: RemoteClock, *, timer: Timer = MONOTONIC) -> None:
         self.sock = sock
@@ -221,21 +248,39 @@ class Listener:
         self.timer = timer
         self._stop = threading.Event()
         self.sock.settimeout(0.2)
+        self.kernel_stamps = False
+        if timer is MONOTONIC and sys.platform.startswith("linux"):
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self.kernel_stamps = True
+            except OSError:
+                pass
         self._thread = threading.Thread(target=self._run, name="animatronic-multisync", daemon=True)
 
     def start(self) -> "Listener":
         self._thread.start()
         return self
 
+    def _arrival(self, anc) -> float:
+        now = self.timer.now()
+        for level, kind, data in anc:
+            if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= 16:
+                sec, nsec = struct.unpack_from("@ll", data)
+                # Realtime → monotonic: the two clocks read together now.
+                t = sec + nsec * 1e-9 - (time.time() - time.monotonic())
+                if now - 5.0 < t <= now + 1e-3:
+                    return t
+        return now
+
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                data = self.sock.recv(4096)
+                data, anc, _flags, _addr = self.sock.recvmsg(4096, 64)
             except TimeoutError:
                 continue
             except OSError:
                 return
-            self.clock.feed(data, self.timer.now())
+            self.clock.feed(data, self._arrival(anc) if self.kernel_stamps else self.timer.now())
 
     def close(self) -> None:
         self._stop.set()
