@@ -526,6 +526,14 @@ def _messages(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
     rig = folder / "big.rig"
     rig.write_text(f'format = "animatronic-rig/1"\n[strings.a]\ntravel_mm = {BIG}\nstiffness_n_per_mm = 1\nmax_force_n = 1\nmax_speed_mm_s = 1\n')
     yield Case("msg/rig-bignum", ["rig", str(rig)], mentions="big.rig")
+    rig3 = folder / "wide.rig"
+    rig3.write_text('format = "animatronic-rig/1"\n' + "".join(
+        f"[strings.s{i}]\ntravel_mm = 1\nstiffness_n_per_mm = 1\nmax_force_n = 1\nmax_speed_mm_s = 1\n" for i in range(5000)))
+    wide = folder / "wide.show"
+    wide.write_text(OK_SHOW.replace('rig = "head"', 'rig = "wide.rig"').replace("rate = 100", "rate = 100\nduration = 10")
+                    .split("[channels.e]")[0])
+    yield Case("msg/rig-5000-strings", ["render", str(wide), "-o", str(out / "wide.csv")], outputs=[out / "wide.csv"],
+               mentions="wide.rig")
     rig2 = folder / "nest.rig"
     rig2.write_text('format = "animatronic-rig/1"\ndescription = ' + nested(3000, "array") + '\n')
     yield Case("msg/rig-nested", ["rig", str(rig2)], mentions="nest.rig")
@@ -575,7 +583,7 @@ def run_case(case: Case, *, cwd: Path | None = None, env: dict[str, str] | None 
     cmd = [sys.executable, "-m", "animatronic", *case.argv]
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            cwd=cwd, env=env, start_new_session=True)
+                            cwd=cwd, env=env, start_new_session=True, preexec_fn=_default_signals)
     status: int | None
     try:
         if case.signal is not None:
@@ -593,6 +601,14 @@ def run_case(case: Case, *, cwd: Path | None = None, env: dict[str, str] | None 
     if case.signal is not None:
         text = getattr(proc, "_early", "") + text
     return Outcome(case, status, text, seconds, judge(case, status, text))
+
+
+def _default_signals() -> None:
+    """A run starts with SIGINT and SIGHUP at their defaults, as from a terminal: a runner
+    started under nohup or in the background would hand down 'ignored' (which play and
+    calibrate rightly respect)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
 def _wait_playing(proc: subprocess.Popen, delay: float, timeout: float) -> None:
