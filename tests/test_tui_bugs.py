@@ -283,13 +283,17 @@ async def test_bug9_one_time_readout_during_play(show_path: Path) -> None:
     async with app.run_test(size=SIZE) as pilot:
         await settle(pilot)
         await pilot.press("space")
-        same = []
-        for _ in range(8):
+        texts = []
+        for _ in range(6):
             await pilot.pause(0.05)
-            status = str(app.state.status.render()).split("/")[0].strip("▶■ ")
-            same.append(status == _ruler_time(app) == f"{app.state.playhead:.3f}")
+            status = str(app.state.status.render())
+            # Playing: the ruler (at the playhead) is the one time readout; it is the clock's.
+            texts.append((status.startswith("▶ playing / 4.000"), _ruler_time(app) == f"{app.state.playhead:.3f}"))
         await pilot.press("space")
-        assert all(same), same
+        assert all(a and b for a, b in texts), texts
+        # Stopped: both say the same.
+        status = str(app.state.status.render()).split("/")[0].strip("▶■ ")
+        assert status == _ruler_time(app) == f"{app.state.playhead:.3f}"
 
 
 @aio

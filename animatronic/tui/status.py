@@ -1,4 +1,5 @@
-"""The status line under the timeline: time, zoom, selection, span, background work."""
+"""The status line under the timeline: time (when stopped), zoom, selection, span,
+warnings, background work."""
 
 from __future__ import annotations
 
@@ -46,8 +47,13 @@ class StatusLine(Static):
         s = self.state
         clock = s.duration >= 60
         narrow = self.size.width < 100
-        parts = [f"{'▶' if self._playing() else '■'} {format_time(s.playhead, clock=clock)} / {format_time(s.duration, clock=clock)}",
-                 ("" if narrow else "zoom ") + zoom_label(s.cps)]
+        if self._playing():
+            # While playing, the time is read on the ruler (one readout, at the playhead):
+            # this line stays as it is, so a tick repaints the timeline and nothing else.
+            clock_text = f"▶ playing / {format_time(s.duration, clock=clock)}"
+        else:
+            clock_text = f"■ {format_time(s.playhead, clock=clock)} / {format_time(s.duration, clock=clock)}"
+        parts = [clock_text, ("" if narrow else "zoom ") + zoom_label(s.cps)]
         tracks = s.show.tracks
         tr = s.selected_track
         if tr is not None:
