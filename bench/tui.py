@@ -238,12 +238,13 @@ async def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--play-seconds", type=float, default=3.0)
+    ap.add_argument("--shows", type=float, nargs="+", default=[60.0, 3600.0], metavar="S", help="show lengths (s)")
     args = ap.parse_args()
     load = os.getloadavg()
     print(f"machine: {os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
-        for seconds in (60.0, 3600.0):
+        for seconds in args.shows:
             t0 = time.perf_counter()
             path = make_show(folder, seconds)
             made = time.perf_counter() - t0

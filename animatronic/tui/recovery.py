@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import hashlib
 import queue
+import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -33,6 +35,9 @@ __all__ = [
     "recovery_path", "recovery_files", "write_recovery", "read_recovery", "discard_recovery", "Recovery",
     "RecoveryKeeper", "TrackTexts",
 ]
+
+#: GIL switch interval while a recovery file is serialised (the default is 5 ms).
+_SWITCH_S = 0.0005
 
 _HEADER = "# animatronic editor recovery file: unsaved edits of {name} (based on sha256 {sha})\n"
 
@@ -127,6 +132,21 @@ def discard_recovery(show_path: Path, path: Path | None = None) -> None:
         (path or recovery_path(show_path)).unlink()
     except FileNotFoundError:
         pass
+
+
+@contextmanager
+def _short_switch() -> Iterator[None]:
+    """Serialising is pure Python and holds the GIL; a short switch interval while it runs
+    lets the UI thread in at once when a key arrives. It is put back after, unless someone
+    (the live player) changed it meanwhile."""
+    old = sys.getswitchinterval()
+    short = min(old, _SWITCH_S)
+    sys.setswitchinterval(short)
+    try:
+        yield
+    finally:
+        if sys.getswitchinterval() == short:
+            sys.setswitchinterval(old)
 
 
 class RecoveryKeeper:
@@ -235,8 +255,9 @@ class RecoveryKeeper:
                     elif op == "adopt":
                         self.own = arg  # type: ignore[assignment]
                     elif op == "warm":
-                        for tr in arg:  # type: ignore[attr-defined]
-                            self.texts.text(tr)
+                        with _short_switch():
+                            for tr in arg:  # type: ignore[attr-defined]
+                                self.texts.text(tr)
                     elif op == "stop":
                         stop = True
                 except OSError as exc:
@@ -252,4 +273,5 @@ class RecoveryKeeper:
             while recovery_path(self.show_path, n).exists():  # a file of another session
                 n += 1
             self.own = recovery_path(self.show_path, n)
-        write_recovery(show, self.show_path, texts=self.texts, path=self.own)
+        with _short_switch():
+            write_recovery(show, self.show_path, texts=self.texts, path=self.own)
