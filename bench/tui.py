@@ -120,15 +120,17 @@ async def play(app: EditorApp, pilot, seconds: float, start: float) -> dict:
     painted.clear()
     preview = app.state.query_one(FacePreview)
     pictures0, ticks0 = preview.pictures, app.playhead_updates
-    t0 = time.monotonic()
+    t0, c0 = time.monotonic(), time.thread_time()
     app.play_pause()
     await asyncio.sleep(seconds)
     app.play_pause()
-    wall = time.monotonic() - t0
+    wall, cpu = time.monotonic() - t0, time.thread_time() - c0
     tl.on_paint = None
-    return {"updates_per_s": len(set(painted)) / wall, "ticks_per_s": (app.playhead_updates - ticks0) / wall,
+    updates = len(set(painted))
+    return {"updates_per_s": updates / wall, "ticks_per_s": (app.playhead_updates - ticks0) / wall,
             "pictures_per_s": (preview.pictures - pictures0) / wall, "wall": wall,
-            "audio_advance": app.transport.position() - start}
+            "audio_advance": app.transport.position() - start, "cpu_share": cpu / wall,
+            "cpu_per_update": cpu / max(updates, 1)}
 
 
 async def key_latency(app: EditorApp, pilot, *, during_write: bool, n: int = 40) -> tuple[list[float], float]:
@@ -262,6 +264,8 @@ async def main() -> None:
                 print(f"  playback {pr['wall']:.2f} s, {what} ({r['transport']}): audio clock advanced {pr['audio_advance']:.3f} s;")
                 print(f"    {pr['updates_per_s']:.1f} playhead updates painted per second ({pr['ticks_per_s']:.1f} ticks/s)"
                       f"   {'ok' if pr['updates_per_s'] >= 30 else 'BELOW 30/s'}{extra}")
+                print(f"    UI thread CPU {pr['cpu_per_update'] * 1e3:.1f} ms per update painted ({pr['cpu_share'] * 100:.0f} % of a core;"
+                      f" ≥ 30/s needs ≤ {1000 / 30:.0f} ms)")
             print(f"  keystroke latency (a key every 20 ms): no write {_ms(r['keys_idle'])}")
             print(f"    while the recovery file is written from scratch ({r['write_s'] * 1e3:.0f} ms on its thread): {_ms(r['keys_write'])}")
         print(f"\nload after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
