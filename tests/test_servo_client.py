@@ -303,3 +303,41 @@ def test_scan_finds_protocol_1_servos_id_by_id():
     assert found[0].extra["ccw_angle_limit"] == 1023 and found[2].extra["operating_mode"] == 3
     assert bus.scan() == []  # none of them speaks 2.0
     bus.close()
+
+
+def test_the_player_drives_a_mixed_bus_frame_by_frame(tmp_path):
+    """The player core on a fake clock with string e on an AX-12A (Protocol 1.0) and the
+    others on XL330s: every show frame gives the AX its 10-bit goal, on time."""
+    from animatronic.pipeline import render_show
+    from animatronic.playback.audio import Transport
+    from animatronic.playback.clock import FakeTimer
+    from animatronic.playback.player import Player, bus_frames
+    from animatronic.servo.dynamixel import DynamixelBus
+    from animatronic.servo.sim import SimServer, SimServo
+    from animatronic.servo.simport import SimPort
+    from animatronic.show import load_show
+
+    show_path = tmp_path / "mixed.show"
+    show_path.write_text(
+        'format = "animatronic-show/1"\nrig = "head"\nrate = 100\nduration = 1.0\n\n'
+        '[channels.e]\nid = 5\nprotocol = 1\nmodel = "AX-12A"\nzero = 512\ndirection = -1\nmin = 0\nmax = 1023\n\n'
+        '[[tracks]]\nname = "jaw"\ncontrol = "jaw"\nkeys = [[0.0, 0.0, "linear"], [0.5, 1.0, "linear"], [1.0, 0.0, "linear"]]\n'
+    )
+    timer = FakeTimer()
+    server = SimServer([SimServo(i, 12 if i == 5 else 1200, 512 if i == 5 else 2048, now=timer.now()) for i in range(1, 10)])
+    show, rig = load_show(show_path)
+    bus = DynamixelBus("sim")
+    bus.attach(SimPort(server, timer), now=timer.now)
+    fr = bus_frames(show, rig, render_show(show, rig).frames, bus.units)
+    assert bus.configure(fr.servos, speeds=fr.speeds, watchdog_ms=1000) == []
+    assert fr.values[:, 4].max() == 512 and fr.values[:, 4].min() < 470  # string e in AX ticks (1228.8 a turn)
+    before = server.count()
+    res = Player(Transport(None, device=None, timer=timer), bus, fr, timer=timer, realtime=False).run()
+    assert res.fault is None and (res.frames_sent, res.late, res.skipped) == (101, 0, 0)
+    recs = [r for r in server.records(before) if r.inst == 0x83]
+    assert {(r.protocol, r.params[0]) for r in recs} == {(1, 30), (2, 116)}
+    _, ax = server.goal_frames([5], before)
+    ax = ax[ax[:, 0] >= 0, 0]
+    i0 = res.sends_before_show
+    assert np.array_equal(ax[i0 : i0 + 101], fr.values[:, 4])
+    assert all(e.total == 0 for e in bus.errors.values())
