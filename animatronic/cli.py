@@ -16,7 +16,7 @@ import sys
 from collections.abc import Sequence
 
 from animatronic import __version__
-from animatronic.errors import EXIT_USAGE, Stopped, UserError
+from animatronic.errors import EXIT_USAGE, Stopped, UserError, one_line
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -33,7 +33,7 @@ class Parser(argparse.ArgumentParser):
         sub = self.prog.removeprefix("animatronic").strip()
         where = f"{sub}: " if sub else ""
         hint = f"animatronic {sub} --help" if sub else "animatronic --help"
-        _quiet_print(f"animatronic: error: {where}{message} (see '{hint}')")
+        _quiet_print(one_line(f"animatronic: error: {where}{message}") + f" (see '{hint}')")
         raise SystemExit(EXIT_USAGE)
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from os import PathLike
 
-__all__ = ["UserError", "ShowWarning", "Stopped", "EXIT_USAGE"]
+__all__ = ["UserError", "ShowWarning", "Stopped", "EXIT_USAGE", "one_line"]
 
 #: Exit status for bad input (the convention of argparse and most Unix tools).
 EXIT_USAGE = 2
@@ -54,7 +54,17 @@ class UserError(Exception):
             prefix += ": "
         if self.where:
             prefix += f"{self.where}: "
-        return prefix + self.message
+        return one_line(prefix + self.message)
+
+
+_CONTROL = {c: f"\\x{c:02x}" for c in [*range(0x20), 0x7F]} | {0x0A: "\\n", 0x0D: "\\r", 0x09: "\\t"}
+
+
+def one_line(text: str) -> str:
+    """``text`` with control characters escaped (``\\n``, ``\\x1b``): a file name or a value
+    with a line break or a terminal escape in it cannot split the error line or repaint
+    the user's terminal."""
+    return text.translate(_CONTROL)
 
 
 class Stopped(BaseException):

@@ -305,3 +305,17 @@ def test_closing_the_terminal_keeps_the_editors_unsaved_edits(tmp_path):
     assert status == 128 + signal.SIGHUP
     assert show.read_text(encoding="utf-8") == OK_SHOW  # not saved behind the user's back
     assert (tmp_path / ".t.show.recovery").exists()  # offered at the next 'animatronic edit'
+
+
+def test_names_with_line_breaks_or_escapes_cannot_split_the_error_line(tmp_path, capsys):
+    name = tmp_path / "two\nlines\x1b[2J.show"
+    assert main(["check", str(name)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "two\\nlines\\x1b[2J.show: show file not found" in err
+    show = tmp_path / "t.show"
+    show.write_text(OK_SHOW.replace('name = "jaw"', 'name = "a\\nb\\u001b[31m"').replace("[0.5, 1.0,", "[0.01, 1.0,"), encoding="utf-8")
+    assert main(["check", str(show)]) == 0
+    err = capsys.readouterr().err
+    warnings = [ln for ln in err.splitlines() if ln]
+    assert warnings and all(ln.startswith("warning: ") for ln in warnings), err  # too fast: one line each
+    assert "\x1b" not in err

@@ -7,7 +7,7 @@ import math
 import sys
 from collections.abc import Callable, Iterable
 
-from animatronic.errors import ShowWarning, UserError
+from animatronic.errors import ShowWarning, UserError, one_line
 from animatronic.limits import (
     MAX_DURATION_S, MAX_INT_DIGITS, MAX_LEAD_MS, MAX_NUMBER, MAX_RATE_HZ, MAX_SEED, MAX_VIDEO_FPS, MIN_RATE_HZ,
 )
@@ -26,7 +26,7 @@ def print_warnings(warnings: Iterable[ShowWarning], *, file=None) -> int:
     out = file or sys.stderr
     n = 0
     for w in warnings:
-        print(f"warning: {w}", file=out)
+        print(one_line(f"warning: {w}"), file=out)
         n += 1
     return n
 
