@@ -320,6 +320,9 @@ def _show_content(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
     yield from show("crlf", OK_SHOW.replace("\n", "\r\n"), expect={0})
     yield from show("nul", OK_SHOW.replace('title = "ok"', 'title = "o\x00k"'))
     yield from show("ctrl-title", OK_SHOW.replace('title = "ok"', 'title = "\\u001b[2J\\u001b[31mred"'), commands=("info",), expect={0, 2})
+    # Rich markup in the user's text ("[/]" raised MarkupError in info).
+    yield from show("markup-title", OK_SHOW.replace('title = "ok"', 'title = "[/]"'), commands=("info", "check"), expect={0})
+    yield from show("markup-name", OK_SHOW.replace('name = "jaw"', 'name = "[/bold]"'), commands=("info",), expect={0})
     p = d / "latin1.show"
     p.write_bytes(OK_SHOW.replace('"ok"', '"\xe9t\xe9"').encode("latin-1"))
     yield Case("show/latin1/check", ["check", str(p)], mentions=p.name)
@@ -534,6 +537,10 @@ def _messages(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
                     .split("[channels.e]")[0])
     yield Case("msg/rig-5000-strings", ["render", str(wide), "-o", str(out / "wide.csv")], outputs=[out / "wide.csv"],
                mentions="wide.rig")
+    rig4 = folder / "markup.rig"
+    rig4.write_text('format = "animatronic-rig/1"\nname = "[/]"\ndescription = "[/b]"\n[strings."[/x]"]\ntravel_mm = 1\n'
+                    'stiffness_n_per_mm = 1\nmax_force_n = 1\nmax_speed_mm_s = 1\ndescription = "[red]"\n')
+    yield Case("msg/rig-markup", ["rig", str(rig4)], expect={0})
     rig2 = folder / "nest.rig"
     rig2.write_text('format = "animatronic-rig/1"\ndescription = ' + nested(3000, "array") + '\n')
     yield Case("msg/rig-nested", ["rig", str(rig2)], mentions="nest.rig")

@@ -34,11 +34,16 @@ def run(args: argparse.Namespace) -> int:
     result = render_with_progress(show, rig)
     frames, ticks, unit_warnings = result.in_units("ticks")
     channels = result.channels
-    console = Console(highlight=False)
+    from rich.text import Text
+
+    from animatronic.errors import one_line
+
+    # Titles, names and paths are the user's text: never rich markup ("[/]" would raise).
+    console = Console(highlight=False, markup=False)
     if not console.is_terminal:
         console.width = max(console.width, 120)
 
-    console.print(f"[bold]{args.show}[/bold]" + (f" — {show.title}" if show.title else ""))
+    console.print(Text(one_line(str(args.show)), style="bold") + (f" — {one_line(show.title)}" if show.title else ""))
     audio = "none"
     audio_path = show.audio_path()
     if audio_path is not None:

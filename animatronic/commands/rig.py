@@ -27,7 +27,10 @@ def run(args: argparse.Namespace) -> int:
 
     from animatronic.rig import builtin_rigs, load_rig
 
-    console = Console(highlight=False)
+    from rich.text import Text
+
+    # A rig file's names and descriptions are the user's text: never rich markup.
+    console = Console(highlight=False, markup=False)
     if not console.is_terminal:
         console.width = max(console.width, 120)
     if args.rig is None:
@@ -36,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
             console.print(f"{name}: {r.description} — strings {', '.join(r.strings)}; controls {', '.join(r.controls)}")
         return 0
     rig = load_rig(args.rig)
-    console.print(f"[bold]{rig.name}[/bold] — {rig.description}")
+    console.print(Text(rig.name, style="bold") + f" — {rig.description}")
     st = Table(title="strings", title_justify="left")
     for col in ("string", "travel mm", "k N/mm", "N at full travel", "max N", "max mm/s", "attached to"):
         st.add_column(col, justify="left" if col in ("string", "attached to") else "right")
