@@ -522,7 +522,8 @@ SUBCOMMANDS: list[Subcommand] = [
                "with --once: torque, goal and present position, moving, present current (XL330, "
                "XM430; load in % on the XL430), input voltage, temperature and hardware error "
                "status (overload, overheating, input voltage, electrical shock, encoder). All of "
-               "it comes from one Sync Read per refresh. A servo that does not answer is a red "
+               "it comes from one Fast Sync Read per refresh (a Sync Read where a servo lacks it; "
+               "Protocol 2.0 servos). A servo that does not answer is a red "
                "'no answer' row, and the others go on.",
                _monitor_arguments, _monitor),
     Subcommand("set-id", "give a servo a new id (torque off first, checked by ping afterwards)",
