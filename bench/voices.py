@@ -19,7 +19,7 @@ follower: voice-band RMS, normalised to the clip's 95th percentile, attack 10 ms
 60 ms). Figures (tests/mouth_score.py): r at the best lag, the lag (ms, > 0 late),
 m/b/p closures reached, open-vowel frames closed, pause frames closed, and speed: seconds
 of audio per second of work on all clips of the set joined into one file (the marginal
-rate; fixed per-file costs excluded), after a warm-up.
+rate; fixed per-file costs excluded), after a warm-up, by the wall clock and by CPU time.
 """
 
 from __future__ import annotations
@@ -172,8 +172,10 @@ def transcript_available() -> bool:
     return "transcript" in MOUTH_SOURCES
 
 
-def speed(mode: str, items: list[Item], folder: Path) -> float:
-    """Seconds of audio per second of work, on all items joined into one 16 kHz file."""
+def speed(mode: str, items: list[Item], folder: Path) -> tuple[float, float]:
+    """Seconds of audio per second of work, on all items joined into one 16 kHz file:
+    by the wall clock and by this process's CPU time (what a quiet machine would show;
+    the machines here are shared by several sessions)."""
     import soxr
 
     from animatronic.audio.cache import clear_memo
@@ -187,9 +189,9 @@ def speed(mode: str, items: list[Item], folder: Path) -> float:
     p = write_wav(folder, joined)
     os.environ["ANIMATRONIC_CACHE"] = tempfile.mkdtemp(dir=folder)
     clear_memo()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     jaw_for(mode, joined, p)
-    return joined.duration / (time.perf_counter() - t0)
+    return joined.duration / (time.perf_counter() - t0), joined.duration / (time.process_time() - c0)
 
 
 def fmt_pct(x: float) -> str:
@@ -227,7 +229,8 @@ def run_set(title: str, items: list[Item], modes: list[str], folder: Path, *, qu
         sp = ""
         if timing and mode != "baseline":
             jaw_for(mode, items[0], write_wav(folder, items[0]))  # warm-up
-            sp = f"{speed(mode, items, folder):6.0f}x"
+            wall, cpu = speed(mode, items, folder)
+            sp = f"{wall:5.0f}x wall, {cpu:5.0f}x cpu"
         r, lag = pooled.best()
         print(row(f"POOLED ({len(items)} clips, {sum(i.duration for i in items):.0f} s)", pooled, r, lag, sp))
         results[mode] = (pooled, r, lag, sp)
