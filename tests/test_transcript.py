@@ -137,7 +137,8 @@ def test_mouth_band_shows_the_aligned_words(tmp_path):
     shutil.copy(GETPIN, audio)
     (tmp_path / "script.txt").write_text(GETPIN_TEXT, encoding="utf-8")
     show_path = tmp_path / "a.show"
-    assert main(["new", str(show_path), "--audio", str(audio), "--transcript", str(tmp_path / "script.txt"), "-q"]) == 0
+    assert main(["new", str(show_path), "--audio", str(audio), "--transcript", str(tmp_path / "script.txt"), "-q", "--plot", str(tmp_path / "a.png")]) == 0
+    assert (tmp_path / "a.png").stat().st_size > 10_000  # the picture draws the transcript's classes
     show, _ = load_show(show_path)
     band = mouth_band(show)
     assert [w for _, w in band.words] == transcript_words(GETPIN_TEXT)

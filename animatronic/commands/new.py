@@ -282,7 +282,7 @@ def write_plot(out: str, show, rig, result) -> None:
             tracks[tr.control] = frames.controls[tr.control]
         if tr.generator is not None and tr.generator.kind == "jaw" and classes is None:
             params = generator_params(show, i)
-            classes = mouth_classes(features, params["phonemes"], folder=show.folder, audio=show.audio_path())
+            classes = mouth_classes(features, params["phonemes"], folder=show.folder, audio=show.audio_path(), transcript=show.transcript_path())
     speech = np.flatnonzero(features["speech"] > 0)
     start = float(speech[0] / features.rate) if len(speech) else 0.0
     zoom = (max(0.0, start - 0.3), min(features.duration, start + 6.0)) if features.duration > 8.0 else None
