@@ -137,9 +137,9 @@ def baseline_jaw(y: np.ndarray, sr: int) -> np.ndarray:
     b = np.clip(idx + win // 2, 0, len(x))
     rms = np.sqrt((c[b] - c[a]) / np.maximum(b - a, 1))
     env = np.clip(rms / (np.percentile(rms, 95) + 1e-12), 0.0, 1.0)
-    from animatronic.audio.generators import _coef, _follow
+    from animatronic.signal import follow, one_pole
 
-    return _follow(env, _coef(10.0, 100.0), _coef(60.0, 100.0))
+    return follow(env, one_pole(10.0, 100.0), one_pole(60.0, 100.0))
 
 
 def write_wav(folder: Path, item: Item) -> Path:
