@@ -17,14 +17,16 @@ from __future__ import annotations
 
 import hashlib
 import queue
+import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
 from animatronic.errors import UserError
-from animatronic.fileio import atomic_write_text
+from animatronic.fileio import atomic_write_text, read_user_text
 from animatronic.rig import Rig
 from animatronic.show import Show, Track, dumps_show, loads_show
 from animatronic.show.file import TrackTextCache
@@ -33,6 +35,9 @@ __all__ = [
     "recovery_path", "recovery_files", "write_recovery", "read_recovery", "discard_recovery", "Recovery",
     "RecoveryKeeper", "TrackTexts",
 ]
+
+#: GIL switch interval while a recovery file is serialised (the default is 5 ms).
+_SWITCH_S = 0.0005
 
 _HEADER = "# animatronic editor recovery file: unsaved edits of {name} (based on sha256 {sha})\n"
 
@@ -101,7 +106,7 @@ def read_recovery(show_path: Path, rig: Rig, path: Path | None = None) -> Recove
     if not p.exists():
         return None
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_user_text(p, what="recovery file")  # a regular file only: a FIFO would hang
         show, _ = loads_show(text, file=p, rig=rig)
     except (OSError, UnicodeDecodeError, UserError):
         return None
@@ -114,7 +119,7 @@ def read_recovery(show_path: Path, rig: Rig, path: Path | None = None) -> Recove
 def recovery_problem(path: Path, rig: Rig) -> str | None:
     """Why a recovery file cannot be read (None if it can)."""
     try:
-        loads_show(path.read_text(encoding="utf-8"), file=path, rig=rig)
+        loads_show(read_user_text(path, what="recovery file"), file=path, rig=rig)
     except (OSError, UnicodeDecodeError) as exc:
         return str(exc)
     except UserError as exc:
@@ -127,6 +132,21 @@ def discard_recovery(show_path: Path, path: Path | None = None) -> None:
         (path or recovery_path(show_path)).unlink()
     except FileNotFoundError:
         pass
+
+
+@contextmanager
+def _short_switch() -> Iterator[None]:
+    """Serialising is pure Python and holds the GIL; a short switch interval while it runs
+    lets the UI thread in at once when a key arrives. It is put back after, unless someone
+    (the live player) changed it meanwhile."""
+    old = sys.getswitchinterval()
+    short = min(old, _SWITCH_S)
+    sys.setswitchinterval(short)
+    try:
+        yield
+    finally:
+        if sys.getswitchinterval() == short:
+            sys.setswitchinterval(old)
 
 
 class RecoveryKeeper:
@@ -235,8 +255,9 @@ class RecoveryKeeper:
                     elif op == "adopt":
                         self.own = arg  # type: ignore[assignment]
                     elif op == "warm":
-                        for tr in arg:  # type: ignore[attr-defined]
-                            self.texts.text(tr)
+                        with _short_switch():
+                            for tr in arg:  # type: ignore[attr-defined]
+                                self.texts.text(tr)
                     elif op == "stop":
                         stop = True
                 except OSError as exc:
@@ -252,4 +273,5 @@ class RecoveryKeeper:
             while recovery_path(self.show_path, n).exists():  # a file of another session
                 n += 1
             self.own = recovery_path(self.show_path, n)
-        write_recovery(show, self.show_path, texts=self.texts, path=self.own)
+        with _short_switch():
+            write_recovery(show, self.show_path, texts=self.texts, path=self.own)
