@@ -204,3 +204,16 @@ def test_the_inspector_sets_handles(write_show) -> None:
             assert app.show.tracks[0].keys[1].handles == (0.2, 0.5, 0.6, 1.0)
 
     asyncio.run(run())
+
+
+def test_fitted_handles_are_rounded_inward(editor: ShowEditor) -> None:
+    # jaw 0.1 → 0.9 (a change of 0.8), then 0.9 → 0.2 (0.7): y = 30 takes the second
+    # segment to 0.9 + 30 × (−0.7); the most it may be is 0.9/0.7 = 1.2857142857...
+    editor.set_handles(0, 1, (0.2, 0.5, 0.6, 30.0))
+    x1, y1, x2, y2 = editor.show.tracks[0].keys[1].handles
+    assert (x1, y1, x2) == (0.2, 0.5, 0.6) and y2 == 1.2857  # 1e-4, as every edited value
+    assert 0.0 <= 0.9 + y2 * (0.2 - 0.9) <= 1.0  # rounded inward: still inside the range
+    editor.set_handles(0, 1, (0.2, -30.0, 0.6, 1.0))
+    assert editor.show.tracks[0].keys[1].handles[1] == -0.1428  # (0.9 − 1) / 0.7 = −0.142857...
+    save_show(editor.show)
+    assert load_show(editor.show.path)[0].tracks == editor.show.tracks

@@ -254,6 +254,10 @@ async def test_bug8_the_footer_fits_at_80_columns(many_path: Path) -> None:
         keys = [w for w in footer.children if w.display]
         assert footer.compact and keys
         assert sum(w.outer_size.width for w in keys) <= 80
+        # Below 70 columns there is no room for it: the status line says "? help" instead.
+        await pilot.resize_terminal(60, 16)
+        await pilot.pause()
+        assert not footer.display and "? help" in str(app.state.status.render())
 
 
 # -- bug 9: the small ones ----------------------------------------------------------------------------
@@ -350,7 +354,8 @@ async def test_bug9_a_whole_number_for_a_float_parameter_is_saved_as_a_float(sho
         field.focus()
         field.value = "150"
         await pilot.press("enter", "ctrl+s")
-        assert app.show.tracks[2].generator.params["lead_ms"] == 150.0
+        lead = app.show.tracks[2].generator.params["lead_ms"]
+        assert lead == 150.0 and type(lead) is float  # in memory too, not only in the file
     assert "lead_ms = 150.0" in show_path.read_text()
 
 
@@ -381,3 +386,39 @@ async def test_bug9_your_own_gestures_do_not_change_what_g_enter_inserts(show_pa
         await pilot.press("down", "shift+right", "shift+right", "g", "enter")
         await pilot.pause()
         assert app.editor._undo[-1].label == "gesture 'nod' at 1.000 s"
+
+
+@aio
+async def test_a_submitted_field_shows_the_value_the_edit_made(show_path: Path) -> None:
+    """A typed value that is clamped or rounded is shown as it was set, not as typed
+    (the field kept the typed text, so a clamp or a fitted handle went unseen)."""
+    app = make_app(show_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(pilot)
+        await pilot.press("full_stop")  # jaw key 2: 1.0 s, 0.8
+        await pilot.press("enter")  # the value field
+        field = app.screen.query_one("#key-v", Input)
+        assert field.has_focus and field.value == "0.8"
+        field.value = "7"
+        await pilot.press("enter")
+        await pilot.pause()
+        assert app.show.tracks[0].keys[1].v == 1.0 and field.has_focus and field.value == "1"
+        t = app.screen.query_one("#key-t", Input)
+        t.focus()
+        t.value = "1.23456"
+        await pilot.press("enter")
+        await pilot.pause()
+        assert app.show.tracks[0].keys[1].t == 1.235 and t.value == "1.235"
+        h = app.screen.query_one("#key-h", Input)
+        h.focus()
+        h.value = "0.2 0.5 0.6 30"
+        await pilot.press("enter")
+        await pilot.pause()
+        k = app.show.tracks[0].keys[1]
+        assert k.handles is not None and k.handles[3] < 30 and h.value == " ".join(f"{x:g}" for x in k.handles)
+        # A bad value keeps what was typed (to be corrected), with the error said.
+        field.focus()
+        field.value = "abc"
+        await pilot.press("enter")
+        await pilot.pause()
+        assert field.value == "abc" and app.show.tracks[0].keys[1].v == 1.0

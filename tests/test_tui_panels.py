@@ -137,3 +137,23 @@ async def test_live_warnings_are_check_s_and_jump(show_path: Path) -> None:
         assert not [w for w in s.warnings if w.kind == "keys"]
         await pilot.press("w")
         assert not lst.display
+
+
+@aio
+async def test_w_then_enter_jumps_to_the_first_warning(show_path: Path) -> None:
+    """The list opens on its first warning: w, enter jumps there (it used to open with
+    nothing highlighted, so enter did nothing and the list kept the keys)."""
+    app = make_app(show_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(pilot)
+        s = app.state
+        await pilot.press("down", "end", "g", "enter")  # a nod at the end: keys past it
+        await checked(pilot)
+        assert [w.kind for w in s.warnings] == ["keys"] and s.warnings[0].start == 4.0
+        await pilot.press("home")
+        assert s.playhead == 0.0
+        await pilot.press("w", "enter")
+        await pilot.pause()
+        assert s.playhead == 4.0 and app.timeline.has_focus
+        await pilot.press("home")  # the timeline has the keys again
+        assert s.playhead == 0.0

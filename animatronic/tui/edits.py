@@ -13,6 +13,7 @@ Times are rounded to 1 ms and values to 1e-4 so that a saved show stays readable
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -652,6 +653,8 @@ def _fit_handles(tr: Track, rig: Rig) -> None:
         if abs(dv) < 1e-12:
             continue
         ya, yb = sorted(((lo - a.v) / dv, (hi - a.v) / dv))
+        # To 1e-4 as every edited value, rounded inward so the curve stays in the range.
+        ya, yb = math.ceil(ya * 1e4 - 1e-6) / 1e4, math.floor(yb * 1e4 + 1e-6) / 1e4
         x1, y1, x2, y2 = a.handles
         fitted = (x1, min(max(y1, ya), yb), x2, min(max(y2, ya), yb))
         if fitted != a.handles:

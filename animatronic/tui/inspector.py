@@ -90,6 +90,11 @@ class Inspector(VerticalScroll):
         self._key: int | None = None
         self._updating = False
         self._scheduled = False
+        # The field last submitted, and whether the edit it asked for is made: then it is
+        # shown again, focused or not (the value may have been clamped or rounded); other
+        # focused fields keep what is being typed.
+        self._last_submitted: Input | None = None
+        self._submitted: Input | None = None
 
     def on_mount(self) -> None:
         for attr in ("track", "key", "keys", "version", "generated", "solo"):
@@ -101,6 +106,11 @@ class Inspector(VerticalScroll):
         if not self._scheduled:
             self._scheduled = True
             self.call_later(self._show_state)
+
+    def show_submitted(self) -> None:
+        """The edit of the last submitted field is made: show that field as it is now."""
+        self._submitted = self._last_submitted
+        self._state_changed()
 
     def _show_state(self) -> None:
         self._scheduled = False
@@ -114,6 +124,7 @@ class Inspector(VerticalScroll):
             else:
                 note = "computing…" if hit is None or not hit.fresh_for(tr) else "up to date"
         self.show_selection(tr, s.key, solo=tr is not None and tr.name in s.solo, generated_note=note, picked=len(s.keys))
+        self._submitted = None
 
     def compose(self) -> ComposeResult:
         yield Static("Track", classes="section", id="track-title")
@@ -139,7 +150,7 @@ class Inspector(VerticalScroll):
 
     def _set(self, wid: str, value: str) -> None:
         w = self.query_one(f"#{wid}", Input)
-        if not w.has_focus and w.value != value:
+        if (not w.has_focus or w is self._submitted) and w.value != value:
             w.value = value
 
     def show_selection(self, track: Track | None, key: int | None, *, solo: bool = False, generated_note: str = "",
@@ -226,7 +237,7 @@ class Inspector(VerticalScroll):
         else:
             for w in box.query("Input.gen"):
                 assert isinstance(w, Input)
-                if w.name != "+" and not w.has_focus:
+                if w.name != "+" and (not w.has_focus or w is self._submitted):
                     text = format_value(g.params[w.name]) if w.name in g.params else ""
                     if w.value != text:
                         w.value = text
@@ -240,6 +251,7 @@ class Inspector(VerticalScroll):
             field = "gen+" if event.input.name == "+" else f"gen.{event.input.name}"
         else:
             field = wid.replace("-", ".", 1)
+        self._last_submitted = event.input
         self.post_message(self.Changed(field, event.value))
         if field == "gen+":
             event.input.value = ""

@@ -117,6 +117,7 @@ class MainScreen(EditorState):
         self._app = app
         self.clipboard: tuple[str, list] | None = None
         self._check_timer: Any = None
+        self._edits_made = 0  # edits done through edit() (the inspector re-shows a field after one)
 
     # -- layout --------------------------------------------------------------------------------
 
@@ -218,6 +219,7 @@ class MainScreen(EditorState):
         except UserError as exc:
             self.notify(str(exc), severity="error")
             return None
+        self._edits_made += 1
         self.edited()
         return result
 
@@ -662,6 +664,7 @@ class MainScreen(EditorState):
     def _on_inspector(self, msg: Inspector.Changed) -> None:
         ti, ki = self.track, self.key
         ed = self.editor
+        made = self._edits_made
         try:
             f, v = msg.field, msg.value
             if f == "track.name":
@@ -695,3 +698,5 @@ class MainScreen(EditorState):
                 self.edit(ed.set_generator_param, ti, name.strip(), parse_value(text))
         except ValueError as exc:
             self.notify(str(exc), severity="error")
+        if self._edits_made != made:  # done (a refused value stays as typed, to be corrected)
+            self.inspector.show_submitted()

@@ -68,8 +68,8 @@ class WarningsList(OptionList):
             self.add_option(Option("no warnings: the show is as `animatronic check` wants it", disabled=True))
             return
         self.add_options([Option(warning_label(w), id=str(i)) for i, w in enumerate(ws)])
-        if highlighted is not None:
-            self.highlighted = min(highlighted, len(ws) - 1)
+        # Always one highlighted (the first at first), so enter jumps at once.
+        self.highlighted = 0 if highlighted is None else min(highlighted, len(ws) - 1)
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         event.stop()
