@@ -341,3 +341,88 @@ def test_the_player_drives_a_mixed_bus_frame_by_frame(tmp_path):
     i0 = res.sends_before_show
     assert np.array_equal(ax[i0 : i0 + 101], fr.values[:, 4])
     assert all(e.total == 0 for e in bus.errors.values())
+
+
+# -- bring-up of Protocol 1.0 servos (set-id, set-baud, monitor) ---------------------------------
+
+
+@pytest.fixture
+def ax_bus():
+    """Two AX-12As (1.0) and an XL330 (2.0) on one bus."""
+    b = open_bus({1: 512, 2: 512, 3: 2048}, models={1: 12, 2: 12, 3: 1200})
+    yield b
+    b.close()
+
+
+def test_change_id_of_a_protocol_1_servo(ax_bus):
+    bus = ax_bus
+    assert bus.ping(1, protocol=1) == 12
+    bus.write(1, "torque_enable", 1)
+    done = change_id(bus, 1, 5, protocol=1)
+    assert done.message == "servo 1 (AX-12A) is now id 5; it answers at 5 and not at 1"
+    assert bus.ping(5, protocol=1) == 12 and bus.ping(1, protocol=1) is None
+    assert bus.virtual.get(5, "torque_enable") == 1  # put back as it was
+    # An id taken in either protocol is refused: the XL330 answers 2.0 at 3.
+    with pytest.raises(UserError, match="id 3 is taken .*a XL330-M288 answers there"):
+        change_id(bus, 5, 3, protocol=1)
+    with pytest.raises(UserError, match=r"no servo answers at id 9 .* in Protocol 1\.0 \(list them with: animatronic servos scan --protocol 1"):
+        change_id(bus, 9, 10, protocol=1)
+
+
+def test_a_locked_protocol_1_eeprom_is_said_and_nothing_changes(ax_bus):
+    bus = ax_bus
+    bus.virtual.set(2, "lock", 1)
+    with pytest.raises(BusError, match=r"servo 2 refused the new id 7 \(range error\) \(is its EEPROM locked\? Lock \(47\)"):
+        change_id(bus, 2, 7, protocol=1)
+    assert bus.ping(2, protocol=1) == 12 and bus.ping(7, protocol=1) is None
+
+
+def test_protocol_2_finds_nothing_on_an_ax_bus_and_says_try_protocol_1():
+    bus = open_bus({1: 512}, models={1: 12})
+    with pytest.raises(UserError, match=r"ids found: none\); AX/MX servos speak Protocol 1\.0: add --protocol 1"):
+        change_id(bus, 1, 4)
+    bus.close()
+
+
+def test_change_baud_of_a_protocol_1_servo(ax_bus):
+    bus = ax_bus
+    done = change_baud(bus, 2, 57_600, protocol=1)
+    assert done.message == "servo 2 (AX-12A) now runs at 57600 baud and answers there" and bus.baud == 57_600
+    assert bus.virtual.get(2, "baud_rate") == 34  # 2 Mbps / (34 + 1): an AX's own code for 57600
+    assert bus.ping(2, protocol=1) == 12 and bus.ping(1, protocol=1) is None  # the others stayed at 1 Mbps
+    with pytest.raises(UserError, match="500000 is not a rate a show's bus can run at.*9600, 57600, 115200, 1000000"):
+        change_baud(bus, 2, 500_000, protocol=1)
+    with pytest.raises(UserError, match=r"Protocol 1\.0 servos \(AX, MX\) cannot run at 2000000"):
+        change_baud(bus, 2, 2_000_000, protocol=1)
+
+
+def test_monitor_rows_of_a_mixed_bus():
+    """AX-12A (1.0 table, one READ), XL330 (2.0, Sync Read) and an XL330 set to 1.0 (X
+    table over a 1.0 READ), with an overload the 1.0 status packet carries."""
+    bus = open_bus({1: 512, 2: 2048, 3: 2048}, models={1: 12, 2: 1200, 3: 1200}, protocols={3: 1})
+    vb = bus.virtual
+    assert [bus.ping(1, protocol=1), bus.ping(2), bus.ping(3, protocol=1)] == [12, 1200, 1200]
+    bus.write(1, "torque_enable", 1)
+    bus.write(1, "goal_position", 700)
+    vb.set(1, "present_temperature", 44)
+    vb.set(3, "hardware_error_status", OVERLOAD)
+    bus.clock.advance(3.0)
+    vb.set(1, "present_load", 1024 + 300)  # 30 % of the maximum torque, clockwise
+    rows = read_status(bus, [1, 2, 3], {1: 12, 2: 1200, 3: 1200})
+    assert [r.answered for r in rows] == [True, True, True]
+    ax = rows[0]
+    assert (ax.torque, ax.goal, ax.present, ax.temperature, ax.voltage) == (True, 700, 700, 44, vb.get(1, "present_voltage") / 10)
+    assert ax.current_text() == "-30.0 %" and ax.error_text() == "ok"
+    assert rows[1].present == 2048 and rows[1].error_text() == "ok"
+    # Its status packets carry the overload bit; the read still has its data (it was "no answer").
+    assert rows[2].present == 2048 and rows[2].error_text() == "overload"
+    bus.close()
+
+
+def test_a_protocol_1_alarm_is_a_hardware_error_not_a_refusal():
+    from animatronic.servo.monitor import BLOCK_1, decode_status
+
+    data = bytearray(BLOCK_1[1])
+    data[30 - 24 : 32 - 24] = (600).to_bytes(2, "little")
+    s = decode_status(4, 12, bytes(data), error_bits=0x20 | 0x04)
+    assert s.goal == 600 and s.error_text() == "overheating, overload" and not s.ok

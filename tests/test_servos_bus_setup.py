@@ -69,6 +69,8 @@ def test_set_id_command(vb, capsys):
     (["set-baud", "--port", "maestro:/dev/ttyACM-none", "--id", "1", "57600"], "needs Dynamixel servos"),
     (["monitor", "--port", "sim", "--baud", "1234"], "--baud: Dynamixel X-series servos cannot run at 1234"),
     (["monitor", "--port", "sim", "--ids", "1-x"], "--ids: expected numbers"),
+    (["set-baud", "--port", "sim", "--protocol", "1", "--id", "1", "500000"], "500000 is not a rate a show's bus can run at"),
+    (["set-id", "--port", "sim", "--protocol", "1", "30", "31"], "no servo answers at id 30 on"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):
     assert main(["servos", *argv]) == 2
@@ -203,3 +205,18 @@ def test_scan_protocol_1_on_the_sim(capsys):
     assert main(["servos", "scan", "--port", "sim", "--protocol", "1", "--ids", "1-12"]) == 0
     out = capsys.readouterr().out
     assert "9 servos" in out and out.count("│ AX-12A │") == 9 and "joint │ 0..1023" in out
+
+
+@pytest.mark.realtime
+def test_bring_up_of_protocol_1_servos_on_the_sim(capsys):
+    """The AX-12As of a Protocol 1.0 virtual bus: monitor, set-id and set-baud with
+    --protocol 1 (they said "no servo answered" before); 2.0 says to try 1.0."""
+    assert main(["servos", "monitor", "--port", "sim", "--protocol", "1", "--ids", "1-3", "--once"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("│ AX-12A │") == 3 and "0.0 %" in out and "no answer" not in out
+    assert main(["servos", "set-id", "--port", "sim", "--protocol", "1", "1", "12"]) == 0
+    assert "servo 1 (AX-12A) is now id 12; it answers at 12 and not at 1" in capsys.readouterr().out
+    assert main(["servos", "set-baud", "--port", "sim", "--protocol", "1", "--id", "4", "115200"]) == 0
+    assert "servo 4 (AX-12A) now runs at 115200 baud and answers there" in capsys.readouterr().out
+    assert main(["servos", "scan", "--port", "sim", "--protocol", "1", "--ids", "1"]) == 0
+    assert "none answered" not in capsys.readouterr().out

@@ -94,3 +94,17 @@ def test_no_servo_at_all_is_one_line(vb, capsys):
     assert main(["servos", "monitor", "--port", vb.port, "--once"]) == 1
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "no servo answered" in err
+
+
+@pytest.mark.realtime
+def test_an_ax_bus_asked_in_protocol_2_says_to_try_protocol_1(capsys):
+    with VirtualBus({1: 12, 2: 12}, positions={1: 512, 2: 512}) as ax:
+        assert main(["servos", "monitor", "--port", ax.port, "--once"]) == 1
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "AX/MX servos speak Protocol 1.0: add --protocol 1" in err
+        assert main(["servos", "scan", "--port", ax.port]) == 0
+        out = capsys.readouterr().out
+        assert "0 servos" in out and "AX/MX servos speak Protocol 1.0: add --protocol 1" in " ".join(out.split())
+        # With --ids, a mixed bus: an id silent in 2.0 is asked in 1.0 too.
+        assert main(["servos", "monitor", "--port", ax.port, "--ids", "1-2", "--once"]) == 0
+        assert capsys.readouterr().out.count("│ AX-12A │") == 2

@@ -23,12 +23,15 @@ class AnalysisProgress:
         Audio shorter than this (seconds) gets no bar: it is over before one is seen.
     force : bool
         Draw even when stderr is not a terminal (rich then prints plain lines).
+    unit : str
+        What is counted (``"s of audio"``; ``"ids"`` for a bus scan).
     """
 
-    def __init__(self, label: str, *, min_total: float = 30.0, force: bool = False) -> None:
+    def __init__(self, label: str, *, min_total: float = 30.0, force: bool = False, unit: str = "s of audio") -> None:
         self.label = label
         self.min_total = min_total
         self.force = force
+        self.unit = unit
         self._bar: Any = None
         self._task: Any = None
         self.calls = 0
@@ -43,7 +46,7 @@ class AnalysisProgress:
 
             self._bar = Progress(
                 TextColumn(self.label), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                TextColumn("{task.completed:.0f}/{task.total:.0f} s of audio"), TimeElapsedColumn(), TimeRemainingColumn(),
+                TextColumn("{task.completed:.0f}/{task.total:.0f} " + self.unit.replace("[", r"\[")), TimeElapsedColumn(), TimeRemainingColumn(),
                 console=Console(stderr=True), transient=True,
             )
             self._bar.start()

@@ -52,6 +52,15 @@ def add_port_arguments(p: argparse.ArgumentParser, *, default: str | None = None
     p.add_argument("--baud", type=baud, default=1_000_000, metavar="N", help="Dynamixel baud rate (default 1000000)")
 
 
+def add_protocol_argument(p: argparse.ArgumentParser, help: str) -> None:
+    """``--protocol 1|2``: which Dynamixel protocol the servos speak (default 2)."""
+    p.add_argument("--protocol", type=int, choices=(1, 2), default=2, metavar="1|2", help=help)
+
+
+#: Said when nothing answers in Protocol 2.0 (the servos may be AX/MX ones).
+HINT_PROTOCOL_1 = "AX/MX servos speak Protocol 1.0: add --protocol 1"
+
+
 def open_dynamixel(args: argparse.Namespace, *, what: str, sim_positions: dict[int, int] | None = None, strings=None):
     """Open ``args.port`` as a Dynamixel bus (``sim``: a virtual one with ``sim_positions``,
     default ids 1–9 at 2048, and ``strings`` on their spools).
@@ -73,11 +82,23 @@ def open_dynamixel(args: argparse.Namespace, *, what: str, sim_positions: dict[i
     except ValueError as exc:
         raise UserError(f"--baud: {exc}") from None
     if kind == "sim":
-        bus: DynamixelBus = SimBus(sim_positions or {i: 2048 for i in range(1, 10)}, baud=args.baud, strings=strings)
+        # A virtual bus of the protocol asked for: XL330-M288s, or AX-12As for Protocol 1.0.
+        ax = getattr(args, "protocol", 2) == 1
+        positions = sim_positions or {i: 512 if ax else 2048 for i in range(1, 10)}
+        bus: DynamixelBus = SimBus(positions, baud=args.baud, strings=strings,
+                                   models={i: 12 for i in positions} if ax else None)
     else:
         bus = DynamixelBus(path, args.baud)
     bus.open()  # a port that does not exist: UserError (exit 2)
     return bus
+
+
+def _ping_progress():
+    """The bar of a Protocol 1.0 sweep, id by id (seconds on a real bus, more on the
+    virtual one): only on a terminal, only for a sweep of 20 ids or more."""
+    from animatronic.commands.progress import AnalysisProgress
+
+    return AnalysisProgress("pinging (Protocol 1.0)", min_total=20, unit="ids")
 
 
 def _fault(exc: BaseException) -> int:
@@ -114,9 +135,8 @@ def open_port(args: argparse.Namespace, *, sim_ids: list[int] | None = None, pro
 
 def _scan_arguments(p: argparse.ArgumentParser) -> None:
     add_port_arguments(p)
-    p.add_argument("--protocol", type=int, choices=(1, 2), default=2, metavar="1|2",
-                   help="2 (default): one broadcast ping finds every X-series servo; 1: AX/MX servos "
-                        "with Protocol 1.0, pinged id by id (no broadcast ping in 1.0)")
+    add_protocol_argument(p, "2 (default): one broadcast ping finds every X-series servo; 1: AX/MX servos "
+                             "with Protocol 1.0, pinged id by id (no broadcast ping in 1.0)")
     p.add_argument("--ids", metavar="LIST", help="only these ids, e.g. 1-20 (default: all, 0..252)")
 
 
@@ -138,7 +158,8 @@ def _scan(args: argparse.Namespace) -> int:
             print("animatronic: error: scan needs a Dynamixel bus (a Maestro cannot list its servos)", file=sys.stderr)
             return EXIT_FAULT
         try:
-            found = bus.scan(protocol=args.protocol, ids=ids)
+            with _ping_progress() as bar:
+                found = bus.scan(protocol=args.protocol, ids=ids, progress=bar)
         except BusError as exc:
             print(f"animatronic: error: {exc}", file=sys.stderr)
             return EXIT_FAULT
@@ -146,6 +167,10 @@ def _scan(args: argparse.Namespace) -> int:
         if not console.is_terminal:
             console.width = max(console.width, 120)
         console.print(f"{bus.describe()}: {len(found)} servo{'s' * (len(found) != 1)}")
+        if not found:
+            rate = "X-series servos leave the factory at 57600" if args.protocol == 2 else "AX/MX servos leave the factory at 1000000"
+            console.print(f"none answered: another rate ({rate}; --baud)?"
+                          + (f" {HINT_PROTOCOL_1}" if args.protocol == 2 else " X-series servos: leave out --protocol 1"))
         if found:
             t = Table()
             for col in ("id", "model", "firmware", "position", "torque", "mode", "limits", "volts", "°C"):
@@ -290,6 +315,9 @@ def _monitor_arguments(p: argparse.ArgumentParser) -> None:
 
     add_port_arguments(p)
     p.add_argument("--ids", metavar="LIST", help="servo ids to watch, e.g. 1-9 or 1,2,5 (default: every servo that answers a ping)")
+    add_protocol_argument(p, "2 (default): find the servos with a broadcast ping; with --ids, an id that does not "
+                             "answer in 2.0 is asked in 1.0 too (a mixed bus); 1: AX/MX servos with Protocol 1.0, "
+                             "pinged id by id")
     p.add_argument("--once", action="store_true",
                    help="print one table and exit (status 1 if a servo did not answer or reports a hardware error)")
     p.add_argument("--hz", type=number(0, 100, lo_open=True, unit="Hz"), default=5.0, metavar="HZ", help="refreshes per second of the live table (default 5)")
@@ -310,14 +338,19 @@ def _monitor(args: argparse.Namespace) -> int:
     except BusError as exc:
         return _fault(exc)
     try:
+        proto = args.protocol
         if ids:  # unicast pings: quick; a broadcast ping waits ~0.8 s for every possible id
-            models = {i: m for i in ids if (m := bus.ping(i, tries=2)) is not None}
+            models = {i: m for i in ids if (m := bus.ping(i, tries=2, protocol=proto)) is not None}
+            if proto == 2:  # a mixed bus: the silent ones may speak 1.0
+                models |= {i: m for i in ids if i not in models and (m := bus.ping(i, protocol=1)) is not None}
         else:
-            models = {i: m for i, (m, _) in bus.ping_all().items()}
+            with _ping_progress() as bar:
+                models = {i: m for i, (m, _) in bus.find(protocol=proto, progress=bar).items()}
         watch = ids or sorted(models)
         if not watch:
-            print(f"animatronic: error: no servo answered on {bus.port} at {bus.baud} baud "
-                  f"(another rate? try --baud 57600, the factory setting)", file=sys.stderr)
+            hint = ("another rate? try --baud 57600, the factory setting of X-series servos; " + HINT_PROTOCOL_1
+                    if proto == 2 else "another rate? AX/MX servos leave the factory at 1000000")
+            print(f"animatronic: error: no servo answered on {bus.port} at {bus.baud} baud ({hint})", file=sys.stderr)
             return 1
         console = Console(highlight=False)
         if not console.is_terminal:
@@ -350,6 +383,7 @@ def _monitor(args: argparse.Namespace) -> int:
 
 def _set_id_arguments(p: argparse.ArgumentParser) -> None:
     add_port_arguments(p)
+    add_protocol_argument(p, "2 (default): X-series servos; 1: AX/MX servos with Protocol 1.0")
     p.add_argument("old", metavar="OLD", help="the servo's id now (new servos: 1)")
     p.add_argument("new", metavar="NEW", help="its new id, 0..252, not used by another servo on the bus")
 
@@ -360,7 +394,7 @@ def _set_id(args: argparse.Namespace) -> int:
 
     old, new = check_id(args.old, "OLD"), check_id(args.new, "NEW")
     try:
-        done, _ = _with_bus(args, "set-id", lambda bus: change_id(bus, old, new))
+        done, _ = _with_bus(args, "set-id", lambda bus: change_id(bus, old, new, protocol=args.protocol))
     except BusError as exc:
         return _fault(exc)
     print(done.message)
@@ -369,6 +403,8 @@ def _set_id(args: argparse.Namespace) -> int:
 
 def _set_baud_arguments(p: argparse.ArgumentParser) -> None:
     add_port_arguments(p)
+    add_protocol_argument(p, "2 (default): X-series servos; 1: AX/MX servos with Protocol 1.0 (to one of the "
+                             "rates they share with the X series: 9600, 57600, 115200, 1000000)")
     p.add_argument("--id", required=True, metavar="N", help="the servo to change")
     p.add_argument("rate", metavar="BAUD", help="the new rate: 57600 (factory), 115200, 1000000 (recommended), 2000000, 3000000, 4000000, ...")
 
@@ -385,7 +421,7 @@ def _set_baud(args: argparse.Namespace) -> int:
         raise UserError(f"BAUD: expected a bit rate such as 1000000, got {args.rate!r}") from None
     old = args.baud
     try:
-        done, port = _with_bus(args, "set-baud", lambda bus: change_baud(bus, dxl_id, rate))
+        done, port = _with_bus(args, "set-baud", lambda bus: change_baud(bus, dxl_id, rate, protocol=args.protocol))
     except BusError as exc:
         return _fault(exc)
     print(done.message)
@@ -522,9 +558,10 @@ SUBCOMMANDS: list[Subcommand] = [
                "with --once: torque, goal and present position, moving, present current (XL330, "
                "XM430; load in % on the XL430), input voltage, temperature and hardware error "
                "status (overload, overheating, input voltage, electrical shock, encoder). All of "
-               "it comes from one Fast Sync Read per refresh (a Sync Read where a servo lacks it; "
-               "Protocol 2.0 servos). A servo that does not answer is a red "
-               "'no answer' row, and the others go on.",
+               "it comes from one Fast Sync Read per refresh (a Sync Read where a servo lacks it); "
+               "a Protocol 1.0 servo (AX, MX) gets one READ each, its load in % (--protocol 1 "
+               "finds them; with --ids both protocols are asked). A servo that does not answer is "
+               "a red 'no answer' row, and the others go on.",
                _monitor_arguments, _monitor),
     Subcommand("set-id", "give a servo a new id (torque off first, checked by ping afterwards)",
                "Change the id of the servo at OLD to NEW. New servos all answer at id 1, so "
@@ -532,14 +569,16 @@ SUBCOMMANDS: list[Subcommand] = [
                "id). The servo's torque is turned off first (the id lives in EEPROM, which "
                "is locked while torque is on), then the new id is written. A ping must find "
                "the servo at NEW and nothing at OLD. Then its torque is put back as it was. An "
-               "id that another servo already uses is refused.",
+               "id that another servo already uses is refused. --protocol 1 for AX/MX servos "
+               "(Protocol 1.0; their factory rate is 1000000).",
                _set_id_arguments, _set_id),
     Subcommand("set-baud", "change a servo's baud rate (torque off first, checked by ping at the new rate)",
                "Set the baud rate of servo --id to BAUD. --baud is the rate it runs at now "
                "(factory servos: 57600). Its torque is turned off first (EEPROM), the rate is "
                "written, the adapter switches to BAUD, and a ping must find the servo there. "
                "All servos on one bus have to run at one rate: 1000000 is a good choice for a "
-               "show at 100 frames/s.",
+               "show at 100 frames/s. --protocol 1 for AX/MX servos (Protocol 1.0: they leave "
+               "the factory at 1000000 and know fewer rates).",
                _set_baud_arguments, _set_baud),
     Subcommand("calibrate", "find each string's taut point, pull direction and max pull; write them into the show",
                "A guided screen, one string of the rig after another (or --string e). The servo "
@@ -556,7 +595,8 @@ SUBCOMMANDS: list[Subcommand] = [
                "changed. --port sim tries it on a made-up figure of virtual servos.",
                _calibrate_arguments, _calibrate),
     Subcommand("sim", "serve a virtual Dynamixel bus and show its servos live",
-               "Serve a virtual Dynamixel bus (real Protocol 2.0 on a pseudo-terminal) and show "
+               "Serve a virtual Dynamixel bus (real Protocol 2.0, or 1.0 for AX/MX models and "
+               "--protocol 1, on a pseudo-terminal) and show "
                "each servo's goal and present position live. In another terminal: "
                "animatronic play SHOW --port PATH (the path it prints).",
                _sim_arguments, _sim),

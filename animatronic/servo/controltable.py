@@ -27,7 +27,8 @@ from typing import Literal
 __all__ = [
     "Item", "Model", "ControlTable", "IndirectBank", "MODELS", "MODEL_BY_NAME", "table", "item", "model_name",
     "BAUD_CODES", "BAUD_CODES_1", "baud_code", "baud_of", "TICKS_PER_REV", "RPM_PER_UNIT",
-    "HARDWARE_ERRORS", "hardware_errors", "current_reading", "EEPROM_END", "DEFAULT_MODEL",
+    "HARDWARE_ERRORS", "hardware_errors", "current_reading", "EEPROM_END", "DEFAULT_MODEL", "REFUSED_1",
+    "HARDWARE_BITS_1",
 ]
 
 Access = Literal["R", "RW"]
@@ -345,7 +346,8 @@ def baud_code(baud: int, protocol: int = 2) -> int:
     for code, rate in codes.items():
         if rate == baud:
             return code
-    raise ValueError(f"Dynamixel X-series servos cannot run at {baud} baud; choose one of {', '.join(map(str, BAUD_CODES.values()))}")
+    which = "X-series servos" if protocol == 2 else "Protocol 1.0 servos (AX, MX)"
+    raise ValueError(f"Dynamixel {which} cannot run at {baud} baud; choose one of {', '.join(map(str, codes.values()))}")
 
 
 def baud_of(code: int, protocol: int = 2) -> int | None:
@@ -359,6 +361,14 @@ HARDWARE_ERRORS: dict[int, str] = {
 }
 
 
+#: Protocol 1.0 error bits that say an instruction was not done (range, checksum,
+#: instruction); the others are alarms (input voltage, angle limit, overheating, overload).
+REFUSED_1 = 0x08 | 0x10 | 0x40
+#: Protocol 1.0 alarm bits that are hardware errors: the same bits as in 2.0's Hardware
+#: Error Status (input voltage 0x01, overheating 0x04, overload 0x20).
+HARDWARE_BITS_1 = 0x01 | 0x04 | 0x20
+
+
 def hardware_errors(bits: int) -> list[str]:
     """``["overload"]`` for Hardware Error Status 0x20; ``[]`` when all is well."""
     return [name for bit, name in HARDWARE_ERRORS.items() if bits & bit]
@@ -366,10 +376,15 @@ def hardware_errors(bits: int) -> list[str]:
 
 def current_reading(model: int | None, raw: int) -> tuple[float, str]:
     """Present Current (126) in its model's unit: mA (XL330 1 mA, XM430 2.69 mA per unit)
-    or, on the XL430 that has no current sensor, Present Load in % (0.1 % per unit)."""
+    or, on the XL430 that has no current sensor, Present Load in % (0.1 % per unit); the
+    Present Load (40) of a Protocol 1.0 servo in % (CW negative)."""
     m = MODELS.get(model or -1)
     if m is None:
         return float(raw), ""
+    if m.protocol == 1:
+        # Present Load (40) of an AX/MX: 0.1 % of the maximum torque, bit 10 the direction (CW).
+        load = (raw & 0x3FF) * 0.1
+        return (-load if raw & 0x400 else load), "%"
     if "XL430" in m.name:
         return raw * 0.1, "%"
     if m.name.startswith("XM"):

@@ -28,7 +28,7 @@ import select
 import struct
 import termios
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -320,9 +320,19 @@ class DynamixelBus(ServoBus):
 
     def read_bytes(self, dxl_id: int, address: int, size: int, *, tries: int = 2) -> bytes | None:
         """``size`` bytes from ``address`` of one servo (either protocol), or ``None``."""
+        return self.read_with_error(dxl_id, address, size, tries=tries)[0]
+
+    def read_with_error(self, dxl_id: int, address: int, size: int, *, tries: int = 2) -> tuple[bytes | None, int]:
+        """:meth:`read_bytes` and the status packet's error byte (-1: no answer).
+
+        The data of a read the servo refused is ``None``. A Protocol 1.0 servo reports its
+        alarms (input voltage, overheating, overload...) in the error bits of every status
+        packet, with the data it read: those come back with the data (as 2.0's alert bit).
+        """
         port, _ = self.sdk
         proto = self._protocol(dxl_id)
         ph = self._phs[proto]
+        last = -1
         for _ in range(tries):
             if proto == 2:
                 tx = [0] * 14
@@ -344,9 +354,10 @@ class DynamixelBus(ServoBus):
             if result != COMM_SUCCESS:
                 continue
             err = rx[8] if proto == 2 else rx[4]
-            if not err & 0x7F:
-                return bytes(rx[at : at + size])
-        return None
+            if not err & (0x7F if proto == 2 else ct.REFUSED_1):
+                return bytes(rx[at : at + size]), err
+            last = err
+        return None, last
 
     @staticmethod
     def _is_reply(rx: list[int], dxl_id: int, want_len: int, proto: int) -> bool:
@@ -410,7 +421,8 @@ class DynamixelBus(ServoBus):
                 return int(model)
         return None
 
-    def scan(self, *, protocol: int = 2, ids: Sequence[int] | None = None) -> list[ServoInfo]:
+    def scan(self, *, protocol: int = 2, ids: Sequence[int] | None = None,
+             progress: Callable[[int, int], None] | None = None) -> list[ServoInfo]:
         """Every servo that answers, with what can be read about it.
 
         Protocol 2.0: one broadcast ping (``ids`` filters what it found). Protocol 1.0 has
@@ -418,22 +430,34 @@ class DynamixelBus(ServoBus):
         given) is pinged with the adapter's own short timeout (on a pseudo-terminal 25 ms
         more, not the set-up's 100 ms, which would make a sweep of 253 ids take minutes).
         """
-        if protocol == 1:
-            port = self._port
-            slack = getattr(port, "slack_ms", None)
-            if slack is not None:
-                port.slack_ms = min(slack, 25.0)  # type: ignore[union-attr]
-            try:
-                tries = 1 if ids is None else 2
-                found = {i: (m, 0) for i in (range(253) if ids is None else ids)
-                         if (m := self.ping(i, tries=tries, protocol=1)) is not None}
-            finally:
-                if slack is not None:
-                    port.slack_ms = slack  # type: ignore[union-attr]
-        else:
-            found = {i: v for i, v in self.ping_all().items() if ids is None or i in ids}
+        found = self.find(protocol=protocol, ids=ids, progress=progress)
         with self._patient():
             return self._scan(found)
+
+    def find(self, *, protocol: int = 2, ids: Sequence[int] | None = None,
+             progress: Callable[[int, int], None] | None = None) -> dict[int, tuple[int, int]]:
+        """The servos that answer in ``protocol``: ``{id: (model number, firmware or 0)}``
+        (see :meth:`scan` for how each protocol looks); a 1.0 sweep reports
+        ``progress(ids asked, ids to ask)``."""
+        if protocol == 2:
+            return {i: v for i, v in self.ping_all().items() if ids is None or i in ids}
+        port = self._port
+        slack = getattr(port, "slack_ms", None)
+        if slack is not None:
+            port.slack_ms = min(slack, 25.0)  # type: ignore[union-attr]
+        try:
+            tries = 1 if ids is None else 2
+            todo = list(range(253) if ids is None else ids)
+            found = {}
+            for k, i in enumerate(todo):
+                if (m := self.ping(i, tries=tries, protocol=1)) is not None:
+                    found[i] = (m, 0)
+                if progress is not None:
+                    progress(k + 1, len(todo))
+            return found
+        finally:
+            if slack is not None:
+                port.slack_ms = slack  # type: ignore[union-attr]
 
     def _scan(self, found: dict[int, tuple[int, int]]) -> list[ServoInfo]:
         out = []

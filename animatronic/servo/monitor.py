@@ -5,7 +5,12 @@ per servo, torque, hardware error status, goal, moving, present current (or load
 position, input voltage and temperature: 83 bytes. Where every servo has it (X-series,
 firmware 45 and later) it is a Fast Sync Read, one status packet for all of them; else a
 Sync Read, one status packet each. A servo that does not answer becomes a row that says
-so; it never stops the others. (Protocol 2.0 servos: the 1.0 tables are laid out otherwise.)
+so; it never stops the others.
+
+Protocol 1.0 has no Sync Read: each 1.0 servo gets one READ. An AX/MX table gives the same
+facts from Torque Enable (24) to Moving (46), 23 bytes, with Present Load (% of the maximum
+torque) for the current, and its hardware errors in the error bits of the status packet;
+an X-series servo set to Protocol 1.0 keeps its X-series table and block.
 """
 
 from __future__ import annotations
@@ -15,12 +20,15 @@ from dataclasses import dataclass
 
 from animatronic.servo import controltable as ct
 
-__all__ = ["ServoStatus", "BLOCK", "read_status", "status_table", "decode_status"]
+__all__ = ["ServoStatus", "BLOCK", "BLOCK_1", "read_status", "status_table", "decode_status"]
 
 _FIRST = ct.item("torque_enable")
 _LAST = ct.item("present_temperature")
 #: ``(address, length)`` of the block read per servo.
 BLOCK = (_FIRST.address, _LAST.end - _FIRST.address)
+_AX = ct.table(12)
+#: The block of a Protocol 1.0 table (AX, MX): Torque Enable (24) to Moving (46).
+BLOCK_1 = (_AX.item("torque_enable").address, _AX.item("moving").end - _AX.item("torque_enable").address)
 
 
 @dataclass(frozen=True)
@@ -61,14 +69,25 @@ class ServoStatus:
         return self.answered and not self.hardware_error
 
 
-def decode_status(dxl_id: int, model: int | None, data: bytes) -> ServoStatus:
-    """A :class:`ServoStatus` from the bytes of :data:`BLOCK`."""
-    base = BLOCK[0]
+def decode_status(dxl_id: int, model: int | None, data: bytes, *, error_bits: int = 0) -> ServoStatus:
+    """A :class:`ServoStatus` from the bytes of the model's block: :data:`BLOCK` (an
+    X-series table) or :data:`BLOCK_1` (a Protocol 1.0 table, whose hardware errors are the
+    ``error_bits`` of its status packet)."""
+    tab = ct.table(model if model is not None else ct.DEFAULT_MODEL)
+    x = tab.has("hardware_error_status")
+    base = (BLOCK if x else BLOCK_1)[0]
 
     def get(name: str) -> int:
-        it = ct.item(name)
+        it = tab.item(name) if tab.has(name) else ct.item(name)
         return int.from_bytes(data[it.address - base : it.end - base], "little", signed=it.signed)
 
+    if not x:
+        return ServoStatus(
+            id=dxl_id, model=model, answered=True, torque=bool(get("torque_enable")),
+            hardware_error=error_bits & ct.HARDWARE_BITS_1, goal=get("goal_position"), moving=bool(get("moving")),
+            current=get("present_load"), present=get("present_position"),
+            voltage=get("present_voltage") / 10.0, temperature=get("present_temperature"),
+        )
     return ServoStatus(
         id=dxl_id, model=model, answered=True, torque=bool(get("torque_enable")),
         hardware_error=get("hardware_error_status"), goal=get("goal_position"), moving=bool(get("moving")),
@@ -78,20 +97,35 @@ def decode_status(dxl_id: int, model: int | None, data: bytes) -> ServoStatus:
 
 
 def read_status(bus, ids: Sequence[int], models: Mapping[int, int] | None = None) -> list[ServoStatus]:
-    """One Sync Read of :data:`BLOCK` from ``ids`` on a :class:`DynamixelBus`.
+    """What ``ids`` on a :class:`DynamixelBus` are doing: one (Fast) Sync Read of
+    :data:`BLOCK` from the Protocol 2.0 servos, one READ from each 1.0 servo (the protocol
+    each answered a ping in).
 
-    ``models`` (id → model number, from a ping) chooses the unit of the current column.
-    Raises :class:`~animatronic.servo.bus.PortGone` only when the port itself is gone.
+    ``models`` (id → model number, from a ping) chooses the block and the unit of the
+    current column. Raises :class:`~animatronic.servo.bus.PortGone` only when the port
+    itself is gone.
     """
     models = models or {}
-    got, _ = bus.sync_read(list(ids), *BLOCK, fast=bus.supports_fast_read(ids))
+    two = [i for i in ids if bus.protocols.get(i, 2) == 2]
+    got: dict[int, tuple[bytes, int]] = {}
+    if two:
+        data2, _ = bus.sync_read(two, *BLOCK, fast=bus.supports_fast_read(two))
+        got.update({i: (d, 0) for i, d in data2.items() if len(d) >= BLOCK[1]})
+    for i in ids:
+        if i in two:
+            continue
+        x = ct.table(models.get(i, ct.DEFAULT_MODEL)).has("hardware_error_status")
+        address, length = BLOCK if x else BLOCK_1
+        data, err = bus.read_with_error(i, address, length)
+        if data is not None:
+            got[i] = (data, err)
     out = []
     for i in ids:
-        data = got.get(i)
-        if data is None or len(data) < BLOCK[1]:
+        if i not in got:
             out.append(ServoStatus(id=i, model=models.get(i), answered=False))
         else:
-            out.append(decode_status(i, models.get(i), data))
+            data, err = got[i]
+            out.append(decode_status(i, models.get(i), data, error_bits=err))
     return out
 
 
