@@ -22,7 +22,7 @@ from animatronic.limits import MAX_DURATION_S, MAX_KEYS, MAX_TRACKS
 from animatronic.rig import Rig, load_rig
 from animatronic.show import writer
 from animatronic.show.generators import check_params, plain_params
-from animatronic.show.model import EASINGS, Bus, Channel, Generator, Key, Show, Track
+from animatronic.show.model import EASINGS, Bus, Channel, Easing, Generator, Handles, Key, Show, Track, is_easing
 from animatronic.show.schema import FieldSpec, dump_fields, key_range, read_fields
 from animatronic.validate import KeyPath, Reader, format_path, parse_toml
 
@@ -175,9 +175,8 @@ def _keys(r: Reader, p: KeyPath, raw: Any, tr: Track, rig: Rig) -> list[Key]:
         if not lo - 1e-9 <= kv <= hi + 1e-9:
             what = f"control {tr.control!r}" if tr.control else f"string {tr.string!r} (travel in mm)"
             raise r.error(kp, f"value {kv:g} is outside the range {lo:g}..{hi:g} of {what}")
-        ease = r.string(kp, k[2], choices=EASINGS, what="easing") if len(k) >= 3 else "smooth"
-        handles = read_handles(r, kp, k[3] if len(k) == 4 else None, ease)
-        out.append(Key(kt, kv, ease, handles))  # type: ignore[arg-type]
+        ease, handles = read_easing(r, kp, k)
+        out.append(Key(kt, kv, ease, handles))
     for j, (a, b) in enumerate(zip(out[:-1], out[1:])):
         if a.handles is None:
             continue
@@ -208,7 +207,15 @@ def generator_params(show: Show, index: int) -> dict[str, Any]:
     return check_params(gen.kind, gen.params, fail=lambda sub, msg: located_error(show, base + sub, msg), folder=show.folder)
 
 
-def read_handles(r: Reader, kp: KeyPath, raw: Any, ease: str) -> tuple[float, float, float, float] | None:
+def read_easing(r: Reader, kp: KeyPath, row: list[Any]) -> tuple[Easing, Handles | None]:
+    """The easing (``"smooth"`` when left out) and the bezier handles of a key row
+    ``[t, v]``, ``[t, v, easing]`` or ``[t, v, "bezier", [x1, y1, x2, y2]]``."""
+    ease = r.string(kp, row[2], choices=EASINGS, what="easing") if len(row) >= 3 else "smooth"
+    assert is_easing(ease)  # r.string checked it against the choices
+    return ease, read_handles(r, kp, row[3] if len(row) == 4 else None, ease)
+
+
+def read_handles(r: Reader, kp: KeyPath, raw: Any, ease: str) -> Handles | None:
     """``[x1, y1, x2, y2]`` of a bezier key (0 ≤ x ≤ 1), and only of a bezier key."""
     if ease != "bezier":
         if raw is not None:

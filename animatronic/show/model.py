@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeGuard, get_args
 
 import numpy as np
 
@@ -21,6 +21,8 @@ from animatronic.show.schema import key
 __all__ = [
     "EASINGS",
     "Easing",
+    "Handles",
+    "is_easing",
     "Key",
     "Generator",
     "Track",
@@ -32,8 +34,16 @@ __all__ = [
 ]
 
 #: Segment easings, applied from a key to the next (``bezier`` with the key's handles).
-EASINGS: tuple[str, ...] = ("step", "linear", "smooth", "ease-in", "ease-out", "bezier")
 Easing = Literal["step", "linear", "smooth", "ease-in", "ease-out", "bezier"]
+EASINGS: tuple[Easing, ...] = get_args(Easing)
+#: A bezier key's handles ``(x1, y1, x2, y2)`` (see :class:`Key`).
+Handles = tuple[float, float, float, float]
+
+
+def is_easing(name: str) -> TypeGuard[Easing]:
+    """Whether ``name`` is one of :data:`EASINGS` (narrows a checked string to :data:`Easing`)."""
+    return name in EASINGS
+
 
 #: Dynamixel X-series: 4096 positions per turn.
 TICKS_PER_TURN = 4096
@@ -59,7 +69,7 @@ class Key:
     t: float
     v: float
     ease: Easing = "smooth"
-    handles: tuple[float, float, float, float] | None = None
+    handles: Handles | None = None
 
 
 @dataclass

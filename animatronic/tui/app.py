@@ -15,10 +15,11 @@ import functools
 import gc
 import threading
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from textual.app import App
 from textual.binding import Binding
+from textual.timer import Timer
 
 from animatronic.errors import UserError
 from animatronic.rig import Rig
@@ -32,6 +33,10 @@ from animatronic.tui.recovery import RecoveryKeeper, read_recovery, recovery_fil
 from animatronic.tui.screens import HelpScreen, QuitScreen, RecoveryScreen
 from animatronic.tui.timeline import Timeline
 from animatronic.tui.transport import ClockTransport, Transport
+
+if TYPE_CHECKING:  # the playback and servo packages are imported when first used
+    from animatronic.playback.player import BusFrames
+    from animatronic.servo import ServoBus
 
 __all__ = ["EditorApp"]
 
@@ -79,7 +84,7 @@ class EditorApp(App[None]):
         audio_device: str | None = "default",
         gesture_folder: Path | None = None,
         recovery_delay: float = 0.5,
-        bus: Any = None,
+        bus: ServoBus | None = None,
         tick_hz: float = 60.0,
         notes: list[str] | None = None,
         analyse_audio: bool = True,
@@ -102,7 +107,7 @@ class EditorApp(App[None]):
         #: One analysis of the audio at a time (mouth classes, generators).
         self.analysis_lock = threading.Lock()
         self.recovery: RecoveryKeeper | None = None
-        self._recovery_timer: Any = None
+        self._recovery_timer: Timer | None = None
         # True while this session's recovery file holds edits restored from an earlier
         # session: it is kept even when the show is back as saved (undo), until a save,
         # a discard or a clean quit.
@@ -162,10 +167,11 @@ class EditorApp(App[None]):
             return ClockTransport(self.duration, description="audio unavailable: clock"), f"cannot play the audio: {exc}"
         return tr, "; ".join(tr.warnings) or None
 
-    def _bus_frames(self) -> Any:
+    def _bus_frames(self) -> BusFrames:
         from animatronic.pipeline import render_show
         from animatronic.playback.player import bus_frames
 
+        assert self.bus is not None  # the transport asks for frames only to play on a bus
         show = self.state.playback_show()
         frames = render_show(show, self.editor.rig).frames
         return bus_frames(show, self.editor.rig, frames, self.bus.units)
@@ -312,7 +318,7 @@ class EditorApp(App[None]):
         """Run an action by name, whether it is the main screen's or the app's (the palette)."""
         name = action.partition("(")[0]
         target = self.state if hasattr(self.state, f"action_{name}") else self
-        await self.run_action(action, target)  # type: ignore[arg-type]
+        await self.run_action(action, target)
 
     def action_save(self) -> bool:
         try:

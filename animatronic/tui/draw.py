@@ -117,7 +117,8 @@ class KeyCurve:
                 u = u.copy()
                 u[bez] = bezier_parameter(u[bez], x1[bez], x2[bez])
         c = self.c[:, idx]
-        return ((c[3] * u + c[2]) * u + c[1]) * u + c[0]
+        v: np.ndarray = ((c[3] * u + c[2]) * u + c[1]) * u + c[0]
+        return v
 
 
 def key_envelope(curve: KeyCurve, edges: np.ndarray, *, gain: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -189,7 +190,8 @@ def dot_lines(v: np.ndarray, vmin: float, vmax: float, lines: int) -> np.ndarray
     dots = 4 * lines
     span = vmax - vmin if vmax > vmin else 1.0
     d = np.rint((1.0 - (np.clip(v, vmin, vmax) - vmin) / span) * (dots - 1)).astype(int)
-    return np.clip(d // 4, 0, lines - 1)
+    line: np.ndarray = np.clip(d // 4, 0, lines - 1)
+    return line
 
 
 _STEPS = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10, 15, 30, 60, 120, 300, 600, 900, 1800, 3600, 7200]

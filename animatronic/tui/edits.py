@@ -22,7 +22,7 @@ import numpy as np
 
 from animatronic.curves import DEFAULT_HANDLES, bezier_parameter, sample_keys
 from animatronic.rig import Rig
-from animatronic.show.model import EASINGS, Generator, Key, Show, Track
+from animatronic.show.model import EASINGS, Generator, Handles, Key, Show, Track, is_easing
 from animatronic.show.schema import key_range, output_range
 
 if TYPE_CHECKING:
@@ -270,7 +270,7 @@ class ShowEditor:
         i = int(np.searchsorted(times, t - MIN_KEY_GAP / 2))
         if ease is None:
             ease = tr0.keys[i - 1].ease if i > 0 else (tr0.keys[0].ease if tr0.keys else "smooth")
-        if ease not in EASINGS:
+        if not is_easing(ease):
             raise EditError(f"unknown easing {ease!r}; expected one of {', '.join(EASINGS)}")
         with self.transaction(f"add key at {t:.3f} s on {tr0.name!r}") as tx:
             tr = tx.track(ti)
@@ -278,7 +278,7 @@ class ShowEditor:
             if i < len(tr.keys) and abs(tr.keys[i].t - t) < MIN_KEY_GAP / 2:
                 tr.keys[i].v = vv
             else:
-                new = Key(t, vv, ease)  # type: ignore[arg-type]
+                new = Key(t, vv, ease)
                 prev = tr.keys[i - 1] if i > 0 else None
                 if prev is not None and prev.handles is not None and i < len(tr.keys):
                     # Splitting a bezier segment: the two halves are the same curve.
@@ -391,7 +391,7 @@ class ShowEditor:
 
     def set_ease_keys(self, ti: int, kis: Sequence[int], ease: str) -> None:
         """Give several keys one easing (one undo step)."""
-        if ease not in EASINGS:
+        if not is_easing(ease):
             raise EditError(f"unknown easing {ease!r}; expected one of {', '.join(EASINGS)}")
         ti = self._track_index(ti)
         tr0 = self.show.tracks[ti]
@@ -400,10 +400,10 @@ class ShowEditor:
             tr = tx.track(ti)
             for i in idx:
                 k = tr.keys[i]
-                k.ease = ease  # type: ignore[assignment]
+                k.ease = ease
                 k.handles = (k.handles or DEFAULT_HANDLES) if ease == "bezier" else None
 
-    def set_handles(self, ti: int, ki: int | None, handles: Sequence[float]) -> tuple[float, float, float, float]:
+    def set_handles(self, ti: int, ki: int | None, handles: Sequence[float]) -> Handles:
         """Give a key the bezier easing with these handles ``(x1, y1, x2, y2)``.
 
         x is kept within 0..1 (time never runs backwards); y so that the curve stays in
@@ -419,7 +419,9 @@ class ShowEditor:
             k = tx.track(ti).keys[ki]
             k.ease = "bezier"
             k.handles = (min(max(x1, 0.0), 1.0), y1, min(max(x2, 0.0), 1.0), y2)
-        return self.show.tracks[ti].keys[ki].handles  # type: ignore[return-value]
+        fitted = self.show.tracks[ti].keys[ki].handles
+        assert fitted is not None  # a bezier key keeps its handles (the transaction fits their y)
+        return fitted
 
     def cycle_ease_keys(self, ti: int, kis: Sequence[int], current: int) -> str:
         """The easing after key ``current``'s, for all of ``kis``; returns it."""
@@ -513,7 +515,8 @@ class ShowEditor:
         """Set one parameter of a generated track (``None`` removes it, back to the default)."""
         ti = self._track_index(ti)
         tr0 = self.show.tracks[ti]
-        if tr0.generator is None:
+        gen0 = tr0.generator
+        if gen0 is None:
             raise EditError(f"track {tr0.name!r} has no generator")
         if value is not None and not _plain(value):
             raise EditError(f"parameter {name!r}: numbers, text, true/false, arrays and tables only")
@@ -522,13 +525,14 @@ class ShowEditor:
             # back as the parameter's own type (150 for a float parameter is 150.0).
             from animatronic.show.generators import check_params
 
-            def fail(path: tuple, msg: str) -> EditError:
-                return EditError(f"{tr0.generator.kind}.{'.'.join(map(str, path))}: {msg}")  # type: ignore[union-attr]
+            def fail(path: tuple[str | int, ...], msg: str) -> EditError:
+                return EditError(f"{gen0.kind}.{'.'.join(map(str, path))}: {msg}")
 
-            value = check_params(tr0.generator.kind, {**tr0.generator.params, name: value}, fail=fail,
-                                 folder=self.show.folder)[name]
-        with self.transaction(f"{tr0.generator.kind}.{name} on {tr0.name!r}") as tx:
-            params = tx.track(ti).generator.params  # type: ignore[union-attr]
+            value = check_params(gen0.kind, {**gen0.params, name: value}, fail=fail, folder=self.show.folder)[name]
+        with self.transaction(f"{gen0.kind}.{name} on {tr0.name!r}") as tx:
+            gen = tx.track(ti).generator
+            assert gen is not None  # the copy of tr0, which has one
+            params = gen.params
             if value is None:
                 params.pop(name, None)
             else:
@@ -613,10 +617,11 @@ def span_base(
     b0, b1 = sample_keys(tk, vk, ek, np.array([t0, t1]), handles)
     if t1 <= t0:
         return np.full(len(t), b0)
-    return b0 + (b1 - b0) * (np.asarray(t) - t0) / (t1 - t0)
+    line: np.ndarray = b0 + (b1 - b0) * (np.asarray(t) - t0) / (t1 - t0)
+    return line
 
 
-def split_handles(h: tuple[float, float, float, float], u: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+def split_handles(h: Handles, u: float) -> tuple[Handles, Handles]:
     """Handles of the two halves of a bezier segment cut at its local time ``u``: together
     they draw the same curve (de Casteljau), each normalised to its own span."""
     x1, y1, x2, y2 = h
@@ -633,9 +638,11 @@ def split_handles(h: tuple[float, float, float, float], u: float) -> tuple[tuple
     def norm(a: float, lo: float, span: float) -> float:
         return round((a - lo) / span, 4) + 0.0 if abs(span) > 1e-9 else 0.0
 
+    def clip(hh: Handles) -> Handles:
+        return min(max(hh[0], 0.0), 1.0), hh[1], min(max(hh[2], 0.0), 1.0), hh[3]
+
     left = (norm(q0[0], 0, m[0]), norm(q0[1], 0, m[1]), norm(r0[0], 0, m[0]), norm(r0[1], 0, m[1]))
     right = (norm(r1[0], m[0], 1 - m[0]), norm(r1[1], m[1], 1 - m[1]), norm(q2[0], m[0], 1 - m[0]), norm(q2[1], m[1], 1 - m[1]))
-    clip = lambda hh: (min(max(hh[0], 0.0), 1.0), hh[1], min(max(hh[2], 0.0), 1.0), hh[3])  # noqa: E731
     return clip(left), clip(right)
 
 
@@ -671,7 +678,7 @@ def _find_target_track(tracks: Sequence[Track], target: str, prefer: int | None)
     if prefer is not None and prefer in ok:
         return prefer
     unmuted = [i for i in ok if not tracks[i].mute]
-    return (unmuted or ok or [None])[0]
+    return (unmuted or ok)[0] if ok else None
 
 
 def _plain(v: Any) -> bool:

@@ -25,8 +25,8 @@ from animatronic.curves import sample_keys
 from animatronic.errors import UserError
 from animatronic.fileio import atomic_write_text, read_user_text
 from animatronic.rig import Rig
-from animatronic.show.file import read_handles
-from animatronic.show.model import EASINGS, Key, Show
+from animatronic.show.file import read_easing
+from animatronic.show.model import EASINGS, Easing, Handles, Key, Show
 from animatronic.tui.edits import span_base
 from animatronic.validate import Reader, parse_toml
 
@@ -88,8 +88,8 @@ class Gesture:
         return True
 
 
-def _keys(rows: Sequence[tuple[float, float]], ease: str = "smooth") -> list[Key]:
-    return [Key(t, v, ease) for t, v in rows]  # type: ignore[arg-type]
+def _keys(rows: Sequence[tuple[float, float]], ease: Easing = "smooth") -> list[Key]:
+    return [Key(t, v, ease) for t, v in rows]
 
 
 def builtin_gestures() -> list[Gesture]:
@@ -153,8 +153,7 @@ def load_gesture(path: str | os.PathLike[str]) -> Gesture:
                 raise r.error(kp + (j,), f"time {t:g} s is not after the previous key")
             prev = t
             v = r.number(kp + (j,), k[1])
-            ease = r.string(kp + (j,), k[2], choices=EASINGS, what="easing") if len(k) >= 3 else "smooth"
-            keys.append(Key(t, v, ease, read_handles(r, kp + (j,), k[3] if len(k) == 4 else None, ease)))  # type: ignore[arg-type]
+            keys.append(Key(t, v, *read_easing(r, kp + (j,), k)))
         if not keys:
             raise r.error(kp, "a part needs at least one key")
         parts[target] = keys
@@ -277,7 +276,7 @@ def capture_gesture(
     if not t1 > t0:
         raise UserError(f"the span {t0:.3f}–{t1:.3f} s is empty: set an in point before the out point")
     idx = range(len(show.tracks)) if tracks is None else tracks
-    by_target: dict[str, list] = {}
+    by_target: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]]] = {}
     for i in idx:
         tr = show.tracks[i]
         tk, vk, ek = tr.key_arrays()
@@ -292,14 +291,17 @@ def capture_gesture(
         times = np.unique(np.round(np.concatenate([[t0, t1], *(tk[m] for tk, _, _, m, _ in items)]), 3))
         times = times[(times >= t0 - 1e-9) & (times <= t1 + 1e-9)]
         total = np.zeros_like(times)
-        ease: dict[float, tuple[str, tuple | None]] = {}
+        ease: dict[float, tuple[Easing, Handles | None]] = {}
         for tk, vk, ek, m, hk in items:
             total += sample_keys(tk, vk, ek, times, hk) - span_base(tk, vk, ek, t0, t1, times, hk)
-            for i in np.flatnonzero(m):
-                h = None if hk is None or np.isnan(hk[i, 0]) else tuple(float(x) for x in hk[i])
-                ease.setdefault(float(np.round(tk[i], 3)), (EASINGS[int(ek[i])], h))
+            for j in np.flatnonzero(m):
+                h: Handles | None = None
+                if hk is not None and not np.isnan(hk[j, 0]):
+                    x1, y1, x2, y2 = (float(x) for x in hk[j])
+                    h = (x1, y1, x2, y2)
+                ease.setdefault(float(np.round(tk[j], 3)), (EASINGS[int(ek[j])], h))
         parts[target] = [
-            Key(round(float(t - t0), 3), round(float(v), 4) + 0.0, *ease.get(float(t), ("smooth", None)))  # type: ignore[arg-type]
+            Key(round(float(t - t0), 3), round(float(v), 4) + 0.0, *ease.get(float(t), ("smooth", None)))
             for t, v in zip(times, total)
         ]
     return Gesture(name.strip(), parts, description)

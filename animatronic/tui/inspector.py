@@ -85,7 +85,8 @@ class Inspector(VerticalScroll):
         super().__init__(id=id)
         self.state = state
         self.rig = state.editor.rig
-        self._gen_sig: tuple | None = None
+        #: (track name, generator kind, parameter names) of the parameter inputs shown.
+        self._gen_sig: tuple[str, str, tuple[str, ...]] | None = None
         self._track: Track | None = None
         self._key: int | None = None
         self._updating = False
@@ -198,7 +199,7 @@ class Inspector(VerticalScroll):
         title = self.query_one("#gen-title", Static)
         box = self.query_one("#gen-params", Vertical)
         g = None if tr is None else tr.generator
-        sig = None if g is None else (tr.name, g.kind, tuple(g.params))  # type: ignore[union-attr]
+        sig = None if tr is None or g is None else (tr.name, g.kind, tuple(g.params))
         if g is None:
             title.update("")
             if self._gen_sig is not None:

@@ -12,11 +12,15 @@ so the servos play the edits just made.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING
 
 from animatronic.errors import UserError
 from animatronic.rig import Rig
 from animatronic.show.model import Show
+
+if TYPE_CHECKING:  # the playback and servo packages are imported when first used
+    from animatronic.playback.player import BusFrames, Player
+    from animatronic.servo import ServoBus
 
 __all__ = ["PlaybackTransport", "open_live_servos"]
 
@@ -40,8 +44,8 @@ class PlaybackTransport:
     """
 
     def __init__(
-        self, show: Show, duration: float, *, device: str | None = "default", bus: Any = None,
-        frames: Callable[[], Any] | None = None, lead: float = 0.0,
+        self, show: Show, duration: float, *, device: str | None = "default", bus: ServoBus | None = None,
+        frames: Callable[[], BusFrames] | None = None, lead: float = 0.0,
     ) -> None:
         from animatronic.playback.audio import Transport, load_audio
 
@@ -57,7 +61,7 @@ class PlaybackTransport:
         self._frames = frames
         self.lead = lead
         self._pos = 0.0
-        self._player: Any = None
+        self._player: Player | None = None
         self.warnings = list(self._t.warnings)
         audio = "no audio: clock" if self._t.device_name is None else f"audio: {self._t.backend}"
         self.description = audio + (f" · servos {bus.describe()}" if bus is not None else "")
@@ -83,7 +87,8 @@ class PlaybackTransport:
         if self.bus is not None:
             from animatronic.playback.player import Player
 
-            self._player = Player(self._t, self.bus, self._frames(), lead=self.lead, end=self.duration, rest_at_end=False)
+            frames = None if self._frames is None else self._frames()  # the Player refuses a bus without frames
+            self._player = Player(self._t, self.bus, frames, lead=self.lead, end=self.duration, rest_at_end=False)
             self._player.start(at)
         else:
             self._t.start(at)
@@ -115,7 +120,7 @@ class PlaybackTransport:
         self._t.close()
 
 
-def open_live_servos(show: Show, rig: Rig, port: str) -> Any:
+def open_live_servos(show: Show, rig: Rig, port: str) -> ServoBus:
     """Open and configure the servo bus ``port`` (``"sim"``: the virtual bus).
 
     Raises

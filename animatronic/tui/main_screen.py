@@ -19,10 +19,12 @@ import numpy as np
 from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
+from textual.timer import Timer
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Footer, Header, Input
 
-from animatronic.errors import UserError
+from animatronic.errors import ShowWarning, UserError
+from animatronic.show.model import Key, Show, Track
 from animatronic.tui import audio_link
 from animatronic.tui.edits import EditError, copy_keys, display_range, value_range
 from animatronic.tui.gestures import CLIPBOARD, Gesture, capture_gesture, load_clipboard, save_clipboard, save_gesture
@@ -35,7 +37,10 @@ from animatronic.tui.timeline import GUTTER, MIN_TIME_CELLS, Timeline
 from animatronic.tui.warnings import WarningsList, warning_tracks
 
 if TYPE_CHECKING:
+    from animatronic.render import Frames
     from animatronic.tui.app import EditorApp
+    from animatronic.tui.timeline import MouthBand
+    from animatronic.tui.waveform import Envelope
 
 __all__ = ["MainScreen", "SIDE_WIDTH"]
 
@@ -115,8 +120,8 @@ class MainScreen(EditorState):
     def __init__(self, app: EditorApp) -> None:
         super().__init__(app.editor, app.duration, id="main-screen")
         self._app = app
-        self.clipboard: tuple[str, list] | None = None
-        self._check_timer: Any = None
+        self.clipboard: tuple[str, list[Key]] | None = None
+        self._check_timer: Timer | None = None
 
     # -- layout --------------------------------------------------------------------------------
 
@@ -236,7 +241,7 @@ class MainScreen(EditorState):
         # the check runs again when they are computed).
         rate = self.show.rate
         n = int(np.floor(self.duration * rate + 1e-9)) + 1
-        generated = {}
+        generated: dict[str, np.ndarray] = {}
         for tr in self.show.tracks:
             if tr.generator is not None:
                 v = self.generated_for(tr)
@@ -246,7 +251,7 @@ class MainScreen(EditorState):
         self._check(show, generated, solo)
 
     @work(thread=True, exclusive=True, group="check")
-    def _check(self, show: Any, generated: dict, solo: Any) -> None:
+    def _check(self, show: Show, generated: dict[str, np.ndarray], solo: Show | None) -> None:
         from animatronic.pipeline import check_show, render_show
 
         try:
@@ -259,7 +264,7 @@ class MainScreen(EditorState):
             return
         self._app.call_from_thread(self._checked, tuple(result.warnings), pose)
 
-    def _checked(self, warnings: tuple, pose: Any) -> None:
+    def _checked(self, warnings: tuple[ShowWarning, ...], pose: Frames) -> None:
         self.warnings = warnings
         self.pose = pose
 
@@ -270,14 +275,15 @@ class MainScreen(EditorState):
         from animatronic.tui.waveform import read_envelope
 
         path = self.show.audio_path()
+        assert path is not None  # read only for a show with audio (on_mount)
         try:
-            env = read_envelope(path)  # type: ignore[arg-type]
+            env = read_envelope(path)
         except UserError as exc:
             self._app.call_from_thread(self._set_waveform, None, "unreadable", str(exc))
             return
         self._app.call_from_thread(self._set_waveform, env, "", None)
 
-    def _set_waveform(self, env: Any, note: str, error: str | None) -> None:
+    def _set_waveform(self, env: Envelope | None, note: str, error: str | None) -> None:
         self.envelope = env
         self.audio_note = note
         if error:
@@ -307,7 +313,7 @@ class MainScreen(EditorState):
                 band = None
         self._app.call_from_thread(self._set_mouth, band)
 
-    def _set_mouth(self, band: Any) -> None:
+    def _set_mouth(self, band: MouthBand | None) -> None:
         self.busy = ""
         self.mouth = band
 
@@ -317,7 +323,7 @@ class MainScreen(EditorState):
             self._regenerate(stale)
 
     @work(thread=True, exclusive=True, group="generate")
-    def _regenerate(self, tracks: list) -> None:
+    def _regenerate(self, tracks: list[Track]) -> None:
         from animatronic.render import frame_times
 
         t = frame_times(self.duration, self.show.rate)
@@ -332,7 +338,7 @@ class MainScreen(EditorState):
             values, error = {}, f"{type(exc).__name__}: {exc}"
         self._app.call_from_thread(self._set_generated, tracks, values, error)
 
-    def _set_generated(self, tracks: list, values: dict[str, np.ndarray], error: str | None) -> None:
+    def _set_generated(self, tracks: list[Track], values: dict[str, np.ndarray], error: str | None) -> None:
         self.set_generated(tracks, values, error)
         if error:
             self.notify(f"generated tracks: {error}", severity="warning")

@@ -24,6 +24,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
+from typing import Literal
 
 from animatronic.errors import UserError
 from animatronic.fileio import atomic_write_text, read_user_text
@@ -35,6 +36,12 @@ __all__ = [
     "recovery_path", "recovery_files", "write_recovery", "read_recovery", "discard_recovery", "Recovery",
     "RecoveryKeeper", "TrackTexts",
 ]
+
+#: The keeper thread's work: an operation and its argument.
+_Op = (
+    tuple[Literal["write"], Show] | tuple[Literal["discard", "adopt"], Path] | tuple[Literal["warm"], list[Track]]
+    | tuple[Literal["drop", "stop"], None]
+)
 
 #: GIL switch interval while a recovery file is serialised (the default is 5 ms).
 _SWITCH_S = 0.0005
@@ -170,7 +177,7 @@ class RecoveryKeeper:
         self.texts = TrackTexts()
         #: The file this session writes to (chosen at the first write), or None.
         self.own: Path | None = None
-        self._q: queue.SimpleQueue[tuple[str, object]] = queue.SimpleQueue()
+        self._q: queue.SimpleQueue[_Op] = queue.SimpleQueue()
         self._idle = threading.Event()
         self._idle.set()
         self._pending = 0
@@ -184,40 +191,40 @@ class RecoveryKeeper:
 
     def write(self, show: Show) -> None:
         """Copy ``show`` (a snapshot: its track list must not change afterwards) to the file."""
-        self._put("write", show)
+        self._put(("write", show))
 
     def drop(self) -> None:
         """Remove this session's own file (after a save, a discard or a clean quit)."""
-        self._put("drop", None)
+        self._put(("drop", None))
 
     def discard(self, path: Path) -> None:
         """Remove a recovery file the user chose to discard."""
-        self._put("discard", path)
+        self._put(("discard", path))
 
     def adopt(self, path: Path) -> None:
         """Make a found file this session's own (its edits were restored): later writes go
         there, and a save removes it."""
-        self._put("adopt", path)
+        self._put(("adopt", path))
 
     def warm(self, tracks: list[Track]) -> None:
         """Serialise tracks ahead of time, so the first write after an edit is quick."""
-        self._put("warm", tracks)
+        self._put(("warm", tracks))
 
     def flush(self, timeout: float | None = 10.0) -> bool:
         """Wait until everything asked so far is done."""
         return self._idle.wait(timeout)
 
     def close(self, timeout: float | None = 10.0) -> None:
-        self._put("stop", None)
+        self._put(("stop", None))
         self._thread.join(timeout)
 
     # -- the thread ----------------------------------------------------------------------------
 
-    def _put(self, op: str, arg: object) -> None:
+    def _put(self, item: _Op) -> None:
         with self._count_lock:
             self._pending += 1
             self._idle.clear()
-        self._q.put((op, arg))
+        self._q.put(item)
 
     def _done(self, n: int) -> None:
         with self._count_lock:
@@ -238,27 +245,27 @@ class RecoveryKeeper:
             # Of consecutive writes only the newest matters.
             ops = [b for i, b in enumerate(batch) if not (b[0] == "write" and i + 1 < len(batch) and batch[i + 1][0] == "write")]
             stop = False
-            for op, arg in ops:
+            for item in ops:  # (indexed, not unpacked: mypy narrows the argument by the operation)
                 try:
-                    if op == "write":
+                    if item[0] == "write":
                         t0 = time.perf_counter()
-                        self._write(arg)  # type: ignore[arg-type]
+                        self._write(item[1])
                         self.write_seconds.append(time.perf_counter() - t0)
-                    elif op == "drop":
+                    elif item[0] == "drop":
                         if self.own is not None:
                             discard_recovery(self.show_path, self.own)
                             self.own = None
-                    elif op == "discard":
-                        discard_recovery(self.show_path, arg)  # type: ignore[arg-type]
-                        if arg == self.own:
+                    elif item[0] == "discard":
+                        discard_recovery(self.show_path, item[1])
+                        if item[1] == self.own:
                             self.own = None
-                    elif op == "adopt":
-                        self.own = arg  # type: ignore[assignment]
-                    elif op == "warm":
+                    elif item[0] == "adopt":
+                        self.own = item[1]
+                    elif item[0] == "warm":
                         with _short_switch():
-                            for tr in arg:  # type: ignore[attr-defined]
+                            for tr in item[1]:
                                 self.texts.text(tr)
-                    elif op == "stop":
+                    elif item[0] == "stop":
                         stop = True
                 except OSError as exc:
                     if self.on_error is not None:

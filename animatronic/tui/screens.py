@@ -10,6 +10,7 @@ from textual.containers import Horizontal, Vertical
 from textual.content import Content
 from textual.screen import ModalScreen
 from textual.widgets import Button, DataTable, Input, Label, OptionList, Select, Static
+from textual.widgets.button import ButtonVariant
 from textual.widgets.option_list import Option
 
 from animatronic.rig import Rig
@@ -45,7 +46,7 @@ class HelpScreen(ModalScreen[None]):
     def compose(self) -> ComposeResult:
         with Vertical():
             yield Static("Keys of the timeline editor  (escape closes; ctrl+p searches every command)", classes="title")
-            table = DataTable(show_cursor=False, zebra_stripes=True)
+            table: DataTable[str] = DataTable(show_cursor=False, zebra_stripes=True)
             table.add_columns("key", "action")
             for k, d in self.rows:
                 table.add_row(k, d)
@@ -64,7 +65,7 @@ class _ChoiceScreen(ModalScreen[str]):
     """A question with a few answers, each a button and a key; dismisses with the answer's id."""
 
     #: ``(keys, id, button label, variant)``; the last one is also the escape answer.
-    CHOICES: tuple[tuple[str, str, str, str], ...] = ()
+    CHOICES: tuple[tuple[str, str, str, ButtonVariant], ...] = ()
 
     def __init__(self, title: str, note: str) -> None:
         super().__init__()
@@ -80,7 +81,7 @@ class _ChoiceScreen(ModalScreen[str]):
                 for keys, cid, label, variant in self.CHOICES:
                     # The key hint in brackets must not be read as markup ("[r]" is a style).
                     hint = "/".join("esc" if k == "escape" else k for k in keys.split(","))
-                    yield Button(Content(f"{label} [{hint}]"), id=cid, variant=variant)  # type: ignore[arg-type]
+                    yield Button(Content(f"{label} [{hint}]"), id=cid, variant=variant)
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         self.dismiss(event.button.id or self.CHOICES[-1][1])

@@ -17,7 +17,7 @@ import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 from rich.segment import Segment
@@ -32,12 +32,16 @@ from textual.strip import Strip
 from animatronic.render import track_values
 from animatronic.show.model import Track
 from animatronic.tui.draw import KeyCurve, braille_rows, dot_lines, format_time, grid_envelope, key_envelope, ruler_text
-from animatronic.tui.edits import display_range
+from animatronic.tui.edits import ShowEditor, display_range
 
 if TYPE_CHECKING:
     from animatronic.tui.state import EditorState
 
 __all__ = ["Timeline", "MouthBand", "GUTTER", "ROW_H", "AUDIO_H", "MIN_TIME_CELLS"]
+
+_T = TypeVar("_T")
+#: A cache entry's key: ``id(track)`` first, then whatever changes its look.
+_Key = tuple[Any, ...]
 
 #: Width of the track names' gutter (cells); narrower in a narrow terminal.
 GUTTER = 20
@@ -135,10 +139,10 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
         super().__init__(id=id)
         self.state = state
         # Per track object (edits replace the tracks they change), as toolong keeps lines.
-        self._arrays: LRUCache[tuple, tuple[Track, KeyCurve]] = LRUCache(64)
-        self._rows: LRUCache[tuple, tuple[Track, list[Strip]]] = LRUCache(64)
-        self._full: LRUCache[tuple, tuple[Track, np.ndarray]] = LRUCache(32)
-        self._fixed: dict[str, tuple[tuple, list[Strip]]] = {}
+        self._arrays: LRUCache[_Key, tuple[Track, KeyCurve]] = LRUCache(64)
+        self._rows: LRUCache[_Key, tuple[Track, list[Strip]]] = LRUCache(64)
+        self._full: LRUCache[_Key, tuple[Track, np.ndarray]] = LRUCache(32)
+        self._fixed: dict[str, tuple[_Key, list[Strip]]] = {}
         self._drag: dict[str, Any] | None = None
         self._drag_serial = 0
         self._scrub = False
@@ -149,7 +153,7 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
     # -- geometry ---------------------------------------------------------------------------
 
     @property
-    def editor(self):  # noqa: ANN201 - the ShowEditor
+    def editor(self) -> ShowEditor:
         return self.state.editor
 
     @property
@@ -298,7 +302,7 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
 
     # -- data per track -------------------------------------------------------------------------
 
-    def _cached(self, cache: LRUCache, key: tuple, tr: Track, make: Callable[[], Any]) -> Any:
+    def _cached(self, cache: LRUCache[_Key, tuple[Track, _T]], key: _Key, tr: Track, make: Callable[[], _T]) -> _T:
         """``make()`` once per key; the key starts with ``id(tr)``, so the entry also holds
         ``tr`` (an id can be reused once a track is gone). ``LRUCache.set`` keeps an entry
         that exists, so a stale one is discarded first."""
@@ -512,7 +516,8 @@ class Timeline(ScrollView, can_focus=True, inherit_bindings=False):
             if b - a <= w // 2:
                 idx = np.arange(a, b)
             else:
-                idx = np.array(sorted(i for i in ({s.key} | picked) - {None} if a <= i < b), int) if selected else np.array([], int)
+                shown = picked if s.key is None else picked | {s.key}
+                idx = np.array(sorted(i for i in shown if a <= i < b), int) if selected else np.array([], int)
             if len(idx):
                 cells = np.floor(tk[idx] * self.cps + 1e-9).astype(int) - self.x0
                 lines = dot_lines(kv[idx], vmin, vmax, ROW_H)
