@@ -25,8 +25,10 @@ MAX_DURATION_S = 4 * 3600.0
 MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 1000.0
 #: Frames one render may hold: 4 hours at 100 Hz (a 1000 Hz show may last 24 minutes).
 MAX_FRAMES = 1_440_001
-#: Largest text file read (show, rig, regions, phoneme labels): 32 MiB.
-MAX_FILE_BYTES = 32 * 1024 * 1024
+#: Largest text file read (show, rig, regions, phoneme labels): 8 MiB. A 4-hour show with
+#: a key per second on nine tracks is about 6 MB; Python's TOML parser reads ~1 MB/s on a
+#: busy Pi-class core, so a bigger file would look like a hang.
+MAX_FILE_BYTES = 8 * 1024 * 1024
 #: Deepest nesting of arrays and tables in a TOML file (a show's deepest is 4).
 MAX_NESTING = 16
 #: Longest string value (a title, a name, a path) in a TOML file.
@@ -44,7 +46,7 @@ MAX_DELAY_MS = 10_000.0
 #: Random seeds (numpy's generators take 0 .. 2**32 - 1 for a plain integer seed).
 MAX_SEED = 2**32 - 1
 #: Keyframes in one track, and tracks in one show.
-MAX_KEYS = 1_000_000
+MAX_KEYS = 500_000
 MAX_TRACKS = 1000
 #: Strings and controls of a rig (every frame holds a value per string).
 MAX_RIG_STRINGS = 64

@@ -146,30 +146,28 @@ def check_limits(r: "Reader", data: Mapping[str, Any]) -> None:
     strings longer than ``MAX_STRING_CHARS``. Iterative, so depth cannot overflow it."""
     from animatronic.limits import MAX_NESTING, MAX_NUMBER, MAX_STRING_CHARS
 
+    # Only containers carry their key path; a leaf's path is made when it fails.
     todo: list[tuple[KeyPath, Any]] = [((), data)]
     while todo:
         path, v = todo.pop()
-        if isinstance(v, Mapping) or isinstance(v, list):
-            if len(path) > MAX_NESTING:
-                raise r.error(path, f"nested too deeply (the limit is {MAX_NESTING} levels)")
-            items = v.items() if isinstance(v, Mapping) else enumerate(v)
-            for k, x in items:
-                if isinstance(x, (Mapping, list)) or isinstance(x, (int, float, str)):
-                    todo.append((path + (k,), x))
-        elif isinstance(v, bool):
-            continue
-        elif isinstance(v, int):
-            if abs(v) > MAX_NUMBER:
-                raise r.error(path, f"number {_short_int(v)} is larger than the limit {MAX_NUMBER:g}")
-        elif isinstance(v, float):
-            if math.isfinite(v) and abs(v) > MAX_NUMBER:
-                raise r.error(path, f"number {v!r} is larger than the limit {MAX_NUMBER:g}")
-        elif isinstance(v, str):
-            if len(v) > MAX_STRING_CHARS:
-                raise r.error(path, f"string of {len(v)} characters is longer than the limit of {MAX_STRING_CHARS}")
-        last = path[-1] if path else None
-        if isinstance(last, str) and len(last) > MAX_STRING_CHARS:
-            raise r.error(path[:-1], f"a key of {len(last)} characters is longer than the limit of {MAX_STRING_CHARS}")
+        if len(path) > MAX_NESTING:
+            raise r.error(path, f"nested too deeply (the limit is {MAX_NESTING} levels)")
+        items = v.items() if isinstance(v, Mapping) else enumerate(v)
+        for k, x in items:
+            t = type(x)
+            if t is float:
+                if abs(x) > MAX_NUMBER and math.isfinite(x):
+                    raise r.error(path + (k,), f"number {x!r} is larger than the limit {MAX_NUMBER:g}")
+            elif t is int:
+                if abs(x) > MAX_NUMBER:
+                    raise r.error(path + (k,), f"number {_short_int(x)} is larger than the limit {MAX_NUMBER:g}")
+            elif t is str:
+                if len(x) > MAX_STRING_CHARS:
+                    raise r.error(path + (k,), f"string of {len(x)} characters is longer than the limit of {MAX_STRING_CHARS}")
+            elif isinstance(x, (Mapping, list)):
+                todo.append((path + (k,), x))
+            if type(k) is str and len(k) > MAX_STRING_CHARS:
+                raise r.error(path, f"a key of {len(k)} characters is longer than the limit of {MAX_STRING_CHARS}")
 
 
 def _short_int(v: int) -> str:
