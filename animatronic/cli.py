@@ -13,12 +13,17 @@ import argparse
 import importlib
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from types import FrameType
+from typing import Any, NoReturn
 
 from animatronic import __version__
 from animatronic.errors import EXIT_USAGE, Stopped, UserError, one_line
 
 __all__ = ["main", "build_parser", "COMMANDS"]
+
+#: What ``signal.signal`` takes and gives back.
+_Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS: list[str] = ["new", "regen", "features", "edit", "play", "servos", "info", "check", "render", "rig", "simulate", "analyse", "regions"]
@@ -29,7 +34,7 @@ class Parser(argparse.ArgumentParser):
     argument --rate: ... (see 'animatronic render --help')`` and exit status 2.
     Subcommand parsers are of this class too (argparse copies the class)."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         sub = self.prog.removeprefix("animatronic").strip()
         where = f"{sub}: " if sub else ""
         hint = f"animatronic {sub} --help" if sub else "animatronic --help"
@@ -81,7 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         # Output piped into `head` and closed: not an error worth a traceback.
         try:
-            sys.stdout = None  # type: ignore[assignment]
+            sys.stdout = None
         finally:
             return 0
     finally:
@@ -89,7 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(s, h)
 
 
-def _stop_on_signals() -> dict[int, object]:
+def _stop_on_signals() -> dict[signal.Signals, _Handler]:
     """SIGTERM and SIGHUP unwind the command like Ctrl-C (temporary files removed,
     ports closed) instead of killing it on the spot. Commands that drive servos install
     their own handlers on top (rest pose first). A signal that is ignored (``nohup``)
@@ -103,7 +108,7 @@ def _stop_on_signals() -> dict[int, object]:
     def stop(signum: int, _frame: object) -> None:
         raise Stopped(signum)
 
-    old: dict[int, object] = {}
+    old: dict[signal.Signals, _Handler] = {}
     for s in (signal.SIGTERM, signal.SIGHUP):
         if signal.getsignal(s) is signal.SIG_DFL:
             old[s] = signal.signal(s, stop)

@@ -180,7 +180,7 @@ class StringSession:
             if st.answered:
                 if st.hardware_error:
                     return st, "hardware"
-                if abs(st.present - target) <= TOLERANCE:
+                if st.present is not None and abs(st.present - target) <= TOLERANCE:  # (answered: it is read)
                     return self._settle(st, on_status), "reached"
             if cancel.is_set():
                 return st, "cancelled"

@@ -28,7 +28,7 @@ import select
 import struct
 import termios
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -209,7 +209,8 @@ class DynamixelBus(ServoBus):
         lt = latency_timer(port)
         self.latency_ms = float(latency_ms if latency_ms is not None else (lt if lt is not None else 2.0))
         self.slack_ms = float(slack_ms if slack_ms is not None else PTY_SLACK_MS if _is_pty(port) else 0.0)
-        self._port: _Port | None = None
+        #: The SDK's port: a :class:`_Port` once opened, or any SDK port attached.
+        self._port: PortHandler | None = None
         self._phs = {1: PacketHandler(1.0), 2: PacketHandler(2.0)}
         self._ph = self._phs[2]
         #: Model number and firmware of each servo seen (ping), which fixes its control table.
@@ -247,7 +248,7 @@ class DynamixelBus(ServoBus):
             raise BusError(f"{self.port}: the adapter cannot run at {self.baud} baud")
         self._port = port
 
-    def attach(self, port: PortHandler, *, now=time.monotonic) -> None:
+    def attach(self, port: PortHandler, *, now: Callable[[], float] = time.monotonic) -> None:
         """Use an SDK port made elsewhere instead of opening :attr:`port`: the virtual bus
         in this process (:class:`~animatronic.servo.sim.loopback.LoopbackPort`, also
         ``servo.simport.SimPort``) on an injected clock; ``now`` is that clock."""
@@ -255,7 +256,7 @@ class DynamixelBus(ServoBus):
             raise BusError(f"cannot open {port.getPortName()}")
         if port.baudrate != self.baud:
             port.setBaudRate(self.baud)
-        self._port = port  # type: ignore[assignment]
+        self._port = port
         self.now = now
 
     @contextlib.contextmanager
@@ -263,7 +264,7 @@ class DynamixelBus(ServoBus):
         """Generous reply timeouts for set-up and scans (see ``_SETUP_LATENCY_MS``)."""
         port = self._port
         saved = getattr(port, "latency_ms", None)
-        if saved is None:
+        if port is None or saved is None:
             yield
             return
         port.latency_ms = max(saved, _SETUP_LATENCY_MS)
@@ -421,15 +422,15 @@ class DynamixelBus(ServoBus):
         if protocol == 1:
             port = self._port
             slack = getattr(port, "slack_ms", None)
-            if slack is not None:
-                port.slack_ms = min(slack, 25.0)  # type: ignore[union-attr]
+            if port is not None and slack is not None:
+                port.slack_ms = min(slack, 25.0)
             try:
                 tries = 1 if ids is None else 2
                 found = {i: (m, 0) for i in (range(253) if ids is None else ids)
                          if (m := self.ping(i, tries=tries, protocol=1)) is not None}
             finally:
-                if slack is not None:
-                    port.slack_ms = slack  # type: ignore[union-attr]
+                if port is not None and slack is not None:
+                    port.slack_ms = slack
         else:
             found = {i: v for i, v in self.ping_all().items() if ids is None or i in ids}
         with self._patient():
@@ -544,7 +545,7 @@ class DynamixelBus(ServoBus):
             try:
                 result = gw.txPacket()
                 if result == COMM_PORT_BUSY:  # a read that ended abnormally left the flag set
-                    self._port.is_using = False
+                    self.sdk[0].is_using = False
                     result = gw.txPacket()
             except _PORT_ERRORS as exc:
                 raise self._gone(exc) from None
@@ -565,7 +566,7 @@ class DynamixelBus(ServoBus):
 
     def _wait(self, deadline: float | None) -> tuple[bool, bool]:
         """Wait for bytes until the reply window or ``deadline`` ends: ``(ready, cut)``."""
-        port = self._port
+        port, _ = self.sdk
         remaining = (port.packet_timeout - port.getTimeSinceStart()) / 1000.0
         cut = False
         if deadline is not None and deadline - self.now() < remaining:
@@ -663,7 +664,7 @@ class DynamixelBus(ServoBus):
         checks, so the parts before a missing servo are kept. Returns whether the read
         says nothing of the servos still missing (cut short by ``deadline``, or a broken
         reply)."""
-        port = self._port
+        port, _ = self.sdk
         buf = bytearray()
         part = length + 4
         head = b"\xff\xff\xfd\x00\xfe"

@@ -399,10 +399,10 @@ def _update_split(
 ) -> str | None:
     head_text, parts = split
     entries = known.get(array_key) if known is not None else None
-    if isinstance(entries, list) and len(entries) == len(parts):
+    if known is not None and isinstance(entries, list) and len(entries) == len(parts):
         # The file's data is known: each part holds one track (split_tracks checked that
         # nothing else lives among them), in order.
-        old_head = {k: v for k, v in known.items() if k != array_key}  # type: ignore[union-attr]
+        old_head = {k: v for k, v in known.items() if k != array_key}
         olds = [{array_key: [e]} for e in entries]
     else:
         try:

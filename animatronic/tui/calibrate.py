@@ -36,7 +36,7 @@ from animatronic.rig import Rig
 from animatronic.servo.bus import BusError, PortGone
 from animatronic.servo.monitor import ServoStatus
 from animatronic.show.model import Channel
-from animatronic.tui.calibrate_view import StringOutcome, SummaryScreen, gauge, load_bar, steps_text
+from animatronic.tui.calibrate_view import Status, StringOutcome, SummaryScreen, gauge, load_bar, steps_text
 
 __all__ = ["CalibrateApp", "CalibrationResult", "StringOutcome"]
 
@@ -182,7 +182,7 @@ class CalibrateApp(App[CalibrationResult]):
     def on_calibrate_app_bus_done(self, message: "CalibrateApp.BusDone") -> None:
         message.run()
 
-    def _done(self, f: Future, then: Callable[[Any], None] | None, on_error: Callable[[BaseException], None] | None) -> None:
+    def _done(self, f: Future[Any], then: Callable[[Any], None] | None, on_error: Callable[[BaseException], None] | None) -> None:
         self._inflight -= 1
         exc = f.exception()
         if exc is None:
@@ -244,7 +244,9 @@ class CalibrateApp(App[CalibrationResult]):
             note = f"servo {ch.id}: {exc}; skipped"
             self.outcomes.append(StringOutcome(ch.string, ch.id, "skipped", str(exc)))
             # It may have been half set up: put it back as it was.
-            self._bus(lambda s=self.session: s.finish(None), lambda _: None, lambda _e: None)
+            session = self.session
+            if session is not None:
+                self._bus(lambda: session.finish(None), lambda _: None, lambda _e: None)
         else:
             self._end("fault", f"{type(exc).__name__}: {exc}; the show was not changed")
             return
@@ -262,7 +264,7 @@ class CalibrateApp(App[CalibrationResult]):
         self.message = f"string {ch.string}: {exc}; left as it was"
         self._start(self.index + 1)
 
-    def _finish(self, status: str, new: Channel | None) -> None:
+    def _finish(self, status: Status, new: Channel | None) -> None:
         """Rest the servo (new zero, or where it was found) and go to the next string."""
         ch = self.channel
         self._cancel.set()
@@ -273,7 +275,7 @@ class CalibrateApp(App[CalibrationResult]):
         def finished(msg: str) -> None:
             if self.phase != "finishing":
                 return
-            self.outcomes.append(StringOutcome(ch.string, ch.id, status, note, new))  # type: ignore[arg-type]
+            self.outcomes.append(StringOutcome(ch.string, ch.id, status, note, new))
             self.message = f"string {ch.string}: {'calibrated' if new else 'left as it was'}; {msg}"
             self._start(self.index + 1)
 
@@ -324,7 +326,7 @@ class CalibrateApp(App[CalibrationResult]):
             self._bus(self.session.status, self._status)
 
     def _status(self, st: ServoStatus) -> None:
-        if not st.answered:
+        if not st.answered or st.present is None or st.goal is None:  # (an answered status has every value)
             return
         self.last = st
         if self.phase not in _HOLDING and self.phase != "sweeping":
@@ -397,7 +399,7 @@ class CalibrateApp(App[CalibrationResult]):
         t.append("torque on " if st.torque else "torque OFF", style="" if st.torque else "bold red")
         t.append("   ")
         t.append_text(load_bar(st, self.session.current_limit if self.session else 0))
-        if self.zero is not None:
+        if self.zero is not None and st.present is not None:
             pull = st.present - self.zero
             t.append(f"\n from taut: {pull:+d} ticks = {abs(pull) / ch.ticks_per_mm_eff():.2f} mm")
         if self.phase in ("sweeping", "finishing", "closing"):
@@ -460,6 +462,8 @@ class CalibrateApp(App[CalibrationResult]):
         if self.phase not in ("max", "ready", "swept") or self.last is None or self.zero is None:
             return
         p = self.last.present
+        if p is None:  # (never: only answered statuses are kept)
+            return
         if abs(p - self.zero) < MIN_SPAN:
             self._say(f"max pull has to be at least {MIN_SPAN} ticks from taut ({self.zero}); jog further first")
             return

@@ -73,8 +73,8 @@ def gauge(width: int, present: int | None, goal: int | None, zero: int | None, m
     put(goal, "○", "cyan")
     put(present, "●", "bold cyan")
     out = Text()
-    for c, s in zip(cells, styles):
-        out.append(c, style=s)
+    for ch, style in zip(cells, styles):
+        out.append(ch, style=style)
     out.append(f"  {lo}..{hi}", style="dim")
     return out
 
@@ -110,10 +110,10 @@ def steps_text(phase: str, zero: int | None, max_pull: int | None, swept: str | 
         (done_taut, phase == "taut",
          f"taut at {zero}" if done_taut else "jog (←/→ fine, ↑/↓ coarse, g types a position) until the string is just taut, then t"),
         (done_max, phase == "max",
-         _max_text(zero, max_pull, tpm, travel_mm, channel.string) if done_max and zero is not None
+         _max_text(zero, max_pull, tpm, travel_mm, channel.string) if max_pull is not None and zero is not None
          else "jog on the way that pulls, as far as the figure may go without binding, then m"),
         (done_sweep, phase in ("ready", "sweeping"),
-         swept if done_sweep else "s sweeps taut → max → taut: watch the figure move through its whole range"),
+         swept if swept is not None else "s sweeps taut → max → taut: watch the figure move through its whole range"),
         (False, phase == "swept", f"enter keeps these values for string {channel.string}; esc leaves it as it was"),
     ]
     out = Text()
@@ -161,7 +161,7 @@ class SummaryScreen(ModalScreen[str]):
         with Vertical():
             title = f"Write {n} calibrated string{'s' * (n != 1)} into {self.show_name}?" if n else f"No string was calibrated; {self.show_name} stays as it is."
             yield Static(title, classes="title")
-            table = DataTable(show_cursor=False, zebra_stripes=True)
+            table: DataTable[str] = DataTable(show_cursor=False, zebra_stripes=True)
             table.add_columns("string", "servo", "was: zero dir min..max", "now", "")
             for o in self.outcomes:
                 c = self.old.get(o.string)

@@ -300,31 +300,23 @@ class SimServer:
         if len(p.params) < 5:
             return
         addr, n = struct.unpack_from("<HH", p.params)
-        fast = p.inst == INST["fast_sync_read"]
-        parts = []
-        for dxl_id in p.params[4:]:
-            s = self._online(dxl_id)
-            if s is None:
-                continue
-            s.touch(t)
-            err, data = s.read(addr, n, t)
-            if fast:
-                parts.append((s, err, data))
-            else:
-                self._status(s, err, data, "read", 2, t)
-        if fast:
-            self._fast_status(parts, [n] * (len(p.params) - 4), t)
+        self._read_each([(dxl_id, addr, n) for dxl_id in p.params[4:]], 2, p.inst == INST["fast_sync_read"], t)
 
     def _bulk_read(self, p: Packet, targets: list[SimServo], t: float) -> None:
-        fast = p.protocol == 2 and p.inst == INST["fast_bulk_read"]
+        entries: list[tuple[int, int, int]]
         if p.protocol == 2:
             entries = [struct.unpack_from("<BHH", p.params, o) for o in range(0, len(p.params) - 4, 5)]
         else:  # 1.0: 0x00, then (length, id, address) per servo
             prm = p.params[1:]
             entries = [(prm[o + 1], prm[o + 2], prm[o]) for o in range(0, len(prm) - 2, 3)]
+        self._read_each(entries, p.protocol, p.protocol == 2 and p.inst == INST["fast_bulk_read"], t)
+
+    def _read_each(self, entries: list[tuple[int, int, int]], protocol: int, fast: bool, t: float) -> None:
+        """A Sync or Bulk Read: each servo of ``entries`` (``(id, address, length)``) that is
+        online answers with its own status packet in turn, or (``fast``) its part of one."""
         parts = []
         for dxl_id, addr, n in entries:
-            s = self._online(dxl_id, p.protocol)
+            s = self._online(dxl_id, protocol)
             if s is None:
                 continue
             s.touch(t)
@@ -332,7 +324,7 @@ class SimServer:
             if fast:
                 parts.append((s, err, data))
             else:
-                self._status(s, err, data, "read", p.protocol, t)
+                self._status(s, err, data, "read", protocol, t)
         if fast:
             self._fast_status(parts, [n for _, _, n in entries], t)
 
