@@ -7,6 +7,10 @@ Stops stress-ng when done (or interrupted).
 
     .venv/bin/python bench/stress.py                         # 20 × the default suite beside stress-ng --cpu 4
     .venv/bin/python bench/stress.py --runs 20 -- tests/test_player_core.py tests/test_fseq.py
+    .venv/bin/python bench/stress.py --runs 10 -- -m realtime   # only the real-clock tests
+
+First it measures the round trip of a ping to the virtual bus on its pseudo-terminal
+(``--pings``), the figure the pseudo-terminal reply slack (``PTY_SLACK_MS``) comes from.
 """
 
 from __future__ import annotations
@@ -27,11 +31,39 @@ def load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
+def pty_latency(n: int) -> str:
+    """Round trips of a ping to the virtual bus on its pseudo-terminal, n times: the figure
+    behind ``PTY_SLACK_MS`` (the bus answers when the OS runs its process)."""
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT))
+    from animatronic.servo.protocol import make_packet
+    from animatronic.servo.sim import VirtualBus
+    from dynamixel_sdk import PortHandler
+
+    with VirtualBus({1: 1200}) as vb:
+        port = PortHandler(vb.port)
+        port.openPort()
+        ping, ms = make_packet(1, 0x01, b""), []
+        for _ in range(n):
+            t0, got = time.monotonic(), b""
+            port.ser.write(ping)
+            while len(got) < 14 and time.monotonic() - t0 < 5.0:
+                got += port.ser.read(64)
+            ms.append((time.monotonic() - t0) * 1e3)
+            time.sleep(0.01)
+        port.closePort()
+    r = np.array(ms)
+    return (f"pty ping round trip ({n}): median {np.median(r):.2f} ms, p99 {np.percentile(r, 99):.1f} ms, "
+            f"max {r.max():.1f} ms; over the SDK's 34 ms: {np.mean(r > 34) * 100:.1f} %")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--cpu", type=int, default=4, help="stress-ng --cpu workers (0: none)")
     ap.add_argument("--stop-on-fail", action="store_true")
+    ap.add_argument("--pings", type=int, default=1000, help="pty round trips measured first (0: none)")
     ap.add_argument("pytest_args", nargs="*")
     args = ap.parse_args()
     hog = None
@@ -45,6 +77,8 @@ def main() -> int:
     passed_runs, failures, durations = 0, {}, []
     try:
         time.sleep(5 if hog else 0)  # let the hog reach full load
+        if args.pings:
+            print(pty_latency(args.pings) + f"; load {load()}", flush=True)
         for i in range(1, args.runs + 1):
             t0 = time.monotonic()
             r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args.pytest_args],

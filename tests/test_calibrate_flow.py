@@ -19,7 +19,7 @@ from animatronic.render import channels_for
 from animatronic.servo.sim import SimString
 from animatronic.servo.simbus import SimBus
 from animatronic.show.file import loads_show
-from animatronic.tui.calibrate import CalibrateApp
+from animatronic.tui.calibrate import _STALL_S, CalibrateApp
 
 SIZE = (110, 30)
 
@@ -225,7 +225,11 @@ async def test_ctrl_c_leaves_the_show_unchanged_and_the_servo_at_rest(show_path,
 
 @aio
 async def test_a_stall_past_the_bind_is_reported_and_an_overload_recovered(show_path):
-    figure = {5: SimString(taut=2148, bind=2250, overload_s=0.9)}
+    # The screen calls a stall when two polls (10 Hz) _STALL_S apart find the horn where it
+    # was; the servo has to hold out that long first. A loaded machine can hold the polls
+    # up for a second or more (the stall message was missed beside stress-ng with 0.9 s),
+    # so the overload comes 3 s after the stall: a slow poll, not a lost message.
+    figure = {5: SimString(taut=2148, bind=2250, overload_s=_STALL_S + 2.7)}
     show, text, bus, app = open_flow(show_path, ["e"], servos={5: 2048}, figure=figure)
     try:
         async with app.run_test(size=SIZE) as pilot:

@@ -24,6 +24,7 @@ import pytest
 
 from animatronic.cli import main
 from animatronic.servo.sim import VirtualBus
+from ptyhelp import sdk_port
 from playhelp import IDS, REST, find_block, render_ticks, write_show
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -219,7 +220,7 @@ def test_servos_scan_missing_port(tmp_path, capsys):
 
 @pytest.mark.realtime
 def test_servos_sim_serves_a_bus_until_interrupted():
-    from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
+    from dynamixel_sdk import COMM_SUCCESS
 
     proc = subprocess.Popen(
         [sys.executable, "-m", "animatronic", "servos", "sim", "--ids", "1-3", "--model", "XM430-W350", "--once"],
@@ -229,9 +230,8 @@ def test_servos_sim_serves_a_bus_until_interrupted():
         line = proc.stdout.readline()
         assert line.startswith("virtual Dynamixel bus on /dev/pts/")
         path = line.split()[4].rstrip(":")
-        port = PortHandler(path)
-        port.openPort()
-        assert PacketHandler(2.0).ping(port, 3)[:2] == (1020, COMM_SUCCESS)
+        port, ph = sdk_port(path)
+        assert ph.ping(port, 3)[:2] == (1020, COMM_SUCCESS)
         port.closePort()
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=10)

@@ -10,13 +10,14 @@ import time
 
 import numpy as np
 import pytest
-from dynamixel_sdk import COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncWrite, PacketHandler, PortHandler
+from dynamixel_sdk import COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncWrite
 
 from animatronic.servo import controltable as ct
 from animatronic.servo.bus import ServoChannel
 from animatronic.servo.dynamixel import DynamixelBus
 from animatronic.servo.protocol import crc16, make_packet
 from animatronic.servo.sim import VirtualBus
+from ptyhelp import sdk_port
 
 pytestmark = pytest.mark.realtime
 
@@ -29,9 +30,8 @@ def vb():
 
 @pytest.fixture
 def sdk(vb):
-    port = PortHandler(vb.port)
-    assert port.openPort()
-    yield port, PacketHandler(2.0)
+    port, ph = sdk_port(vb.port)
+    yield port, ph
     port.closePort()
 
 
@@ -114,10 +114,9 @@ def test_missing_serial_port_is_a_clear_user_error(tmp_path):
 
 def test_virtual_bus_in_a_thread_speaks_the_same(tmp_path):
     with VirtualBus([5], process=False) as vb:
-        port = PortHandler(vb.port)
-        port.openPort()
+        port, ph = sdk_port(vb.port)
         try:
-            assert PacketHandler(2.0).ping(port, 5)[:2] == (1200, COMM_SUCCESS)
+            assert ph.ping(port, 5)[:2] == (1200, COMM_SUCCESS)
         finally:
             port.closePort()
         assert os.path.exists(vb.port)

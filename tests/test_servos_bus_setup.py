@@ -5,10 +5,11 @@ while torque is on, the string and stall model: test_servo_client.py, test_servo
 from __future__ import annotations
 
 import pytest
-from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
+from dynamixel_sdk import COMM_SUCCESS, PacketHandler
 
 from animatronic.cli import main
 from animatronic.servo.sim import VirtualBus
+from ptyhelp import sdk_port
 
 
 @pytest.fixture
@@ -17,18 +18,12 @@ def vb():
         yield bus
 
 
-def _sdk(path: str, baud: int):
-    port = PortHandler(path)
-    assert port.openPort() and port.setBaudRate(baud)
-    return port, PacketHandler(2.0)
-
-
 # -- the virtual bus ---------------------------------------------------------------------------
 
 
 @pytest.mark.realtime
 def test_servos_hear_only_their_own_line_rate(vb):
-    port, ph = _sdk(vb.port, 57_600)
+    port, ph = sdk_port(vb.port, 57_600)
     assert ph.ping(port, 1)[1] != COMM_SUCCESS  # servos at 1 Mbps do not hear 57 600 baud
     assert port.setBaudRate(1_000_000)
     assert ph.ping(port, 1)[:2] == (1200, COMM_SUCCESS)
@@ -188,7 +183,7 @@ def test_servos_sim_serves_protocol_1_servos():
     try:
         line = proc.stdout.readline()
         assert "2 × AX-12A (Protocol 1.0)" in line
-        port, _ = _sdk(line.split()[4].rstrip(":"), 1_000_000)
+        port, _ = sdk_port(line.split()[4].rstrip(":"), 1_000_000)
         assert PacketHandler(1.0).ping(port, 2)[:2] == (12, COMM_SUCCESS)
         assert PacketHandler(1.0).read2ByteTxRx(port, 1, 36)[:2] == (512, COMM_SUCCESS)
         assert PacketHandler(2.0).ping(port, 1)[1] != COMM_SUCCESS

@@ -59,8 +59,11 @@ _MISSES_TO_REPORT = 3
 _RETRY_S = 2.0
 #: X-series firmware that has Fast Sync Read and Fast Bulk Read.
 FAST_READ_FIRMWARE = 45
-#: Extra reply timeout on a pseudo-terminal (see :class:`DynamixelBus`).
-PTY_SLACK_MS = 100.0
+#: Extra reply timeout on a pseudo-terminal (see :class:`DynamixelBus`). The virtual bus
+#: answers when the OS runs its process: beside ``stress-ng --cpu 4`` on 2 cores (load
+#: 13-20) 5 % of replies took over the SDK's 34 ms and the worst of 2000 took 61 ms
+#: (``bench/stress.py`` measures it first); four times that worst case.
+PTY_SLACK_MS = 250.0
 #: Reply latency allowed while setting up and scanning, where nothing is due on a clock:
 #: a patient wait instead of a "no answer" from a busy machine or a slow adapter.
 _SETUP_LATENCY_MS = 20.0
@@ -428,8 +431,9 @@ class DynamixelBus(ServoBus):
 
         Protocol 2.0: one broadcast ping (``ids`` filters what it found). Protocol 1.0 has
         no broadcast ping: each id of ``ids`` (default 0..252; twice when ``ids`` are
-        given) is pinged with the adapter's own short timeout (on a pseudo-terminal 25 ms
-        more, not the set-up's 100 ms, which would make a sweep of 253 ids take minutes).
+        given: the ids that did not answer once more with the full timeout) is pinged with
+        the adapter's own short timeout (on a pseudo-terminal 25 ms more, not the set-up's
+        :data:`PTY_SLACK_MS`, which would make a sweep of 253 ids take minutes).
         """
         found = self.find(protocol=protocol, ids=ids, progress=progress)
         with self._patient():
@@ -444,21 +448,26 @@ class DynamixelBus(ServoBus):
             return {i: v for i, v in self.ping_all().items() if ids is None or i in ids}
         port = self._port
         slack = getattr(port, "slack_ms", None)
+        todo = list(range(253) if ids is None else ids)
+        found = {}
         if port is not None and slack is not None:
             port.slack_ms = min(slack, 25.0)
         try:
-            tries = 1 if ids is None else 2
-            todo = list(range(253) if ids is None else ids)
-            found = {}
             for k, i in enumerate(todo):
-                if (m := self.ping(i, tries=tries, protocol=1)) is not None:
+                if (m := self.ping(i, protocol=1)) is not None:
                     found[i] = (m, 0)
                 if progress is not None:
                     progress(k + 1, len(todo))
-            return found
         finally:
             if port is not None and slack is not None:
                 port.slack_ms = slack
+        if ids is not None:
+            # The few ids asked for by name get a second, patient ping: a servo (or a busy
+            # machine's virtual bus) that was late once is not reported missing.
+            for i in todo:
+                if i not in found and (m := self.ping(i, protocol=1)) is not None:
+                    found[i] = (m, 0)
+        return found
 
     def _scan(self, found: dict[int, tuple[int, int]]) -> list[ServoInfo]:
         out = []
