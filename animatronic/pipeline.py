@@ -14,7 +14,7 @@ functions of features and parameters). Long analyses report progress through the
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from animatronic.show.file import generator_params, located_error
 from animatronic.show.model import Channel, Show
 
 __all__ = ["show_duration", "audio_warnings", "generated_values", "render_show", "check_show", "RenderResult", "channels_for",
-           "Progress"]
+           "Progress", "apply_leads"]
 
 #: ``progress(seconds_done, seconds_total)`` while the audio is analysed.
 Progress = Callable[[float, float], None]
@@ -193,12 +193,17 @@ class RenderResult:
 
 def render_show(
     show: Show, rig: Rig, *, rate: float | None = None, check_hash: bool = True, progress: Progress | None = None,
-    generated: Mapping[str, np.ndarray] | None = None, duration: float | None = None,
+    generated: Mapping[str, np.ndarray] | None = None, duration: float | None = None, leads: bool = False,
 ) -> RenderResult:
     """Render a loaded show: duration → generators → frames.
 
     Parameters
     ----------
+    leads : bool
+        Apply each channel's ``lead_ms`` (:func:`apply_leads`): what the servos are sent
+        (``render``, ``play``, ``simulate``). Without it the frames are the show's timing
+        as the audio asks for it (``check``, ``info``, the editor's picture, and the
+        reference ``analyse`` measures the motion's lag against).
     progress : callable, optional
         ``progress(seconds_done, seconds_total)`` while the audio is analysed.
     generated : mapping of track name to np.ndarray, optional
@@ -224,7 +229,40 @@ def render_show(
         for tr in show.tracks if tr.last_key_time() > duration + 1e-9
     ]
     warnings = (audio_warnings(show) if check_hash else []) + late + frames.warnings
-    return RenderResult(frames=frames, duration=duration, warnings=warnings, channels=channels_for(show, rig))
+    channels = channels_for(show, rig)
+    if leads:
+        frames = apply_leads(frames, channels)
+    return RenderResult(frames=frames, duration=duration, warnings=warnings, channels=channels)
+
+
+def apply_leads(frames: Frames, channels: list[Channel]) -> Frames:
+    """The frames with each string moved ``lead_ms`` earlier (a negative lead: later).
+
+    Frame ``i`` of string ``s`` gets the pull the show has at ``t[i] + lead_s``, linearly
+    interpolated between frames (a lead need not be a whole number of frames); before
+    the first frame and after the last the pull holds. This comes on top of the bus's
+    lead, which ``play`` applies to all strings by sending every frame early.
+
+    Parameters
+    ----------
+    frames : Frames
+    channels : list of Channel
+        The channel of each string (:func:`channels_for`); strings without one keep their
+        timing.
+
+    Returns
+    -------
+    Frames
+        A new object (the input is not changed) when any lead is non-zero, else ``frames``.
+    """
+    lead = {ch.string: ch.lead_ms / 1000.0 for ch in channels if ch.lead_ms}
+    if not lead or len(frames) == 0:
+        return frames
+    pulls = frames.pulls.copy()
+    for j, sid in enumerate(frames.strings):
+        if sid in lead:
+            pulls[:, j] = np.interp(frames.t + lead[sid], frames.t, frames.pulls[:, j])
+    return replace(frames, pulls=pulls)
 
 
 def check_show(

@@ -130,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         log_path = check_output_path(args.log, protect=protect)
     from animatronic.commands.progress import render_with_progress
 
-    result = render_with_progress(show, rig, rate=args.rate)
+    result = render_with_progress(show, rig, rate=args.rate, leads=True)
     check_span(args.start, args.end, result.duration, file=args.show)
     at = args.start or 0.0
     lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0

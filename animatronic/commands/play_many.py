@@ -28,7 +28,7 @@ def run_many(args: argparse.Namespace) -> int:
     figures = []
     for path in paths:
         show, rig = load_show(path)
-        result = render_show(show, rig, rate=args.rate)
+        result = render_show(show, rig, rate=args.rate, leads=True)
         figures.append((path, show, rig, result))
     first = figures[0][1]
     transport = open_transport(args, first, err)

@@ -45,7 +45,7 @@ class Figure:
 
         args = self.args
         show, rig = load_show(path)
-        result = render_show(show, rig, rate=args.rate)
+        result = render_show(show, rig, rate=args.rate, leads=True)
         transport = open_transport(args, show, self.err)
         channels = channels_for(show, rig)
         bus = self.bus

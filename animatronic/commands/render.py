@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     fmt = args.format or ("fseq" if str(args.output).lower().endswith(".fseq") else "csv")
     if fmt == "fseq":
         return _run_fseq(args, show, rig, None if to_stdout else out)
-    result = render_with_progress(show, rig, rate=args.rate)
+    result = render_with_progress(show, rig, rate=args.rate, leads=True)
     check_span(args.start, args.end, result.duration, file=args.show)
     args.units = args.units or "mm"
     frames, values, unit_warnings = result.in_units(args.units, start=args.start, end=args.end)
@@ -105,7 +105,7 @@ def _run_fseq(args: argparse.Namespace, show, rig, out: Path | None) -> int:
         raise UserError(f"--start-channel must be 1..16777215, got {args.start_channel}", where="--start-channel")
     rate = float(args.rate or show.rate)
     step = step_ms_for(rate)
-    result = render_with_progress(show, rig, rate=rate)
+    result = render_with_progress(show, rig, rate=rate, leads=True)
     check_span(args.start, args.end, result.duration, file=args.show)
     frames, values, unit_warnings = result.in_units(units, start=args.start, end=args.end)  # type: ignore[arg-type]  # checked above
     channels = result.channels

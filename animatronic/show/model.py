@@ -15,7 +15,7 @@ from typing import Any, Literal, TypeGuard, get_args
 
 import numpy as np
 
-from animatronic.limits import MAX_DURATION_S, MAX_RATE_HZ, MIN_RATE_HZ
+from animatronic.limits import MAX_DURATION_S, MAX_LEAD_MS, MAX_RATE_HZ, MIN_RATE_HZ
 from animatronic.show.schema import key
 
 __all__ = [
@@ -148,6 +148,8 @@ class Channel:
     min_us: float = key(500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby servo: shortest pulse")
     max_us: float = key(2500.0, kind="number", lo=0, hi=4000, unit="µs", help="hobby servo: longest pulse")
     max_speed_mm_s: float | None = key(None, kind="number", lo=0, lo_open=True, unit="mm/s", help="speed limit on top of the rig's")
+    lead_ms: float = key(0.0, kind="number", lo=-MAX_LEAD_MS, hi=MAX_LEAD_MS, unit="ms",
+                         help="this string's frames this much earlier, on top of `bus.lead_ms` (render, play, simulate; `tune` sets it from a video)")
     protocol: int = key(2, kind="int", choices=("2", "1"), help="Dynamixel protocol: 2 (X-series) or 1 (AX-12A/18A, MX with 1.0 firmware); one port may mix them")
     model: str | None = key(None, kind="string", write="set", choices=tuple(SERVO_MODELS),
                             help="servo model expected at this id (checked at start; an AX has 1024 positions over 300°)")
@@ -182,7 +184,7 @@ class Bus:
     port: str = key("sim", kind="string", write="always", help="default port for `play` (`sim`, a serial port, `maestro:PATH`)")
     baud: int = key(1_000_000, kind="int", lo=9600, hi=4_500_000, write="always",
                     help="baud rate: 9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000 or 4500000")
-    lead_ms: float = key(0.0, kind="number", lo=-1000, hi=1000, write="always", unit="ms", help="servo frames this much ahead of the audio")
+    lead_ms: float = key(0.0, kind="number", lo=-MAX_LEAD_MS, hi=MAX_LEAD_MS, write="always", unit="ms", help="servo frames this much ahead of the audio")
 
 
 @dataclass

@@ -173,7 +173,7 @@ class EditorApp(App[None]):
 
         assert self.bus is not None  # the transport asks for frames only to play on a bus
         show = self.state.playback_show()
-        frames = render_show(show, self.editor.rig).frames
+        frames = render_show(show, self.editor.rig, leads=True).frames
         return bus_frames(show, self.editor.rig, frames, self.bus.units)
 
     def on_unmount(self) -> None:
