@@ -29,7 +29,7 @@ Fig. 16 for a render, with the strings that drive them.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,7 +40,7 @@ from animatronic.analysis.regions import Box, Region, Regions
 from animatronic.errors import UserError
 from animatronic.render import Frames
 
-__all__ = ["HeadView", "HEAD_STRINGS", "head_regions", "pose_at", "simulate_video", "SimulateResult"]
+__all__ = ["HeadView", "HEAD_STRINGS", "head_regions", "pose_at", "string_delays", "simulate_video", "SimulateResult"]
 
 #: Strings the drawing understands (the head rig's).
 HEAD_STRINGS: tuple[str, ...] = tuple("abcdefghi")
@@ -294,12 +294,30 @@ def pose_at(frames: Frames, t: np.ndarray) -> np.ndarray:
 
     Times before the first frame hold the first pose (the rest pose, for a delay).
 
+    Parameters
+    ----------
+    frames : Frames
+    t : np.ndarray, shape=(n,) or (n, n_strings)
+        One time per frame, or one per frame and string (a delay per string).
+
     Returns
     -------
-    np.ndarray, shape=(len(t), n_strings)
+    np.ndarray, shape=(n, n_strings)
     """
     t = np.asarray(t, dtype=float)
-    return np.stack([np.interp(t, frames.t, frames.pulls[:, j]) for j in range(frames.pulls.shape[1])], axis=1)
+    k = frames.pulls.shape[1]
+    if t.ndim == 1:
+        return np.stack([np.interp(t, frames.t, frames.pulls[:, j]) for j in range(k)], axis=1)
+    return np.stack([np.interp(t[:, j], frames.t, frames.pulls[:, j]) for j in range(k)], axis=1)
+
+
+def string_delays(delay_ms: float | Mapping[str, float], strings: list[str]) -> np.ndarray:
+    """The delay (ms) of each of ``strings``: one for all, or a mapping per string whose
+    ``"*"`` entry (default 0) covers the strings it leaves out."""
+    if isinstance(delay_ms, Mapping):
+        rest = float(delay_ms.get("*", 0.0))
+        return np.array([float(delay_ms.get(sid, rest)) for sid in strings])
+    return np.full(len(strings), float(delay_ms))
 
 
 def simulate_video(
@@ -309,7 +327,8 @@ def simulate_video(
     duration: float,
     fps: float = 30.0,
     size: tuple[int, int] = (640, 480),
-    delay_ms: float = 0.0,
+    delay_ms: float | Mapping[str, float] = 0.0,
+    lead_ms: float = 0.0,
     gain: float = 1.0,
     shake_px: float = 0.0,
     seed: int = 0,
@@ -327,9 +346,14 @@ def simulate_video(
         ``.mp4`` (mp4v), ``.avi`` (MJPG) or ``.mkv`` (FFV1, lossless).
     duration : float
         Seconds of show to draw; frames ``0 .. floor(duration × fps)``.
-    delay_ms : float
+    delay_ms : float or mapping of str to float
         The motion trails the show by this much: frame k shows the pose at
-        ``k / fps − delay``.
+        ``k / fps − delay``. A mapping gives a delay per string (a slow servo, a stretchy
+        string); strings it leaves out get its ``"*"`` entry, else 0.
+    lead_ms : float
+        The bus's lead (``bus.lead_ms``): ``play`` sends every frame this much early, so
+        the simulated robot gets it early too (frame k shows ``k / fps − delay + lead``).
+        Per-string leads are in ``frames`` already (``render_show(..., leads=True)``).
     gain : float
         Motion exaggeration (1: true scale for a 150 mm head).
     shake_px : float
@@ -350,14 +374,15 @@ def simulate_video(
         )
     view = HeadView(size[0], size[1], gain=gain, seed=seed)
     n = int(np.floor(duration * fps + 1e-9)) + 1
-    times = np.arange(n) / fps - delay_ms / 1000.0
-    rng = np.random.default_rng(seed + 1)
     ids = frames.strings
+    delays = string_delays(delay_ms, ids)
+    base = np.arange(n) / fps + lead_ms / 1000.0
+    rng = np.random.default_rng(seed + 1)
 
     def write_all(path: Path) -> None:
         with video_writer(path, fps=fps, size=size) as w:
             for k0 in range(0, n, 256):  # pose a block at a time: bounded memory for long shows
-                poses = pose_at(frames, times[k0:k0 + 256])
+                poses = pose_at(frames, base[k0:k0 + 256, None] - delays[None, :] / 1000.0)
                 for j, row in enumerate(poses):
                     img = view.frame(dict(zip(ids, row)))
                     if shake_px > 0:

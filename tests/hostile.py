@@ -457,7 +457,7 @@ def _cli_numbers(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]
         ("render", ["render", ok, "-o", str(out / "n.csv")], "--end", ["nan", "-1", "1e308", "-0.5"]),
         ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64"], "--fps", ["1e9", "nan", "inf", "0", "1e-9", BIG]),
         ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64", "--fps", "5"], "--delay-ms",
-         ["nan", "inf", "1e12", "-1e12", BIG]),
+         ["nan", "inf", "1e12", "-1e12", BIG, "e=nan", "z=100", "e=1,e=2", "e=", ",", "e=1e12,b=1"]),
         ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64", "--fps", "5"], "--seed", ["-1", BIG, "1.5", "2**40"]),
         ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64", "--fps", "5"], "--gain", ["1e308", "nan", BIG]),
         ("simulate", ["simulate", ok, "-o", str(out / "n.avi"), "--size", "64x64", "--fps", "5"], "--shake", ["1e308", "nan", "1e9"]),

@@ -160,3 +160,51 @@ def test_simulate_refuses_a_rig_it_cannot_draw(write_show, tmp_path, capsys):
 def test_bad_size_is_a_usage_error(write_show, tmp_path, size):
     show = _show(write_show, _track("jaw", WOBBLE))
     assert main(["simulate", str(show), "-o", str(tmp_path / "v.mp4"), "--size", size]) == 2
+
+
+FRAME = 1000 / 30  # ms: the lag is measured to within a frame (a 2 s show is short)
+JAW = '[[0.0, 0.0, "smooth"], [0.25, 0.9, "smooth"], [0.45, 0.1, "smooth"], [0.9, 0.7, "smooth"], [1.1, 0.0, "smooth"], [1.6, 1.0, "smooth"], [2.0, 0.0, "smooth"]]'
+BROW = '[[0.0, 0.0, "smooth"], [0.3, 0.8, "smooth"], [0.6, 0.2, "smooth"], [1.3, 0.9, "smooth"], [2.0, 0.0, "smooth"]]'
+
+
+def _lags(video, show, tmp_path) -> dict[str, float]:
+    import json
+
+    out = tmp_path / (video.stem + "_rep")
+    assert main(["analyse", str(video), "--regions", str(video.with_name(video.stem + ".regions.toml")),
+                 "--show", str(show), "-o", str(out), "--no-plots", "-q"]) == 0
+    return json.loads((out / "report.json").read_text())["lag_ms"]
+
+
+def test_a_delay_per_string(write_show, tmp_path):
+    # jaw moves e (mouth M), brow moves a+b (forehead F): each trails by its own delay
+    show = _show(write_show, _track("jaw", JAW) + _track("brow", BROW), duration=2.0)
+    lags = _lags(_simulate(show, tmp_path, "--delay-ms", "e=150,b=80,a=80", name="d.mkv"), show, tmp_path)
+    assert abs(lags["M"] - 150) < FRAME and abs(lags["F"] - 80) < FRAME
+    # a default for the rest, then strings
+    lags = _lags(_simulate(show, tmp_path, "--delay-ms", "50,e=150", name="d2.mkv"), show, tmp_path)
+    assert abs(lags["M"] - 150) < FRAME and abs(lags["F"] - 50) < FRAME
+
+
+def test_the_simulated_robot_gets_the_leads_play_sends(write_show, tmp_path):
+    # bus lead 40 ms and e's own lead 60 ms against a 130 ms delay: the mouth trails by 30,
+    # the forehead (no lead of its own) by 90
+    show = _show(write_show, _track("jaw", JAW) + _track("brow", BROW),
+                 extra="[bus]\nlead_ms = 40.0\n[channels.e]\nid = 5\nlead_ms = 60.0\n")
+    lags = _lags(_simulate(show, tmp_path, "--delay-ms", "130", name="l.mkv"), show, tmp_path)
+    assert abs(lags["M"] - 30) < FRAME and abs(lags["F"] - 90) < FRAME
+
+
+@pytest.mark.parametrize(("value", "expect"), [
+    ("x=5", "'x' is not a string of the head rig"),
+    ("e=5,e=6", "string 'e' is given twice"),
+    ("e=5,100", "a delay for all strings comes first"),
+    ("e=nan", "e: expected"),
+    ("e=1e12", "e: expected"),
+])
+def test_bad_delays_are_one_line(write_show, tmp_path, capsys, value, expect):
+    show = _show(write_show, _track("jaw", WOBBLE))
+    assert main(["simulate", str(show), "-o", str(tmp_path / "v.mkv"), "--delay-ms", value]) == 2
+    err = capsys.readouterr().err
+    assert expect in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "v.mkv").exists()

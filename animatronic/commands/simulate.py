@@ -25,6 +25,10 @@ background box. Left and right are the robot's: LE is on the right of the pictur
 
 --delay-ms makes the motion trail the show (frame k shows the pose at k/fps − delay),
 as a slow servo or a stretchy string would; 'analyse --show' should measure it back.
+One delay for all strings (--delay-ms 120), one per string (--delay-ms e=150,b=80:
+the others 0), or both (--delay-ms 100,e=150: e 150 ms, the others 100). The simulated
+robot is played as 'play' plays it: the show's bus.lead_ms and each channel's lead_ms
+move its frames earlier, so a show tuned by 'animatronic tune' moves on time.
 --audio muxes the show's audio in, which needs an ffmpeg program (the one on PATH, or
 the one the imageio-ffmpeg package bundles); without one the video is written silent.
 
@@ -44,14 +48,55 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+_delay = number(-MAX_DELAY_MS, MAX_DELAY_MS, unit="ms")
+
+
+def delays(text: str) -> float | dict[str, float]:
+    """``--delay-ms``: ``120`` (every string), ``e=150,b=80`` (those strings; the others
+    0) or ``100,e=150`` (a default, then strings); a dict has the default under ``"*"``."""
+    from animatronic.simulate import HEAD_STRINGS
+
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) == 1 and "=" not in parts[0]:
+        return _delay(parts[0])
+    out: dict[str, float] = {}
+    for i, part in enumerate(parts):
+        name, eq, value = part.partition("=")
+        name = name.strip()
+        if not eq:
+            if i != 0:
+                raise argparse.ArgumentTypeError(f"{text!r}: a delay for all strings comes first (such as 100,e=150), got {part!r}")
+            name, value = "*", part
+        elif name not in HEAD_STRINGS:
+            raise argparse.ArgumentTypeError(f"{text!r}: {name!r} is not a string of the head rig (a–i); "
+                                             "expected STRING=MS such as e=150,b=80")
+        if name in out:
+            raise argparse.ArgumentTypeError(f"{text!r}: string {name!r} is given twice")
+        try:
+            out[name] = _delay(value.strip())
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentTypeError(f"{name if name != '*' else 'delay'}: {exc}") from None
+    return out
+
+
+def describe_delays(d: float | dict[str, float]) -> str:
+    """``100 ms`` or ``e 150, b 80 ms`` (for messages and the regions file)."""
+    if not isinstance(d, dict):
+        return f"{d:g} ms"
+    parts = [f"{d['*']:g}"] if "*" in d else []
+    parts += [f"{k} {v:g}" for k, v in d.items() if k != "*"]
+    return ", ".join(parts) + " ms"
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help=HELP, description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_show_argument(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT.mp4", help="video file to write (.mp4, .avi, .mkv)")
     p.add_argument("--fps", type=video_fps, default=30.0, help="frames per second (default: 30)")
     p.add_argument("--size", type=_size, default=(640, 480), metavar="WxH", help="frame size (default: 640x480)")
-    p.add_argument("--delay-ms", type=number(-MAX_DELAY_MS, MAX_DELAY_MS, unit="ms"), default=0.0, metavar="MS",
-                   help="motion trails the show by this many milliseconds (default: 0)")
+    p.add_argument("--delay-ms", type=delays, default=0.0, metavar="MS|S=MS,...",
+                   help="motion trails the show by this many milliseconds: one for all strings, or per string "
+                        "such as e=150,b=80 (default: 0)")
     p.add_argument("--gain", type=number(0, 100, lo_open=True), default=1.0,
                    help="exaggerate the motion (default: 1, true scale for a 150 mm head)")
     p.add_argument("--shake", type=number(0, 100, unit="px"), default=0.0, metavar="PX",
@@ -99,18 +144,19 @@ def run(args: argparse.Namespace) -> int:
 
     from animatronic.commands.progress import render_with_progress
 
-    result = render_with_progress(show, rig)
+    # The robot gets what play sends: each string's lead in the frames, the bus's as a time shift.
+    result = render_with_progress(show, rig, leads=True)
     print_warnings(result.warnings)
     n = int(result.duration * args.fps + 1e-9) + 1
     with progress_bar(f"simulate {out.name}", total=n, quiet=args.quiet) as advance:
         res = simulate_video(
             result.frames, out, duration=result.duration, fps=args.fps, size=args.size, delay_ms=args.delay_ms,
-            gain=args.gain, shake_px=args.shake, seed=args.seed, audio=audio if ffmpeg else None, ffmpeg=ffmpeg,
+            lead_ms=show.bus.lead_ms, gain=args.gain, shake_px=args.shake, seed=args.seed, audio=audio if ffmpeg else None, ffmpeg=ffmpeg,
             on_frame=lambda k, total: advance(1),
         )
     header = (
         f"Face regions of {out.name}, rendered by 'animatronic simulate' from {Path(args.show).name}\n"
-        f"({args.size[0]}x{args.size[1]}, {args.fps:g} fps, delay {args.delay_ms:g} ms). The paper's Fig. 16:\n"
+        f"({args.size[0]}x{args.size[1]}, {args.fps:g} fps, delay {describe_delays(args.delay_ms)}). The paper's Fig. 16:\n"
         "F forehead, LE / RE the robot's left / right eye (LE is on the picture's right),\n"
         "N nose, M mouth (below the lips), C cheek. box = [x, y, width, height] in pixels."
     )
