@@ -26,7 +26,7 @@ __all__ = ["main", "build_parser", "COMMANDS"]
 _Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS: list[str] = ["new", "regen", "features", "edit", "play", "servos", "info", "check", "render", "rig", "simulate", "analyse", "regions"]
+COMMANDS: list[str] = ["new", "regen", "features", "edit", "play", "servos", "info", "check", "render", "rig", "simulate", "analyse", "tune", "regions"]
 
 
 class Parser(argparse.ArgumentParser):

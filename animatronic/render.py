@@ -96,10 +96,11 @@ def track_values(track: Track, t: np.ndarray, generated: np.ndarray | None = Non
         The generator's output on the same grid (ignored for tracks without one).
     """
     tk, vk, ek = track.key_arrays()
-    v = sample_keys(tk, vk, ek, t, track.key_handles())
+    v: np.ndarray = sample_keys(tk, vk, ek, t, track.key_handles())
     if track.generator is not None and generated is not None:
         v = v + generated
-    return track.gain * v
+    out: np.ndarray = track.gain * v
+    return out
 
 
 def channels_for(show: Show, rig: Rig) -> list[Channel]:

@@ -73,6 +73,8 @@ class SimulateResult:
     duration: float
     audio: bool
     regions: Regions
+    #: The drawing's scale: pixels per millimetre of a 150 mm head (``tune --px-per-mm``).
+    px_per_mm: float = 0.0
 
 
 class HeadView:
@@ -405,4 +407,5 @@ def simulate_video(
         muxed = True
     else:
         write_all(Path(out))
-    return SimulateResult(frames=n, fps=fps, size=size, duration=n / fps, audio=muxed, regions=view.regions())
+    return SimulateResult(frames=n, fps=fps, size=size, duration=n / fps, audio=muxed, regions=view.regions(),
+                          px_per_mm=view.head_h / HEAD_MM)

@@ -88,8 +88,10 @@ def _matrix(m: np.ndarray) -> list[list[float | None]]:
     return [[None if not math.isfinite(v) else round(float(v), 6) for v in row] for row in m]
 
 
-def report_dict(a: Analysis, *, component: str = "vy", show: str | None = None) -> dict[str, Any]:
-    """``report.json``: regions, correlation per component, windows, lags, frames, fps."""
+def report_dict(a: Analysis, *, component: str = "vy", show: str | None = None,
+                extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``report.json``: regions, correlation per component, windows, lags, frames, fps
+    (and ``extra`` keys, such as the show's ``leads_ms`` that ``tune`` reads)."""
     t0, t1 = _span(a)
     d: dict[str, Any] = {
         "format": REPORT_FORMAT,
@@ -128,6 +130,8 @@ def report_dict(a: Analysis, *, component: str = "vy", show: str | None = None) 
             }
             for lag in a.lags
         }
+    if extra:
+        d.update(extra)
     if a.notes:
         d["notes"] = a.notes
     return d
@@ -169,7 +173,7 @@ def signals_csv(a: Analysis) -> bytes:
 
 
 def write_outputs(a: Analysis, outdir: Path, *, component: str = "vy", show: str | None = None,
-                  plots: bool = True) -> list[Path]:
+                  plots: bool = True, extra: dict[str, Any] | None = None) -> list[Path]:
     """Write correlation.csv, signals.csv, report.json (and the pictures) into ``outdir``."""
     written = []
     p = outdir / "correlation.csv"
@@ -179,7 +183,7 @@ def write_outputs(a: Analysis, outdir: Path, *, component: str = "vy", show: str
     atomic_write_bytes(p, signals_csv(a))
     written.append(p)
     p = outdir / "report.json"
-    atomic_write_text(p, dumps_json(report_dict(a, component=component, show=show)))
+    atomic_write_text(p, dumps_json(report_dict(a, component=component, show=show, extra=extra)))
     written.append(p)
     if plots:
         from animatronic.analysis.plots import plot_correlation, plot_signals

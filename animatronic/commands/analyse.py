@@ -84,6 +84,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="compute flow on frames shrunk by F (0 < F <= 1), faster for big videos")
     p.add_argument("--keep-camera-motion", action="store_true", help="do not subtract the background's motion")
     p.add_argument("--no-plots", action="store_true", help="skip correlation.png and signals.png")
+    p.add_argument("--tune", action="store_true",
+                   help="with --show: then print what 'animatronic tune SHOW --from OUTDIR' would set (nothing written)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no printed report")
     p.set_defaults(func=run)
 
@@ -102,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
     from animatronic.analysis.video import open_video
 
     out = _outdir(args.output)
+    if args.tune and not args.show:
+        raise UserError("--tune needs --show SHOW: the lags it turns into leads are measured against the show", where="--tune")
     info = open_video(args.video, fps=args.fps)
     if min(info.width, info.height) * args.scale < MIN_FLOW_SIDE:
         raise UserError(f"--scale {args.scale:g} shrinks the {info.width}x{info.height} frames below "
@@ -112,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--window {ws:g}:{we:g} is outside the analysed span")
 
     frames = duration = None
+    extra = None
     if args.show:
         from animatronic.commands.common import print_warnings
         from animatronic.show import load_show
@@ -122,6 +127,9 @@ def run(args: argparse.Namespace) -> int:
         result = render_with_progress(show, rig)
         print_warnings(w for w in result.warnings if w.kind == "hash")
         frames, duration = result.frames, result.duration
+        # The leads the show had (the video was presumably made with them): 'tune' adds the
+        # measured lag to these, so tuning twice from one report does not add it twice.
+        extra = {"leads_ms": {"bus": show.bus.lead_ms, **{ch.string: ch.lead_ms for ch in result.channels}}}
 
     first, last = frame_span(info, args.start, args.end)
     last = info.frame_count - 1 if last is None else min(last, info.frame_count - 1)
@@ -137,8 +145,21 @@ def run(args: argparse.Namespace) -> int:
     if args.scale != 1.0:
         a.notes.append(f"flow computed on frames scaled by {args.scale:g}")
     out.mkdir(exist_ok=True)
-    written = write_outputs(a, out, component=args.component, show=args.show, plots=not args.no_plots)
+    written = write_outputs(a, out, component=args.component, show=args.show, plots=not args.no_plots, extra=extra)
     if not args.quiet:
         print(format_report(a, component=args.component))
         print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
+    if args.tune and not args.quiet:
+        from animatronic.commands.tune import format_plan
+        from animatronic.tune import load_report, plan_tune
+
+        if not any(lag.estimate is not None for lag in a.lags):
+            print("--tune: no region with a string moved with its command: nothing to tune", file=sys.stderr)
+            return 0
+        report, data = load_report(out)
+        plan = plan_tune(show, rig, report, data)
+        print()
+        print(format_plan(plan, args.show))
+        if plan.changes():
+            print(f"to set these leads: animatronic tune {args.show} --from {out} --write", file=sys.stderr)
     return 0

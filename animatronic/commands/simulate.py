@@ -158,11 +158,12 @@ def run(args: argparse.Namespace) -> int:
         f"Face regions of {out.name}, rendered by 'animatronic simulate' from {Path(args.show).name}\n"
         f"({args.size[0]}x{args.size[1]}, {args.fps:g} fps, delay {describe_delays(args.delay_ms)}). The paper's Fig. 16:\n"
         "F forehead, LE / RE the robot's left / right eye (LE is on the picture's right),\n"
-        "N nose, M mouth (below the lips), C cheek. box = [x, y, width, height] in pixels."
+        "N nose, M mouth (below the lips), C cheek. box = [x, y, width, height] in pixels.\n"
+        f"Scale: {res.px_per_mm:.3f} px per mm of the 150 mm head (animatronic tune --px-per-mm)."
     )
     atomic_write_text(regions_path, dumps_regions(res.regions, header=header))
     if not args.quiet:
         sound = ", with audio" if res.audio else ""
         print(f"wrote {out}: {res.frames} frames, {res.size[0]}x{res.size[1]} at {res.fps:g} fps "
-              f"({result.duration:.2f} s{sound}); regions in {regions_path}", file=sys.stderr)
+              f"({result.duration:.2f} s{sound}, {res.px_per_mm:.2f} px/mm); regions in {regions_path}", file=sys.stderr)
     return 0
