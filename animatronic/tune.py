@@ -8,7 +8,8 @@ gives each string
 - a new lead: the lead that was in effect when the video was made (bus + channel, as the
   report records them in ``leads_ms``) plus the measured lag, minus the show's bus lead
   now, so running ``tune`` twice on one report gives the same lead (it never adds the lag
-  twice); only where the measurement holds (|r| ≥ :data:`MIN_R`, not at the search limit);
+  twice); only where the measurement holds (|r| ≥ :data:`MIN_R`, not at the search limit),
+  and only by more than half a frame (a finer change is below what one video can tell);
 - where a scale is known (pixels per millimetre at the face), a gain suggestion: the
   region's travel per millimetre of commanded pull, fitted on the velocities at the
   measured lag, and the gain that would make the face travel what the show commands.
@@ -258,6 +259,10 @@ def plan_tune(show: Show, rig: Rig, report: Path, data: dict[str, Any], *, px_pe
             new = round(was + lag - bus_now)
             if abs(new) > MAX_LEAD_MS:
                 st.reason = f"the lead would be {new:+.0f} ms, beyond ±{MAX_LEAD_MS:g} ms"
+            elif abs(new - lead) <= 500.0 / fps:
+                # Within half a frame of the lead it has: the measurement cannot tell better
+                # (and a region moved by strings without a region of their own leans a little).
+                st.new_lead_ms = lead
             else:
                 st.new_lead_ms = float(new)
         if signals is not None and lag is not None:

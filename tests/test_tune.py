@@ -77,12 +77,21 @@ def test_the_lead_the_video_was_made_with_counts_once(write_show, tmp_path) -> N
     for now in (100.0, 120.0):
         plan = _plan(write_show, tmp_path, {"M": _lag("e", 20.0, 0.99)}, e=now, leads_ms={"bus": 0.0, "e": 100.0})
         assert plan.strings[0].new_lead_ms == 120.0
-    # the bus lead went up by 30 ms since the video: the channel needs 30 ms less
-    plan = _plan(write_show, tmp_path, {"M": _lag("e", 20.0, 0.99)}, bus=30.0, e=100.0, leads_ms={"bus": 0.0, "e": 100.0})
-    assert plan.strings[0].new_lead_ms == 90.0
+    # the bus lead went up by 60 ms since the video: the channel needs 60 ms less
+    plan = _plan(write_show, tmp_path, {"M": _lag("e", 20.0, 0.99)}, bus=60.0, e=100.0, leads_ms={"bus": 0.0, "e": 100.0})
+    assert plan.strings[0].new_lead_ms == 60.0
     # an older report without leads: the show's leads now are taken
     plan = _plan(write_show, tmp_path, {"M": _lag("e", 20.0, 0.99)}, e=100.0)
     assert plan.strings[0].new_lead_ms == 120.0 and any("older report" in n for n in plan.notes)
+
+
+def test_a_residual_within_half_a_frame_is_left_as_it_is(write_show, tmp_path) -> None:
+    # 30 fps: half a frame is 16.7 ms
+    plan = _plan(write_show, tmp_path, {"M": _lag("e", -14.2, 0.99), "F": _lag("b", 17.5, 0.99)}, e=119.0,
+                 leads_ms={"bus": 0.0, "e": 119.0})
+    by = {s.string: s for s in plan.strings}
+    assert by["e"].new_lead_ms == 119.0 and by["b"].new_lead_ms == 18.0
+    assert [s.string for s in plan.changes()] == ["b"]
 
 
 def test_of_several_regions_on_a_string_the_best_measured_counts(write_show, tmp_path) -> None:

@@ -20,7 +20,8 @@ commanded pull (fitted on the velocities at the lag).
 
 Nothing is written without --write; then the show is saved atomically and its comments,
 layout and number style are kept. A string whose lag is not trusted (|r| < 0.8: other
-motion mixes in; at the search limit; no motion) is left alone, and the table says why.
+motion mixes in; at the search limit; no motion) is left alone, and the table says why;
+a lead within half a frame of the new one is kept (one video cannot tell better).
 The new lead is the lead the video was made with (the report records it) plus the lag,
 so running tune twice on one report does not add the lag twice; after a re-recording,
 tune again from the new report to check the residual.
