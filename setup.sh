@@ -2,7 +2,8 @@
 # One-time set-up on a fresh Debian/Ubuntu machine (safe to re-run; a re-run is quick):
 #   - Debian packages: espeak-ng (speech for the tests and the example narration), tmux,
 #     asterisk-core-sounds-en-wav and alsa-utils (recorded human speech for the mouth tests, 18 MB),
-#     libltc11 (reference LTC encoder for the timecode tests);
+#     libltc11 (reference LTC encoder for the timecode tests), ffmpeg (re-encodes test videos as
+#     phones and webcams record them: VFR, rotation tags, H.264/VP9; the product reads through OpenCV);
 #   - a virtual environment in .venv with animatronic and its test tools.
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -10,6 +11,7 @@ cd "$(dirname "$0")"
 need=()
 command -v espeak-ng >/dev/null 2>&1 || need+=(espeak-ng)
 command -v tmux >/dev/null 2>&1 || need+=(tmux)
+command -v ffmpeg >/dev/null 2>&1 || need+=(ffmpeg)
 [ -d /usr/share/asterisk/sounds/en_US_f_Allison ] || need+=(asterisk-core-sounds-en-wav)
 [ -f /usr/share/sounds/alsa/Front_Left.wav ] || need+=(alsa-utils)
 # libltc: its LTC encoder is the reference the tests check our timecode decoder against.

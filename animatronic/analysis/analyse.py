@@ -162,7 +162,7 @@ def analyse(
                     last_frame / info.fps, show_offset, show_name)
     sig = measure_motion(info, regions, method=method, preset=preset, first=first, last=last, scale=scale,
                          remove_camera=remove_camera, on_frame=on_frame)
-    t0, t1 = first / info.fps, (first + sig.frames - 1) / info.fps
+    t0, t1 = float(sig.frame_times[0]), float(sig.frame_times[-1])
     if frames is not None:  # the header may have undercounted: check what was read
         _check_show(frames, float(show_duration if show_duration is not None else frames.t[-1]), regions, info,
                     t1, show_offset, show_name)
@@ -180,16 +180,24 @@ def analyse(
 
     out = Analysis(video=info, regions=regions, signals=sig, tables=tables, windows=wins, method=method,
                    preset=preset, camera_removed=remove_camera)
+    out.notes.extend(sig.notes)
     if frames is not None:
         used = list(dict.fromkeys(r.string for r in regions.regions if r.string))
-        ft = (first + np.arange(sig.frames)) / info.fps + show_offset
-        out.pulls = commanded_pulls(frames, used, ft)
+        out.pulls = commanded_pulls(frames, used, sig.frame_times + show_offset)
+        # Cross-correlation needs evenly spaced rows: a video with a variable frame rate is
+        # resampled to an even grid (motion and command alike), so that a dropped frame
+        # does not shift everything after it by a frame.
+        grid, vel, rate = sig.even()
+        pulls = out.pulls if sig.regular else commanded_pulls(frames, used, grid + show_offset)
         for j, r in enumerate(regions.regions):
             if not r.string:
                 continue
             comp = r.component or component
-            vel = frame_velocity(out.pulls[r.string], info.fps)
-            cmd = np.abs(vel) if comp == "magnitude" else vel
-            est = estimate_lag(cmd, sig.component(comp)[:, j], fps=info.fps, max_lag_ms=max_lag_ms)
+            cmd_v = frame_velocity(pulls[r.string], rate)
+            cmd = np.abs(cmd_v) if comp == "magnitude" else cmd_v
+            obs = {"vx": vel[:, j, 0], "vy": vel[:, j, 1]}.get(comp)
+            if obs is None:
+                obs = np.hypot(vel[:, j, 0], vel[:, j, 1])
+            est = estimate_lag(cmd, obs, fps=rate, max_lag_ms=max_lag_ms)
             out.lags.append(RegionLag(r.name, r.string, comp, est))
     return out

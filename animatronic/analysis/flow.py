@@ -12,14 +12,14 @@ alike.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import cv2
 import numpy as np
 
 from animatronic.analysis.regions import Box, Regions
-from animatronic.analysis.video import VideoInfo, iter_frames
+from animatronic.analysis.video import VideoInfo, frame_times_or_nominal, iter_timed_frames
 from animatronic.errors import UserError
 
 __all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "median_xy", "MotionSignals", "make_flow", "RegionReducer", "measure_motion"]
@@ -153,7 +153,7 @@ class MotionSignals:
     Attributes
     ----------
     t : np.ndarray, shape=(m,)
-        Time of each row in seconds: the midpoint of its two frames, ``(k - ½) / fps``.
+        Time of each row in seconds: the midpoint of its two frames' times.
     vx, vy : np.ndarray, shape=(m, n_regions)
         Velocity in pixels per second (x right, y down), the camera's motion removed.
     camera : np.ndarray, shape=(m, 2)
@@ -161,8 +161,18 @@ class MotionSignals:
     names : list of str
         Region names, the columns.
     fps : float
+        The header's frame rate.
     first_frame : int
         Index of the first frame read.
+    times : np.ndarray, shape=(m + 1,), optional
+        Time of every frame read, seconds after the video's first frame: the container's
+        timestamps (``(first_frame + k) / fps`` when not given).
+    regular : bool
+        The frames are evenly spaced at ``1 / fps`` (to a quarter of a frame); a variable
+        frame rate or dropped frames make it False, and the lag is then measured on a
+        resampled, even grid.
+    notes : list of str
+        What the measurement noticed, for the report.
     """
 
     t: np.ndarray
@@ -172,6 +182,19 @@ class MotionSignals:
     names: list[str]
     fps: float
     first_frame: int = 0
+    times: np.ndarray | None = None
+    regular: bool = True
+    notes: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.times is None:
+            self.times = (self.first_frame + np.arange(len(self.t) + 1)) / self.fps
+
+    @property
+    def frame_times(self) -> np.ndarray:
+        """Time of every frame read (seconds), shape=(m + 1,)."""
+        assert self.times is not None
+        return self.times
 
     def __len__(self) -> int:
         return len(self.t)
@@ -194,6 +217,36 @@ class MotionSignals:
     def window(self, start: float, end: float) -> np.ndarray:
         """Boolean mask of the rows with ``start <= t <= end``."""
         return (self.t >= start) & (self.t <= end)
+
+    def even(self, fps: float | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """Region velocities on an evenly spaced grid of frame times (for cross-correlation).
+
+        Evenly spaced frames come back as they are. Otherwise each region's position (the
+        sum of its displacements) is interpolated to times ``t0 + k / rate`` and
+        differentiated again; ``rate`` is one over the median gap (a phone's nominal rate,
+        which a dropped frame does not change).
+
+        Returns
+        -------
+        grid : np.ndarray, shape=(n,)
+            Frame times of the grid.
+        velocity : np.ndarray, shape=(n − 1, n_regions, 2)
+            ``(vx, vy)`` between consecutive grid times, pixels per second.
+        rate : float
+            Grid frames per second.
+        """
+        ft = self.frame_times
+        v = np.stack([self.vx, self.vy], axis=-1)
+        if self.regular:
+            return ft, v, self.fps
+        dt = np.diff(ft)
+        rate = 1.0 / float(np.median(dt))
+        pos = np.concatenate([np.zeros((1,) + v.shape[1:]), np.cumsum(v * dt[:, None, None], axis=0)])
+        n = int(np.floor((ft[-1] - ft[0]) * rate + 1e-6)) + 1
+        grid = ft[0] + np.arange(n) / rate
+        flat = pos.reshape(len(ft), -1)
+        gp = np.stack([np.interp(grid, ft, flat[:, j]) for j in range(flat.shape[1])], axis=1).reshape((n,) + v.shape[1:])
+        return grid, np.diff(gp, axis=0) * rate, rate
 
 
 def measure_motion(
@@ -241,9 +294,11 @@ def measure_motion(
     capacity = max((last if last is not None else info.frame_count) - first, 16)
     rows = np.empty((capacity, len(boxes), 2))
     cams = np.empty((capacity, 2))
+    times: list[float] = []
+    index: list[int] = []
     m = 0
     prev = None
-    for i, img in iter_frames(info, first=first, last=last, scale=scale):
+    for i, ts, img in iter_timed_frames(info, first=first, last=last, scale=scale):
         if prev is not None:
             if m == len(rows):  # headers can undercount: grow
                 rows = np.concatenate([rows, np.empty_like(rows)])
@@ -251,20 +306,28 @@ def measure_motion(
             rows[m], cams[m] = reducer(flow_fn(prev, img))
             m += 1
         prev = img
+        times.append(ts)
+        index.append(i)
         if on_frame is not None:
             on_frame(i)
     if m < 1:
         raise UserError(
             "need at least two frames for optical flow" + (f" (from frame {first})" if first else ""), file=info.path
         )
-    k = first + 1 + np.arange(m)
-    fps_scale = info.fps / scale  # pixels per frame on the resized image → video pixels per second
+    ft, regular, note = frame_times_or_nominal(np.array(times), np.array(index), info.fps)
+    # Pixels per frame on the resized image → video pixels per second: by the frame rate
+    # when the frames are evenly spaced (timestamps rounded to 1 ms would add jitter), by
+    # each pair's own gap when they are not.
+    per_s = (np.full((m, 1), info.fps) if regular else (1.0 / np.diff(ft))[:, None]) / scale
     return MotionSignals(
-        t=(k - 0.5) / info.fps,
-        vx=rows[:m, :, 0] * fps_scale,
-        vy=rows[:m, :, 1] * fps_scale,
-        camera=cams[:m] * fps_scale,
+        t=0.5 * (ft[1:] + ft[:-1]),
+        vx=rows[:m, :, 0] * per_s,
+        vy=rows[:m, :, 1] * per_s,
+        camera=cams[:m] * per_s,
         names=regions.names,
         fps=info.fps,
         first_frame=first,
+        times=ft,
+        regular=regular,
+        notes=[note] if note else [],
     )

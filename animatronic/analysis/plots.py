@@ -79,7 +79,7 @@ def plot_signals(a: Analysis, path: Path, *, component: str = "vy") -> Path:
     fig, axes = plt.subplots(n, 1, figsize=(10, 1.5 * n + 0.9), sharex=True, squeeze=False)
     strings = {r.name: r.string for r in a.regions.regions}
     lag = {x.region: x for x in a.lags}
-    ft = (s.first_frame + np.arange(s.frames)) / s.fps
+    ft = s.frame_times
     for j, (ax, name) in enumerate(zip(axes[:, 0], s.names)):
         ax.plot(s.t, values[:, j], lw=0.8, color="tab:blue")
         ax.set_ylabel(name, rotation=0, ha="right", va="center")

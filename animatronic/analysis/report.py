@@ -42,7 +42,7 @@ def format_table(names: list[str], table: np.ndarray, *, title: str = "") -> str
 
 def _span(a: Analysis) -> tuple[float, float]:
     s = a.signals
-    return s.first_frame / s.fps, (s.first_frame + s.frames - 1) / s.fps
+    return float(s.frame_times[0]), float(s.frame_times[-1])
 
 
 def format_report(a: Analysis, *, component: str = "vy") -> str:
@@ -97,6 +97,7 @@ def report_dict(a: Analysis, *, component: str = "vy", show: str | None = None) 
         "size": [a.video.width, a.video.height],
         "fps": a.video.fps,
         "frames": a.signals.frames,
+        "variable_frame_rate": not a.signals.regular,
         "start": t0,
         "end": t1,
         "method": a.method,

@@ -27,6 +27,8 @@ __all__ = [
     "VideoInfo",
     "open_video",
     "iter_frames",
+    "iter_timed_frames",
+    "frame_times_or_nominal",
     "read_frame",
     "video_writer",
     "fourcc_for",
@@ -163,7 +165,7 @@ def iter_frames(
     """Stream frames ``first .. last`` (inclusive) as ``(index, image)``.
 
     Decoding runs on a background thread a few frames ahead of the caller; only those few
-    frames are held in memory.
+    frames are held in memory. :func:`iter_timed_frames` also gives each frame's time.
 
     Parameters
     ----------
@@ -179,6 +181,21 @@ def iter_frames(
     ------
     index : int
     image : np.ndarray, shape=(h, w) uint8, or (h, w, 3) when ``grey=False``
+    """
+    for i, _, img in iter_timed_frames(info, first=first, last=last, grey=grey, scale=scale):
+        yield i, img
+
+
+def iter_timed_frames(
+    info: VideoInfo, *, first: int = 0, last: int | None = None, grey: bool = True, scale: float = 1.0
+) -> Iterator[tuple[int, float, np.ndarray]]:
+    """Stream frames as ``(index, time, image)``: :func:`iter_frames` with each frame's time.
+
+    The time is the container's presentation timestamp (OpenCV's ``CAP_PROP_POS_MSEC``),
+    in seconds after the video's first frame: phone videos have a variable frame rate, drop
+    frames, or start at a non-zero timestamp, and ``index / fps`` would then drift from the
+    time the picture was taken. The caller checks that the times increase (some containers
+    give none: they come back as ``index / fps``, see :func:`frame_times_or_nominal`).
     """
     q: queue.Queue = queue.Queue(maxsize=_QUEUE_FRAMES)
     stop = threading.Event()
@@ -197,20 +214,26 @@ def iter_frames(
         cap = cv2.VideoCapture(str(info.path), cv2.CAP_FFMPEG)
         try:
             i = 0
+            origin: float | None = None  # timestamp of frame 0: times count from the first frame
             while i < first:
                 if not cap.grab():
                     put(done)
                     return
+                if origin is None:
+                    origin = cap.get(cv2.CAP_PROP_POS_MSEC)
                 i += 1
             while last is None or i <= last:
                 ok, frame = cap.read()
                 if not ok or frame is None:
                     break
+                ms = cap.get(cv2.CAP_PROP_POS_MSEC)
+                if origin is None:
+                    origin = ms
                 if grey:
                     frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
                 if scale != 1.0:
                     frame = cv2.resize(frame, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-                if not put((i, frame)):
+                if not put((i, (ms - origin) / 1000.0, frame)):
                     return
                 i += 1
             put(done)
@@ -232,6 +255,49 @@ def iter_frames(
     finally:
         stop.set()
         thread.join(timeout=5)
+
+
+def frame_times_or_nominal(times: np.ndarray, index: np.ndarray, fps: float) -> tuple[np.ndarray, bool, str | None]:
+    """Check container timestamps; decide whether the frames are evenly spaced.
+
+    Parameters
+    ----------
+    times : np.ndarray, shape=(n,)
+        Timestamps of the frames read (seconds after frame 0).
+    index : np.ndarray, shape=(n,)
+        Their frame indices.
+    fps : float
+        The header's (or the user's) frame rate.
+
+    Returns
+    -------
+    times : np.ndarray, shape=(n,)
+        The timestamps, or ``index / fps`` when they do not increase (a container without
+        them, or a broken one).
+    regular : bool
+        Every gap is within a quarter of a frame of ``1 / fps`` (the timestamps' own
+        rounding, 1 ms in Matroska, stays well inside): rows are then taken as evenly
+        spaced, as before.
+    note : str or None
+        For the report: the frame rate is variable, or the timestamps were not usable.
+    """
+    times = np.asarray(times, dtype=float)
+    nominal = np.asarray(index, dtype=float) / fps
+    if len(times) < 2:
+        return nominal, True, None
+    dt = np.diff(times)
+    if not (np.all(np.isfinite(times)) and np.all(dt > 0)):
+        return nominal, True, "the video's timestamps do not increase; frame times taken as index / fps"
+    gaps = np.abs(dt * fps - 1.0) > 0.25
+    if not gaps.any():
+        return times, True, None
+    med = float(np.median(dt))
+    long = int((dt > 1.5 * med).sum())
+    return times, False, (
+        f"variable frame rate: {int(gaps.sum())} of {len(dt)} frame gaps differ from 1/{fps:g} s "
+        f"(median gap {1000 * med:.1f} ms, {long} longer than 1.5 gaps: dropped frames); "
+        "velocities and lags use the container's timestamps"
+    )
 
 
 def fourcc_for(path: str | os.PathLike[str]) -> str:

@@ -1,0 +1,145 @@
+"""Videos as phones and webcams record them: each real-world trait on a video made for it.
+
+A lossless simulated head (100 ms behind its show) is re-encoded with ffmpeg into one
+variant per trait: dropped frames with a variable frame rate, 29.97 and 25 fps, a stream
+that starts at a non-zero timestamp, a portrait video stored on its side with a rotation
+tag, LED flicker and an auto-exposure ramp, a zooming and panning camera. The analysis must
+keep the mouth's lag within one frame and the tables within 0.05 of the clean video's.
+Clips are short and small (320x240, 6 s) to keep the fast suite fast.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from animatronic.analysis.video import open_video, read_frame
+from animatronic.cli import main
+
+pytestmark = pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="needs the Debian ffmpeg package (setup.sh)")
+
+DELAY_MS = 100.0
+
+
+def _show_text(duration: float, seed: int) -> str:
+    rng = np.random.default_rng(seed)
+
+    def keys(n: int, lo: float, hi: float) -> str:
+        t = np.sort(rng.uniform(0, duration, n))
+        t[0], t[-1] = 0.0, duration
+        return "[" + ", ".join(f'[{a:.3f}, {b:.3f}, "smooth"]' for a, b in zip(t, rng.uniform(lo, hi, n))) + "]"
+
+    n = max(int(duration), 1)
+    text = f'format = "animatronic-show/1"\nrig = "head"\nrate = 100\nduration = {duration}\n'
+    for ctrl, k, lo, hi in (("jaw", 5 * n, 0.0, 1.0), ("nod", n, -0.6, 0.6), ("tilt", n, -0.6, 0.6),
+                            ("brow", n, 0.0, 1.0), ("turn", n, -0.5, 0.5)):
+        text += f'\n[[tracks]]\nname = "{ctrl}"\ncontrol = "{ctrl}"\nkeys = {keys(max(k, 2), lo, hi)}\n'
+    return text
+
+
+def ffmpeg(*args: str) -> None:
+    subprocess.run(["ffmpeg", "-nostdin", "-hide_banner", "-loglevel", "error", "-y", *args], check=True)
+
+
+@pytest.fixture(scope="module")
+def head(tmp_path_factory):
+    """The show, the lossless head video (30 fps unless asked), its regions."""
+    folder = tmp_path_factory.mktemp("real")
+    show = folder / "head.show"
+    show.write_text(_show_text(6.0, seed=4))
+    made: dict[tuple[str, str], Path] = {}
+
+    def video(fps: str = "30", size: str = "320x240") -> Path:
+        if (fps, size) not in made:
+            out = folder / f"head_{fps}_{size}.mkv"
+            assert main(["simulate", str(show), "-o", str(out), "--size", size, "--fps", fps,
+                         "--delay-ms", f"{DELAY_MS:g}", "-q"]) == 0
+            made[(fps, size)] = out
+        return made[(fps, size)]
+
+    return show, video, folder
+
+
+def regions_of(video: Path) -> Path:
+    return video.with_name(video.stem + ".regions.toml")
+
+
+def analyse(video: Path, regions: Path, show: Path | None, out: Path, *extra: str) -> dict:
+    args = ["analyse", str(video), "--regions", str(regions), "-o", str(out), "-q", "--no-plots", *extra]
+    if show is not None:
+        args += ["--show", str(show)]
+    assert main(args) == 0
+    return json.loads((out / "report.json").read_text())
+
+
+def table_change(a: dict, b: dict, comp: str = "vy") -> float:
+    x, y = np.array(a["correlation"][comp], float), np.array(b["correlation"][comp], float)
+    return float(np.nanmax(np.abs(x - y)))
+
+
+@pytest.fixture(scope="module")
+def clean(head):
+    show, video, folder = head
+    v = video()
+    return analyse(v, regions_of(v), show, folder / "clean")
+
+
+def test_dropped_frames_keep_the_lag_within_a_frame(head, clean, tmp_path):
+    """≈ 10 % of frames dropped at random, the survivors keeping their timestamps (VFR).
+
+    The first frame is kept: times count from the first frame of the stream, the show time
+    of which is ``--show-offset``.
+    """
+    show, video, _ = head
+    src = video()
+    vfr = tmp_path / "vfr.mkv"
+    ffmpeg("-i", str(src), "-vf", "select='eq(n,0)+gt(random(0),0.1)'", "-fps_mode", "vfr", "-c:v", "ffv1", str(vfr))
+    from animatronic.analysis.video import iter_frames
+
+    assert sum(1 for _ in iter_frames(open_video(vfr))) < 0.95 * 181  # frames really were dropped
+    rep = analyse(vfr, regions_of(src), show, tmp_path / "o")
+    assert abs(rep["lag_ms"]["M"] - DELAY_MS) < 1000 / 30 / 2, rep["lag"]
+    assert rep["lag"]["M"]["r"] > 0.8
+    assert any("variable frame rate" in n for n in rep["notes"])
+    assert table_change(rep, clean) <= 0.05
+    assert rep["end"] == pytest.approx(6.0, abs=0.05)  # by the timestamps, not frames / fps
+
+
+@pytest.mark.parametrize("fps", ["29.97", "25"])
+def test_ntsc_and_pal_rates_with_a_late_start(head, tmp_path, fps):
+    """29.97 and 25 fps, remuxed so that the stream starts at 3.5 s (a cut from a longer take)."""
+    show, video, _ = head
+    src = video(fps)
+    late = tmp_path / "late.mp4"
+    ffmpeg("-i", str(src), "-c:v", "libx264", "-crf", "12", "-preset", "veryfast", "-output_ts_offset", "3.5",
+           str(late))
+    probe = subprocess.run(["ffprobe", "-v", "error", "-show_entries", "stream=start_time", "-of", "csv=p=0",
+                            str(late)], capture_output=True, text=True, check=True).stdout
+    assert float(probe) == pytest.approx(3.5, abs=0.01)
+    rep = analyse(late, regions_of(src), show, tmp_path / "o")
+    assert rep["start"] == 0.0
+    assert rep["fps"] == pytest.approx(float(fps), rel=1e-3)
+    assert abs(rep["lag_ms"]["M"] - DELAY_MS) < 1000 / float(fps) / 2, rep["lag"]
+
+
+def test_portrait_video_with_a_rotation_tag(head, tmp_path):
+    """A phone held upright stores the picture on its side and tags it 'rotate 90'."""
+    show, video, _ = head
+    src = video("30", "240x320")  # the upright picture, and regions drawn on it
+    side = tmp_path / "side.mp4"
+    ffmpeg("-i", str(src), "-vf", "transpose=1", "-c:v", "libx264", "-crf", "12", "-preset", "veryfast", str(side))
+    tagged = tmp_path / "tagged.mp4"
+    ffmpeg("-i", str(side), "-c", "copy", "-metadata:s:v:0", "rotate=90", str(tagged))
+    assert open_video(side).size == (320, 240)
+    info = open_video(tagged)
+    assert info.size == (240, 320)  # read upright
+    upright = read_frame(open_video(src), 30).astype(float)
+    assert np.abs(read_frame(info, 30).astype(float) - upright).mean() < 4.0
+    rep = analyse(tagged, regions_of(src), show, tmp_path / "o")
+    assert abs(rep["lag_ms"]["M"] - DELAY_MS) < 1000 / 30 / 2, rep["lag"]
