@@ -14,6 +14,15 @@ and prints medians, analyse/bare frames-per-second ratios (target ≥ 0.8), the 
 analysis (streaming: it must not grow with the video's length), and the machine's load.
 
     .venv/bin/python bench/video.py [--repeat 3] [--frames 1577] [--keep DIR]
+
+``--variants`` prints instead the real-world table of issue 16 (bench/video_variants.py):
+the simulated Life of Pi head re-encoded as phones and webcams record it (H.264, HEVC,
+VP9, dropped frames, 60 fps, interlaced, motion blur, LED flicker, auto-exposure, noise,
+zoom and pan, portrait without a background box); for each, the vy table's largest error
+against the simulator's truth for analyse and for a bare DIS ULTRAFAST loop, the mouth's
+lag (100 ms put in) and analyse's throughput against the bare loop on the same frames:
+
+    .venv/bin/python bench/video.py --variants [--seconds 20] [--only h.264] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -139,11 +148,30 @@ def main() -> int:
     ap.add_argument("--frames-720", type=int, default=600)
     ap.add_argument("--frames-1080", type=int, default=300)
     ap.add_argument("--keep", metavar="DIR", help="keep (and reuse) the videos in this folder")
+    ap.add_argument("--variants", action="store_true", help="the real-world variants table instead")
+    ap.add_argument("--seconds", type=float, default=20.0, help="--variants: seconds of the Life of Pi show")
+    ap.add_argument("--only", action="append", help="--variants: only variants whose name contains this")
+    ap.add_argument("--track", action="store_true", help="--variants: also a column with --track-regions")
     args = ap.parse_args()
 
     folder = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-video-"))
     folder.mkdir(parents=True, exist_ok=True)
     print(f"load before: {load()}")
+    if args.variants:
+        sys.path.insert(0, str(ROOT / "bench"))
+        from video_variants import run_variants
+
+        s, rig = load_show(ROOT / "shows" / "life_of_pi.show")
+        rendered = render_show(s, rig)
+        configs: dict[str, dict] = {"analyse": {}}
+        if args.track:
+            configs["track"] = {"track": True}
+        print(f"cores: {os.cpu_count()}, OpenCV {cv2.__version__}; Life of Pi head, first {args.seconds:g} s, "
+              f"640x480, 100 ms lag; videos in {folder}")
+        run_variants(rendered.frames, rendered.duration, folder, seconds=args.seconds, size=(640, 480),
+                     only=args.only, configs=configs)
+        print(f"\nload after: {load()}")
+        return 0
     print(f"cores: {os.cpu_count()}, OpenCV {cv2.__version__} threads {cv2.getNumThreads()}, DIS preset {DEFAULT_PRESET!r}")
     t0 = time.perf_counter()
     cases = [((640, 480), args.frames), ((1280, 720), args.frames_720)]

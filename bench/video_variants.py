@@ -1,0 +1,244 @@
+"""Real-world variants of the simulated head: table error vs the truth, mouth lag, throughput.
+
+Used by ``bench/video.py --variants`` (see there). The simulated Life of Pi head (100 ms
+behind its show) is drawn once, lossless at 60 fps; ffmpeg (and, for light and camera
+motion, a few lines of OpenCV) re-encode it as phones and webcams record it. The truth is
+the simulator's own displacement fields: the mean displacement in each region's box,
+differenced frame to frame, gives the true velocity and the true correlation table.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from animatronic.analysis.analyse import analyse
+from animatronic.analysis.correlate import correlation_matrix
+from animatronic.analysis.regions import Regions
+from animatronic.analysis.video import open_video, video_writer
+from animatronic.render import Frames
+from animatronic.simulate import HEAD_STRINGS, HeadView, pose_at, simulate_video
+
+DELAY_MS = 100.0
+X264 = ["-c:v", "libx264", "-preset", "veryfast", "-pix_fmt", "yuv420p"]
+
+
+def ffmpeg(*args: str) -> None:
+    exe = shutil.which("ffmpeg")
+    if exe is None:
+        raise SystemExit("bench/video.py --variants needs the ffmpeg program (Debian package ffmpeg; setup.sh)")
+    subprocess.run([exe, "-nostdin", "-hide_banner", "-loglevel", "error", "-y", *args], check=True)
+
+
+def truth_table(frames: Frames, regions: Regions, size: tuple[int, int], n: int, fps: float) -> np.ndarray:
+    """The true vy correlation table at ``fps`` over ``n`` frames, from the displacement fields."""
+    view = HeadView(*size)
+    poses = pose_at(frames, np.arange(n) / fps - DELAY_MS / 1000.0)
+    y0, x0 = view._y0, view._x0
+    mean_dy = np.zeros((n, len(regions.regions)))
+    for k, row in enumerate(poses):
+        _, dy = view.displacement(dict(zip(frames.strings, row)))
+        full = np.zeros((size[1], size[0]), np.float32)
+        full[y0:y0 + dy.shape[0], x0:x0 + dy.shape[1]] = dy
+        for j, r in enumerate(regions.regions):
+            b = r.box
+            mean_dy[k, j] = full[b.y:b.y + b.h, b.x:b.x + b.w].mean()
+    return correlation_matrix(np.diff(mean_dy, axis=0))
+
+
+def bare_dis(video: Path, regions: Regions) -> tuple[np.ndarray, float, int]:
+    """The bare loop: decode, grey, DIS ULTRAFAST on the whole frame, median per box.
+
+    Returns the vy table, seconds, frames.
+    """
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)
+    t0 = time.perf_counter()
+    cap = cv2.VideoCapture(str(video), cv2.CAP_FFMPEG)
+    ok, frame = cap.read()
+    prev = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    rows = []
+    n = 1
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        cur = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        flow = dis.calc(prev, cur, None)
+        rows.append([float(np.median(flow[r.box.y:r.box.y + r.box.h, r.box.x:r.box.x + r.box.w, 1]))
+                     for r in regions.regions])
+        prev = cur
+        n += 1
+    cap.release()
+    return correlation_matrix(np.array(rows)), time.perf_counter() - t0, n
+
+
+def bare_time(video: Path) -> tuple[float, int]:
+    """Decode, grey, DIS ULTRAFAST, nothing else: the throughput reference."""
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)
+    t0 = time.perf_counter()
+    cap = cv2.VideoCapture(str(video), cv2.CAP_FFMPEG)
+    ok, frame = cap.read()
+    prev = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    n = 1
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        cur = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        dis.calc(prev, cur, None)
+        prev = cur
+        n += 1
+    cap.release()
+    return time.perf_counter() - t0, n
+
+
+def _python_variant(src: Path, out: Path, fn: Callable[[int, float, np.ndarray], np.ndarray]) -> None:
+    """Re-write ``src`` frame by frame through ``fn(k, t, bgr)`` into lossless FFV1."""
+    info = open_video(src)
+    cap = cv2.VideoCapture(str(src), cv2.CAP_FFMPEG)
+    with video_writer(out, fps=info.fps, size=info.size) as w:
+        k = 0
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            w.write(fn(k, k / info.fps, frame))
+            k += 1
+    cap.release()
+
+
+def flicker(k: int, t: float, img: np.ndarray) -> np.ndarray:
+    # 50 Hz LED flicker (100 Hz light ripple) seen by a 30 fps camera with a short exposure.
+    g = 1.0 + 0.1 * np.sin(2 * np.pi * 100.0 * t + 0.3)
+    return np.clip(img.astype(np.float32) * g, 0, 255).astype(np.uint8)
+
+
+def exposure(k: int, t: float, img: np.ndarray) -> np.ndarray:
+    # Auto-exposure hunting: gain 1 → 0.7 → 1.15 over a few seconds, with a small offset.
+    g = 1.0 - 0.3 * np.sin(np.pi * min(t / 4.0, 1.0)) + 0.15 * max(0.0, np.sin(2 * np.pi * (t - 4.0) / 10.0))
+    return np.clip(img.astype(np.float32) * g + 8 * (g - 1), 0, 255).astype(np.uint8)
+
+
+def noise(k: int, t: float, img: np.ndarray) -> np.ndarray:
+    rng = np.random.default_rng(1000 + k)
+    return np.clip(img.astype(np.float32) + rng.normal(0, 8, img.shape[:2])[:, :, None], 0, 255).astype(np.uint8)
+
+
+def zoom_pan(k: int, t: float, img: np.ndarray) -> np.ndarray:
+    # A slow 5 % zoom in and out about a drifting centre, and a pan of up to 12 px.
+    h, w = img.shape[:2]
+    s = 1.0 + 0.05 * 0.5 * (1 - np.cos(2 * np.pi * t / 8.0))
+    cx, cy = w / 2 + 8 * np.sin(2 * np.pi * t / 11.0), h / 2
+    m = cv2.getRotationMatrix2D((cx, cy), 0.0, s)
+    m[0, 2] += 12 * np.sin(2 * np.pi * t / 7.0)
+    m[1, 2] += 6 * np.sin(2 * np.pi * t / 5.0)
+    return cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+
+
+@dataclass
+class Variant:
+    name: str
+    make: Callable[[Path, Path, Path], Path]  # (base60, base30, folder) -> video
+    portrait: bool = False
+    lag_tol_ms: float = 1000 / 30
+
+
+def _enc(name: str, args: list[str], suffix: str = ".mp4", src30: bool = True) -> Callable[[Path, Path, Path], Path]:
+    def make(b60: Path, b30: Path, folder: Path) -> Path:
+        out = folder / (name + suffix)
+        if not out.exists():
+            ffmpeg("-i", str(b30 if src30 else b60), *args, str(out))
+        return out
+    return make
+
+
+def _py(name: str, fn: Callable[[int, float, np.ndarray], np.ndarray]) -> Callable[[Path, Path, Path], Path]:
+    def make(b60: Path, b30: Path, folder: Path) -> Path:
+        out = folder / (name + ".mkv")
+        if not out.exists():
+            _python_variant(b30, out, fn)
+        return out
+    return make
+
+
+VARIANTS = [
+    Variant("lossless FFV1", lambda b60, b30, f: b30),
+    Variant("H.264 crf 18", _enc("h264_18", [*X264, "-crf", "18"])),
+    Variant("H.264 crf 23", _enc("h264_23", [*X264, "-crf", "23"])),
+    Variant("H.264 crf 35", _enc("h264_35", [*X264, "-crf", "35"])),
+    Variant("HEVC crf 28", _enc("hevc_28", ["-c:v", "libx265", "-preset", "veryfast", "-crf", "28",
+                                            "-x265-params", "log-level=error", "-pix_fmt", "yuv420p"])),
+    Variant("VP9 crf 40", _enc("vp9_40", ["-c:v", "libvpx-vp9", "-crf", "40", "-b:v", "0", "-deadline", "good",
+                                          "-cpu-used", "5", "-row-mt", "1"], ".webm")),
+    Variant("VFR (10 % dropped)", _enc("vfr", ["-vf", "select='eq(n,0)+gt(random(0),0.1)'", "-fps_mode", "vfr",
+                                               *X264, "-crf", "18"])),
+    Variant("60 fps (fps filter)", _enc("fps60", ["-vf", "fps=60", *X264, "-crf", "18"]), lag_tol_ms=1000 / 60),
+    Variant("interlaced 30i", _enc("interlaced", ["-vf", "tinterlace=mode=interleave_top,setfield=tff", *X264,
+                                                  "-flags", "+ildct+ilme", "-crf", "18"], src30=False)),
+    Variant("motion blur (3 fr)", _enc("blur", ["-vf", "tmix=frames=3,select='mod(n\\,2)',setpts=N/30/TB", "-r", "30",
+                                                *X264, "-crf", "18"], src30=False)),
+    Variant("LED flicker ±10 %", _py("flicker", flicker)),
+    Variant("auto-exposure ramp", _py("exposure", exposure)),
+    Variant("noise σ 8", _py("noise", noise)),
+    Variant("zoom 5 % + pan", _py("zoom", zoom_pan)),
+    Variant("portrait 9:16, no bg", lambda b60, b30, f: f / "portrait.mkv", portrait=True),
+]
+
+
+def make_bases(frames: Frames, folder: Path, seconds: float, size: tuple[int, int]) -> dict[str, Path]:
+    """Lossless 60 fps and 30 fps landscape heads and a 30 fps 9:16 portrait one."""
+    b60, b30, por = folder / "base60.mkv", folder / "base30.mkv", folder / "portrait.mkv"
+    if not b60.exists():
+        simulate_video(frames, b60, duration=seconds, fps=60.0, size=size, delay_ms=DELAY_MS)
+    if not b30.exists():
+        ffmpeg("-i", str(b60), "-vf", "select='not(mod(n\\,2))',setpts=N/30/TB", "-r", "30", "-c:v", "ffv1", str(b30))
+    if not por.exists():
+        psize = (int(round(size[1] * 9 / 16 / 2)) * 2, size[1])
+        simulate_video(frames, por, duration=seconds, fps=30.0, size=psize, delay_ms=DELAY_MS)
+    return {"60": b60, "30": b30, "portrait": por}
+
+
+def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: float, size: tuple[int, int],
+                 only: list[str] | None = None, configs: dict[str, dict] | None = None) -> None:
+    bases = make_bases(frames, folder, seconds, size)
+    reg = HeadView(*size).regions()
+    preg = HeadView(*open_video(bases["portrait"]).size).regions()
+    n30 = int(np.floor(seconds * 30 + 1e-9)) + 1
+    truth = truth_table(frames, reg, size, n30, 30.0)
+    ptruth = truth_table(frames, preg, open_video(bases["portrait"]).size, n30, 30.0)
+    configs = configs or {"analyse": {}}
+    head = f"{'variant':<22}" + "".join(f"{name + ' err':>14}" for name in configs) + f"{'bare err':>10}" \
+        + "".join(f"{'lag ' + name:>13}" for name in configs) + "".join(f"{'ratio ' + n:>13}" for n in configs)
+    print(head)
+    for v in VARIANTS:
+        if only and not any(o.lower() in v.name.lower() for o in only):
+            continue
+        video = v.make(bases["60"], bases["30"], folder)
+        regions = preg if v.portrait else reg
+        tt = ptruth if v.portrait else truth
+        info = open_video(video)
+        fitted, _ = regions.fit_to(info.width, info.height)
+        bt, _, _ = bare_dis(video, fitted)
+        errs, lags, ratios, notes = [], [], [], []
+        for name, kw in configs.items():
+            tb, nb = bare_time(video)
+            t0 = time.perf_counter()
+            a = analyse(info, fitted, frames=frames, show_duration=duration, **kw)
+            ta = time.perf_counter() - t0
+            errs.append(float(np.nanmax(np.abs(a.tables["vy"] - tt))))
+            m = next(x.estimate for x in a.lags if x.region == "M")
+            lags.append(m.lag_ms if m else float("nan"))
+            ratios.append((a.signals.frames / ta) / (nb / tb))
+            notes += [n for n in a.notes if n not in notes]
+        be = float(np.nanmax(np.abs(bt - tt)))
+        print(f"{v.name:<22}" + "".join(f"{e:>14.3f}" for e in errs) + f"{be:>10.3f}"
+              + "".join(f"{x:>13.1f}" for x in lags) + "".join(f"{r:>13.2f}" for r in ratios), flush=True)
+        for n in notes:
+            print(f"{'':<22}note: {n[:150]}")
