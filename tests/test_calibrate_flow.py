@@ -1,6 +1,10 @@
 """The whole calibrate flow, driven by keys (App.run_test + Pilot) on the virtual bus with
 strings on its servos: marks land in the show's channels and nowhere else, render
-respects them, Esc / Ctrl-C / faults leave the show unchanged and the servos at rest."""
+respects them, Esc / Ctrl-C / faults leave the show unchanged and the servos at rest.
+
+The flows are ``realtime``: the virtual bus runs on its pseudo-terminal and the screen polls
+on the wall clock, so the waits (:func:`until`) are for the work, with generous timeouts.
+(The session's steps on an injected clock: test_servo_client.py's string and stall model.)"""
 
 from __future__ import annotations
 
@@ -127,6 +131,7 @@ def render_ticks(show_path: Path, tmp_path: Path) -> dict[str, list[int]]:
     return {k: [int(float(r[k])) for r in rows] for k in rows[0] if k != "time_s"}
 
 
+@pytest.mark.realtime
 @aio
 async def test_whole_flow_writes_the_marks_and_nothing_else(show_path, tmp_path, capsys):
     show, text, bus, app = open_flow(show_path, ["c", "d", "e"], servos={3: 2000, 5: 2048})  # no servo 4 (string d)
@@ -174,6 +179,7 @@ async def test_whole_flow_writes_the_marks_and_nothing_else(show_path, tmp_path,
     assert "channel c (id 3)" in capsys.readouterr().err  # the clamp is reported
 
 
+@pytest.mark.realtime
 @aio
 async def test_esc_leaves_the_string_as_it_was(show_path, capsys):
     show, text, bus, app = open_flow(show_path, ["e"], servos={5: 2048}, torque_off_at_end=True)
@@ -200,6 +206,7 @@ async def test_esc_leaves_the_string_as_it_was(show_path, capsys):
     assert "robot.show was not changed" in capsys.readouterr().err
 
 
+@pytest.mark.realtime
 @aio
 async def test_ctrl_c_leaves_the_show_unchanged_and_the_servo_at_rest(show_path, capsys):
     show, text, bus, app = open_flow(show_path, ["c", "e"], servos={3: 2000, 5: 2048})
@@ -223,6 +230,7 @@ async def test_ctrl_c_leaves_the_show_unchanged_and_the_servo_at_rest(show_path,
     assert "the show was not changed" in capsys.readouterr().err
 
 
+@pytest.mark.realtime
 @aio
 async def test_a_stall_past_the_bind_is_reported_and_an_overload_recovered(show_path):
     # The screen calls a stall when two polls (10 Hz) _STALL_S apart find the horn where it
@@ -247,6 +255,7 @@ async def test_a_stall_past_the_bind_is_reported_and_an_overload_recovered(show_
     assert app.return_value.action == "abort"
 
 
+@pytest.mark.realtime
 @aio
 async def test_a_port_that_vanishes_is_a_fault_and_the_show_stays(show_path, capsys):
     show, text, bus, app = open_flow(show_path, ["e"], servos={5: 2048})

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import select
+import struct
+import termios
 import threading
 import time
 import tty
@@ -48,6 +51,16 @@ class FakeMaestro:
         deadline = time.monotonic() + timeout
         while len(self.data) < n and time.monotonic() < deadline:
             time.sleep(0.005)
+        return bytes(self.data)
+
+    def drain(self, timeout: float = 10.0) -> bytes:
+        """Everything written so far (the writer is done): wait until nothing is left unread
+        on the pseudo-terminal, then stop the reader, so its last chunk is in too."""
+        deadline = time.monotonic() + timeout
+        while struct.unpack("i", fcntl.ioctl(self.master, termios.FIONREAD, b"\0" * 4))[0] and time.monotonic() < deadline:
+            time.sleep(0.005)
+        self._stop = True
+        self._thread.join()
         return bytes(self.data)
 
     def close(self) -> None:
@@ -134,6 +147,7 @@ def test_a_show_played_on_a_maestro_sends_every_frame_in_quarter_microseconds(ma
 
     from animatronic.pipeline import render_show
     from animatronic.playback.audio import Transport
+    from animatronic.playback.clock import FakeTimer
     from animatronic.playback.player import Player, bus_frames
     from animatronic.render import channels_for
     from animatronic.show import load_show
@@ -145,16 +159,16 @@ def test_a_show_played_on_a_maestro_sends_every_frame_in_quarter_microseconds(ma
     bus.open()
     fr = bus_frames(show, rig, render_show(show, rig).frames, bus.units)
     bus.configure(channels, speeds=fr.speeds)
-    player = Player(Transport(None, device=None), bus, fr)
-    player.start()
-    assert player.wait(20)
+    # The frames on an injected clock (the player's timing is test_player_core.py's): on the
+    # real one a loaded machine skips late frames by design.
+    timer = FakeTimer()
+    res = Player(Transport(None, device=None, timer=timer), bus, fr, timer=timer, realtime=False).run()
     bus.close()
-    time.sleep(0.1)
-    sent = _frames_from_wire(maestro.wait_for(0))
+    sent = _frames_from_wire(maestro.drain())
     ids = [ch.id for ch in channels]
     wire = np.array([[f[i] for i in ids] for f in sent])
     expect = np.round(fr.values * 4) / 4
-    i0 = player.result.sends_before_show
+    i0 = res.sends_before_show
+    assert res.fault is None and (res.frames_sent, res.skipped) == (len(expect), 0)
     assert np.array_equal(wire[i0 : i0 + len(expect)], expect)
     assert np.array_equal(wire[-1], np.round(fr.rest * 4) / 4)  # ends at rest
-    assert player.result.frames_sent == len(expect)

@@ -298,15 +298,23 @@ async def test_play_follows_the_audio_clock(show_path: Path) -> None:
         t0 = time.monotonic()
         await pilot.press("space")  # (Pilot waits for an idle process; playback keeps it busy)
         assert app.transport.playing
-        await pilot.pause(0.3)
+        # Wait for the work, not for a time: a loaded machine runs the UI's ticks and the
+        # device's thread late (the audio lasts 4 s).
+        deadline = time.monotonic() + 3.0
+        while (app.state.playhead <= 0.2 or app.playhead_updates < 10) and time.monotonic() < deadline:
+            await pilot.pause(0.02)
         ph, wall = app.state.playhead, time.monotonic() - t0
         # The audio clock runs at the wall clock's rate less the device's buffer lead.
         assert 0.2 < ph <= wall + 0.03 and ph == read[-1] and read == sorted(read)
+        assert app.playhead_updates >= 10
         await pilot.press("space")
         p = app.transport.position()
         await pilot.pause(0.2)
-        assert not app.transport.playing and app.transport.position() == p == app.state.playhead
-        assert app.playhead_updates >= 10
+        assert not app.transport.playing and app.transport.position() == p
+        deadline = time.monotonic() + 3.0  # the tick after the stop shows where it stopped
+        while app.state.playhead != p and time.monotonic() < deadline:
+            await pilot.pause(0.02)
+        assert app.state.playhead == p
 
 
 @aio
