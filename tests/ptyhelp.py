@@ -3,7 +3,7 @@ product itself uses there.
 
 A bare ``PortHandler`` waits 34 ms for a reply (the FTDI default of 16 ms, twice, + 2):
 on a loaded machine the virtual bus's process is not run for that long often enough
-(5 % of pings beside ``stress-ng --cpu 4``), and a timed-out reply then lands in the next
+(5-21 % of pings beside ``stress-ng --cpu 4``), and a timed-out reply then lands in the next
 exchange. A real adapter's latency does not depend on the host's load; the virtual bus's
 does, so these end-to-end tests give it the product's pseudo-terminal slack.
 """

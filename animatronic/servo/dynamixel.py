@@ -60,10 +60,11 @@ _RETRY_S = 2.0
 #: X-series firmware that has Fast Sync Read and Fast Bulk Read.
 FAST_READ_FIRMWARE = 45
 #: Extra reply timeout on a pseudo-terminal (see :class:`DynamixelBus`). The virtual bus
-#: answers when the OS runs its process: beside ``stress-ng --cpu 4`` on 2 cores (load
-#: 13-20) 5 % of replies took over the SDK's 34 ms and the worst of 2000 took 61 ms
-#: (``bench/stress.py`` measures it first); four times that worst case.
-PTY_SLACK_MS = 250.0
+#: answers when the OS runs its process: beside ``stress-ng --cpu 4`` on 2 cores at load 15,
+#: 21 % of 1000 ping round trips took over the SDK's 34 ms, p99 72 ms, the worst 105 ms
+#: (``bench/stress.py`` measures it first); about five times that worst case. It costs
+#: time only when a servo is silent (set-up, scans), never a frame's deadline.
+PTY_SLACK_MS = 500.0
 #: Reply latency allowed while setting up and scanning, where nothing is due on a clock:
 #: a patient wait instead of a "no answer" from a busy machine or a slow adapter.
 _SETUP_LATENCY_MS = 20.0
