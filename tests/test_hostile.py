@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import pty
+import re
 import signal
 import subprocess
 import sys
@@ -143,8 +144,11 @@ def test_closing_the_terminal_ends_play_at_rest_with_the_report(tmp_path):
     text = err.read_text(encoding="utf-8")
     assert status == 128 + signal.SIGHUP, text
     assert "stopped by SIGHUP; servos at rest" in text and "Traceback" not in text
-    assert "frames sent:" in text
-    assert log.exists() and len(log.read_text().splitlines()) > 50  # the report and the log were written
+    # The report and the log were written, and agree (the frames a loaded machine skipped
+    # are in neither: count what was sent, not what one second should hold).
+    m = re.search(r"frames sent: (\d+) of (\d+)", text)
+    assert m and 0 < int(m[1]) <= int(m[2]), text
+    assert log.exists() and len(log.read_text().splitlines()) == 1 + int(m[1])
 
 
 @pytest.mark.realtime
