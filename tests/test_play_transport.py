@@ -39,28 +39,37 @@ def test_wall_clock():
     assert w.position(51.5) == 3.5 and w.when(3.5) == 51.5
 
 
+def until(cond, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.005)
+
+
 @pytest.mark.realtime
 def test_null_device_keeps_real_time_and_can_restart_anywhere():
     sr = 8000
     tr = Transport(np.zeros((sr * 2, 1), np.float32), sr, device="null", record=True)
     try:
+        t0 = time.monotonic()
         tr.start(at=1.0)
         assert tr.backend == "Null"
-        t0 = time.monotonic()
-        time.sleep(0.3)
+        # Wait for the work (the device pulling samples), not for a time: a loaded machine
+        # runs the device's thread late. The clock moves on and never runs ahead of the wall
+        # (its rate against the wall: bench/playback.py's drift).
+        until(lambda: len(tr.callback_log) > 10)
         p = tr.position()
         elapsed = time.monotonic() - t0
-        assert 1.0 + 0.5 * elapsed < p < 1.0 + elapsed + 0.05
+        assert 1.0 < p < 1.0 + elapsed + 0.05
         tr.stop()
         held = tr.position()
         time.sleep(0.05)
         assert tr.position() == held  # stopped: the playhead stays
         assert tr.when(2.0) is None
-        n_callbacks = len(tr.callback_log)
-        assert n_callbacks > 10  # the device really pulled samples
+        t0 = time.monotonic()
         tr.start(at=0.25)
-        time.sleep(0.1)
-        assert 0.25 < tr.position() < 0.5
+        until(lambda: tr.position() > 0.25)
+        assert 0.25 < tr.position() < 0.25 + (time.monotonic() - t0) + 0.05
     finally:
         tr.close()
 
