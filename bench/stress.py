@@ -63,6 +63,7 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--cpu", type=int, default=4, help="stress-ng --cpu workers (0: none)")
     ap.add_argument("--stop-on-fail", action="store_true")
+    ap.add_argument("--logs", type=Path, help="folder for the whole pytest output of each failed run")
     ap.add_argument("--pings", type=int, default=1000, help="pty round trips measured first (0: none)")
     ap.add_argument("pytest_args", nargs="*")
     args = ap.parse_args()
@@ -91,6 +92,9 @@ def main() -> int:
             for f in failed:
                 failures[f] = failures.get(f, 0) + 1
             ok = r.returncode == 0
+            if not ok and args.logs:
+                args.logs.mkdir(parents=True, exist_ok=True)
+                (args.logs / f"run{i:02d}.txt").write_text(r.stdout + r.stderr, encoding="utf-8")
             passed_runs += ok
             print(f"run {i:2d}: {'pass' if ok else 'FAIL'}  {summary}  ({dt:.0f} s, load {load()})"
                   + ("".join(f"\n        {f}" for f in failed)), flush=True)

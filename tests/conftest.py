@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import textwrap
 from pathlib import Path
 
@@ -9,6 +10,20 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SHOWS = ROOT / "shows"
+
+
+def pytest_configure(config) -> None:
+    """Signals that tests send to their subprocesses (Ctrl-C, a closed terminal) reach them.
+
+    A suite started by ``nohup`` or as a shell's background job (``cmd &``) inherits SIGHUP
+    or SIGINT *ignored*, and ignored signals stay ignored across exec: the commands under
+    test then rightly keep playing (as ``nohup`` asks), and every signal test fails by
+    timing out. Restore the defaults here so the children start as from a terminal.
+    """
+    if signal.getsignal(signal.SIGHUP) is signal.SIG_IGN:
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture

@@ -44,6 +44,16 @@ def assert_sent_in_order(arrived: np.ndarray, ticks: np.ndarray, frames: list[in
     assert start >= 0, "the frames sent did not arrive in order with the rendered ticks"
 
 
+def wait_for_packets(vb: VirtualBus, proc: subprocess.Popen, n: int) -> None:
+    """Until the bus has had ``n`` packets from ``proc``. Generous: a loaded machine takes
+    seconds to start Python and the command, and a signal sent before the show is under
+    way tests something else."""
+    deadline = time.monotonic() + 60
+    while vb.count() < n:
+        assert time.monotonic() < deadline and proc.poll() is None, (vb.count(), proc.poll())
+        time.sleep(0.05)
+
+
 @pytest.fixture
 def vb():
     with VirtualBus(IDS, positions={i: int(REST[i - 1]) for i in IDS}) as bus:
@@ -126,9 +136,7 @@ def test_a_signal_sends_the_servos_to_rest(vb, tmp_path, sig, status):
         cwd=ROOT, stderr=subprocess.PIPE, text=True,
     )
     try:
-        deadline = time.monotonic() + 20
-        while vb.count() < 150 and time.monotonic() < deadline:  # well into the show
-            time.sleep(0.05)
+        wait_for_packets(vb, proc, 150)  # well into the show
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=20)
     finally:
@@ -166,9 +174,7 @@ def test_a_port_that_disappears_ends_the_show_with_status_1(tmp_path):
         cwd=ROOT, stderr=subprocess.PIPE, text=True,
     )
     try:
-        deadline = time.monotonic() + 20
-        while vb.count() < 100 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_for_packets(vb, proc, 100)
         vb.close()
         _, err = proc.communicate(timeout=20)
     finally:

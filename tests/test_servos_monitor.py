@@ -71,14 +71,18 @@ def test_live_table_keeps_going_when_a_servo_drops_out(vb):
         [sys.executable, "-m", "animatronic", "servos", "monitor", "--port", vb.port, "--ids", "1-3", "--hz", "20"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
+    def wait_for_packets(n: int) -> None:
+        # Generous: a loaded machine takes seconds to start Python and the command (a
+        # Ctrl-C before the live table is up is an interrupted start, exit 130).
+        deadline = time.monotonic() + 60
+        while vb.counts()["packets"] < n:
+            assert time.monotonic() < deadline and proc.poll() is None, (vb.counts(), proc.poll())
+            time.sleep(0.05)
+
     try:
-        deadline = time.monotonic() + 10
-        while vb.counts()["packets"] < 8 and time.monotonic() < deadline:  # 3 pings, then sync reads
-            time.sleep(0.05)
+        wait_for_packets(8)  # 3 pings, then sync reads
         vb.remove(3)
-        n = vb.counts()["packets"]
-        while vb.counts()["packets"] < n + 3 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_for_packets(vb.counts()["packets"] + 3)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=10)
     finally:
