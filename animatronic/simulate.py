@@ -57,6 +57,15 @@ _NOSE_S0, _NOSE_S1 = 0.41, 0.56
 _MOUTH_S, _MOUTH_U = 0.655, 0.30
 
 
+#: The folded head's coupling (``simulate --folded``), fitted so that the Life of Pi show
+#: gives the paper's table-3 pattern (forehead–mouth ≈ 0.73, the eyes ≈ 0.88; see
+#: ``bench/paper_table3.py``): a local pull spreads along the stack over ``spread`` of the
+#: head's height (an exponential kernel; 25 of the 50 slices), ``coupling`` of it spread
+#: (the rest stays where it was drawn), and an ear string moves its side ``ear_squash`` ×
+#: as far as a rigid roll would (it squashes the slices on its side too).
+FOLDED = {"spread": 0.5, "coupling": 0.9, "ear_squash": 2.4}
+
+
 def _smooth(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
     t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
     return t * t * (3 - 2 * t)
@@ -88,9 +97,13 @@ class HeadView:
         Exaggerate the motion by this factor (1: true scale for a 150 mm head).
     seed : int
         Seed of the speckle textures.
+    folded : bool
+        Couple the slices as the folded head does (:data:`FOLDED`): a local pull (brow,
+        jaw, the ears' squash) spreads along the stack of slices, and an ear string also
+        squashes its side of the head. Off: each gesture moves only its part of the face.
     """
 
-    def __init__(self, width: int, height: int, *, gain: float = 1.0, seed: int = 0) -> None:
+    def __init__(self, width: int, height: int, *, gain: float = 1.0, seed: int = 0, folded: bool = False) -> None:
         if width < 64 or height < 64:
             raise UserError(f"frame size {width}x{height} is too small to draw the head (at least 64x64)")
         self.width, self.height = width, height
@@ -99,6 +112,7 @@ class HeadView:
         self.cx = width / 2.0
         self.top = (height - self.head_h) / 2.0 + 0.02 * self.head_h
         self.px_per_mm = gain * self.head_h / HEAD_MM
+        self.folded = folded
         rng = np.random.default_rng(seed)
         self.rest, self.mask = self._draw_rest(rng)
         self._bases()
@@ -208,6 +222,38 @@ class HeadView:
             "jaw": (zero, k * 1.6 * jaw),
         }
         self._lip = (int(round(self.y_of(_MOUTH_S))) - self._y0, int(round(self.cx)) - self._x0)
+        # The mouth's opening per mm of each gesture: the gap between the lips, from the
+        # bases as drawn (the coupling below spreads motion, it does not close the mouth).
+        ly, lx = self._lip
+        up = max(ly - int(0.005 * self.head_h), 0)
+        lo = min(ly + int(0.03 * self.head_h), m.shape[0] - 1)
+        self._lip_rows = (up, lo)
+        self._gap = {name: float(by[lo, lx] - by[up, lx]) for name, (_, by) in self._basis.items()}
+        if self.folded:
+            self._fold(soft[self._y0:self._y1, self._x0:self._x1])
+
+    def _fold(self, soft: np.ndarray) -> None:
+        """Couple the slices (:data:`FOLDED`): the local gestures' fields spread along the
+        stack, an exponential kernel in the height (a slice drags its neighbours through the
+        hinges and the strings threading them all); the ears' pull also squashes their side."""
+        lam = FOLDED["spread"] * self.head_h
+        c = FOLDED["coupling"]
+        half = int(4 * lam)
+        k = np.exp(-np.abs(np.arange(-half, half + 1)) / lam).astype(np.float32)
+        k = (k / k.sum()).reshape(-1, 1)
+        # Normalised by the head's own weight under the kernel: the edges keep their amplitude.
+        weight = np.maximum(cv2.filter2D(soft, -1, k, borderType=cv2.BORDER_CONSTANT), 1e-3)
+
+        def spread(a: np.ndarray) -> np.ndarray:
+            if not a.any():
+                return a
+            return ((1.0 - c) * a + c * cv2.filter2D(a, -1, k, borderType=cv2.BORDER_CONSTANT) / weight * soft).astype(np.float32)
+
+        for name in ("brow", "jaw", "squash"):
+            bx, by = self._basis[name]
+            self._basis[name] = (spread(bx), spread(by))
+        bx, by = self._basis["tilt"]
+        self._basis["tilt"] = (FOLDED["ear_squash"] * bx, FOLDED["ear_squash"] * by)
 
     @staticmethod
     def gestures(pulls: dict[str, float]) -> dict[str, float]:
@@ -246,9 +292,8 @@ class HeadView:
         out[self._y0:self._y1, self._x0:self._x1] = crop
         # The opening mouth: dark, between the displaced upper and lower lip.
         ly, lx = self._lip
-        up = max(ly - int(0.005 * self.head_h), 0)
-        lo = min(ly + int(0.03 * self.head_h), dy.shape[0] - 1)
-        opening = float(dy[lo, lx] - dy[up, lx])
+        up, _ = self._lip_rows
+        opening = sum(amount * self._gap[name] for name, amount in self.gestures(pulls).items())
         if opening > 0.3:
             cx = self._x0 + lx + float(dx[ly, lx])
             cy = self._y0 + ly + float(dy[up, lx]) + 0.5 * opening
@@ -334,6 +379,7 @@ def simulate_video(
     gain: float = 1.0,
     shake_px: float = 0.0,
     seed: int = 0,
+    folded: bool = False,
     audio: Path | None = None,
     ffmpeg: str | None = None,
     on_frame: Callable[[int, int], None] | None = None,
@@ -360,6 +406,8 @@ def simulate_video(
         Motion exaggeration (1: true scale for a 150 mm head).
     shake_px : float
         Camera shake: the whole picture jitters by this much (standard deviation, pixels).
+    folded : bool
+        Couple the slices as the folded head does (see :class:`HeadView`).
     audio : Path, optional
         Audio file to mux in (needs ``ffmpeg``).
     ffmpeg : str, optional
@@ -374,7 +422,7 @@ def simulate_video(
             "simulate draws the head rig (strings a–i, as in the paper); this show's rig has strings "
             f"{', '.join(frames.strings)}"
         )
-    view = HeadView(size[0], size[1], gain=gain, seed=seed)
+    view = HeadView(size[0], size[1], gain=gain, seed=seed, folded=folded)
     n = int(np.floor(duration * fps + 1e-9)) + 1
     ids = frames.strings
     delays = string_delays(delay_ms, ids)

@@ -208,3 +208,20 @@ def test_bad_delays_are_one_line(write_show, tmp_path, capsys, value, expect):
     err = capsys.readouterr().err
     assert expect in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "v.mkv").exists()
+
+
+def test_folded_slices_carry_the_jaw_to_the_forehead(write_show, tmp_path):
+    show = _show(write_show, _track("jaw", JAW))
+    drawn = _motion(_simulate(show, tmp_path, name="drawn.mkv"))
+    folded = _motion(_simulate(show, tmp_path, "--folded", name="folded.mkv"))
+    # drawn: the chin moves and the forehead stays; folded: the pull spreads up the stack
+    assert drawn["F"][1] < 0.05 * drawn["M"][1]
+    assert folded["F"][1] > 0.1 * folded["M"][1]  # 0.18 here
+    assert folded["M"][1] > 2.0  # the chin still moves (px/s)
+
+
+def test_folded_ears_squash_their_side(write_show, tmp_path):
+    show = _show(write_show, _track("tilt", SWING))
+    drawn = _motion(_simulate(show, tmp_path, name="drawn.mkv"))
+    folded = _motion(_simulate(show, tmp_path, "--folded", name="folded.mkv"))
+    assert folded["LE"][1] == pytest.approx(2.4 * drawn["LE"][1], rel=0.15)

@@ -32,6 +32,10 @@ move its frames earlier, so a show tuned by 'animatronic tune' moves on time.
 --audio muxes the show's audio in, which needs an ffmpeg program (the one on PATH, or
 the one the imageio-ffmpeg package bundles); without one the video is written silent.
 
+--folded couples the slices as the paper's folded head does: brow, jaw and the ears'
+pulls spread along the stack (the forehead moves a little when the chin is pulled),
+and an ear string squashes its side. Without it each gesture moves only its own part.
+
 Containers: .mp4 (MPEG-4 part 2, 'mp4v'), .avi (MJPG), .mkv (FFV1, lossless).
 """
 
@@ -102,6 +106,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--shake", type=number(0, 100, unit="px"), default=0.0, metavar="PX",
                    help="camera shake: jitter the whole picture by this many pixels (standard deviation)")
     p.add_argument("--seed", type=seed, default=0, help="seed of the textures and the shake (default: 0)")
+    p.add_argument("--folded", action="store_true",
+                   help="couple the slices as the folded head does: a pull spreads along the stack "
+                        "(fitted to the paper's table 3 on the Life of Pi show)")
     p.add_argument("--audio", action="store_true", help="mux the show's audio into the video (needs ffmpeg)")
     p.add_argument("--regions-out", metavar="R.toml", help="where to write the regions (default: OUT.regions.toml)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
@@ -151,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     with progress_bar(f"simulate {out.name}", total=n, quiet=args.quiet) as advance:
         res = simulate_video(
             result.frames, out, duration=result.duration, fps=args.fps, size=args.size, delay_ms=args.delay_ms,
-            lead_ms=show.bus.lead_ms, gain=args.gain, shake_px=args.shake, seed=args.seed, audio=audio if ffmpeg else None, ffmpeg=ffmpeg,
+            lead_ms=show.bus.lead_ms, gain=args.gain, shake_px=args.shake, seed=args.seed, folded=args.folded, audio=audio if ffmpeg else None, ffmpeg=ffmpeg,
             on_frame=lambda k, total: advance(1),
         )
     header = (
