@@ -128,6 +128,8 @@ def load_report(folder: str | Path) -> tuple[Path, dict[str, Any]]:
         raise UserError(f"cannot read {p}: {getattr(exc, 'strerror', None) or exc}", where="--from") from None
     except json.JSONDecodeError as exc:
         raise UserError(f"{p}:{exc.lineno}: not a JSON report ({exc.msg})", where="--from") from None
+    except RecursionError:
+        raise UserError(f"{p}: not a report (nested too deeply)", where="--from") from None
     if not isinstance(data, dict) or data.get("format") != REPORT_FORMAT:
         got = data.get("format") if isinstance(data, dict) else None
         raise UserError(f"{p}: not an 'animatronic analyse' report (format {got!r}, expected {REPORT_FORMAT!r})", where="--from")
@@ -136,15 +138,22 @@ def load_report(folder: str | Path) -> tuple[Path, dict[str, Any]]:
         raise UserError(f"{p}: the report has no lags: the video was analysed without --show (or no region names a "
                         "string); run 'animatronic analyse VIDEO --regions R.toml --show SHOW -o DIR'", where="--from")
     fps = data.get("fps")
-    if not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0 or fps > 1e4:
         raise UserError(f"{p}: 'fps' is {fps!r}, expected a positive number", where="--from")
     for name, e in lag.items():
         if not isinstance(e, dict) or not isinstance(e.get("string"), str):
             raise UserError(f"{p}: lag.{name}: expected a table with a 'string'", where="--from")
         for k in ("lag_ms", "r"):
             v = e.get(k)
-            if v is not None and (not isinstance(v, (int, float)) or not math.isfinite(v)):
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)):
                 raise UserError(f"{p}: lag.{name}.{k}: expected a number, got {v!r}", where="--from")
+    leads = data.get("leads_ms")
+    if leads is not None:
+        if not isinstance(leads, dict):
+            raise UserError(f"{p}: leads_ms: expected a table of leads per string, got {type(leads).__name__}", where="--from")
+        for k, v in leads.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or abs(v) > MAX_LEAD_MS:
+                raise UserError(f"{p}: leads_ms.{k}: expected a number of ms within ±{MAX_LEAD_MS:g}, got {v!r}", where="--from")
     return p, data
 
 
@@ -172,7 +181,7 @@ def _response(sig: dict[str, np.ndarray], region: str, component: str, string: s
     t, v, p = sig["time_s"], sig[col], sig[pull]
     ok = np.isfinite(t) & np.isfinite(v) & np.isfinite(p)
     t, v, p = t[ok], v[ok], p[ok]
-    if len(t) < 8:
+    if len(t) < 8 or not np.all(np.diff(t) > 0):
         return None
     c = np.interp(t - lag_ms / 1000.0, t, np.gradient(p, t))  # mm/s, where the motion is
     keep = (t - lag_ms / 1000.0 >= t[0]) & (t - lag_ms / 1000.0 <= t[-1])
@@ -258,7 +267,7 @@ def plan_tune(show: Show, rig: Rig, report: Path, data: dict[str, Any], *, px_pe
                 was = bus_now + lead
             new = round(was + lag - bus_now)
             if abs(new) > MAX_LEAD_MS:
-                st.reason = f"the lead would be {new:+.0f} ms, beyond ±{MAX_LEAD_MS:g} ms"
+                st.reason = f"the lead would be {float(new):+g} ms, beyond ±{MAX_LEAD_MS:g} ms"
             elif abs(new - lead) <= 500.0 / fps:
                 # Within half a frame of the lead it has: the measurement cannot tell better
                 # (and a region moved by strings without a region of their own leans a little).

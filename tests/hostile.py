@@ -258,7 +258,7 @@ def build(folder: Path) -> list[Case]:
     out = folder / "out"
     out.mkdir(exist_ok=True)
     cases: list[Case] = []
-    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _audio, _signals):
+    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _tune_reports, _audio, _signals):
         cases.extend(maker(folder, fx, out))
     names = [c.name for c in cases]
     assert len(names) == len(set(names)), "duplicate case names"
@@ -505,6 +505,37 @@ def _cli_numbers(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]
             outputs = [Path(a) for a in own if a.startswith(str(out) + "/")]
             sub = cmd.startswith(("play", "servos", "edit"))
             yield Case(f"opt/{cmd}{opt}/{i}", argv, outputs=outputs, subprocess_only=sub, timeout=30)
+
+
+def _tune_reports(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    """``tune --from``: reports that are not one, or not of this robot; the show is never written."""
+    ok = str(fx["ok.show"])
+    head = '{"format": "animatronic-video-report/1", "fps": 30, '
+    lag = '"lag": {"M": {"string": "e", "component": "vy", "lag_ms": 120, "r": 0.99}}'
+    reports = {
+        "empty": "", "not-json": "{oops", "list": "[1, 2]", "other-format": '{"format": "x/1"}',
+        "no-lags": head + '"regions": {}}', "nan-lag": head + '"lag": {"M": {"string": "e", "lag_ms": NaN, "r": 1}}}',
+        "str-r": head + '"lag": {"M": {"string": "e", "lag_ms": 1, "r": "high"}}}',
+        "no-string": head + '"lag": {"M": {"lag_ms": 1, "r": 1}}}', "other-robot": head + '"lag": {"HD": {"string": "x", "lag_ms": 1, "r": 1}}}',
+        "fps-zero": '{"format": "animatronic-video-report/1", "fps": 0, ' + lag + "}",
+        "fps-bool": '{"format": "animatronic-video-report/1", "fps": true, ' + lag + "}",
+        "leads-str": head + lag + ', "leads_ms": {"e": "x"}}', "leads-list": head + lag + ', "leads_ms": [1]}',
+        "leads-huge": head + lag + ', "leads_ms": {"bus": 1e308}}', "lag-huge": head + lag.replace("120", "1e300") + "}",
+        "nested": "[" * 100000 + "]" * 100000, "binary": None,
+    }
+    for name, text in reports.items():
+        d = folder / f"tune-{name}"
+        d.mkdir(exist_ok=True)
+        (d / "report.json").write_bytes(b"\x00\xff\xfe{" if text is None else text.encode("utf-8"))
+        (d / "signals.csv").write_text("time_s,M_vy,pull_e_mm\n0,nan,1e308\n0,1,2\n", encoding="utf-8")
+        yield Case(f"tune/{name}", ["tune", ok, "--from", str(d), "--write"], expect={0, 2} if name == "lag-huge" else {2})
+    yield Case("tune/missing", ["tune", ok, "--from", str(folder / "nope")])
+    (folder / "tune-none").mkdir(exist_ok=True)
+    yield Case("tune/empty-folder", ["tune", ok, "--from", str(folder / "tune-none")])
+    yield Case("tune/fifo", ["tune", ok, "--from", str(fx["fifo"])], timeout=20)
+    yield Case("tune/zero", ["tune", ok, "--from", "/dev/zero"], timeout=20)
+    yield Case("tune/show-fifo", ["tune", str(fx["fifo"]), "--from", str(folder / "tune-other-robot")], timeout=20)
+    yield Case("tune/px-nan", ["tune", ok, "--from", str(folder / "tune-other-robot"), "--px-per-mm", "nan"])
 
 
 def _messages(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:

@@ -40,7 +40,7 @@ def _report(failed: list[tuple[str, list[str], str]]) -> str:
     return "\n".join(lines)
 
 
-@pytest.mark.parametrize("group", ["show/", "msg/", "opt/", "audio/", "special/", "out/"])
+@pytest.mark.parametrize("group", ["show/", "msg/", "opt/", "audio/", "special/", "out/", "tune/"])
 def test_in_process_cases_keep_the_promise(corpus, group, capsys, monkeypatch):
     folder, cases = corpus
     monkeypatch.chdir(folder)
