@@ -163,3 +163,21 @@ def test_play_sends_the_led_frames(write_show, tmp_path: Path) -> None:
         assert int(row["e"]) == ticks[int(row["frame"]), 1 + E]
     # frame 0 of e is already the pull at 0.1 s (a quarter of the way)
     assert int(sent[0]["e"]) == round(2048 + 0.25 * 3.0 / (2 * np.pi * 10) * 4096)
+
+
+def test_info_lists_the_leads_only_when_a_string_has_one(write_show, capsys) -> None:
+    text = """
+        format = "animatronic-show/1"
+        rig = "head"
+        duration = 1.0
+        [channels.e]
+        id = 5
+        {lead}
+        """
+    plain = write_show(text.format(lead=""), "plain.show")
+    led = write_show(text.format(lead="lead_ms = 120"), "led.show")
+    assert main(["info", str(plain)]) == 0
+    assert "lead ms" not in capsys.readouterr().out
+    assert main(["info", str(led)]) == 0
+    out = capsys.readouterr().out
+    assert "lead ms" in out and any(line.startswith("│ e ") and line.rstrip("│ ").endswith("120") for line in out.splitlines())

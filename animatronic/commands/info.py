@@ -67,7 +67,9 @@ def run(args: argparse.Namespace) -> int:
     console.print(tt)
 
     st = Table(title="strings", title_justify="left")
-    for col in ("string", "id", "zero", "dir", "r mm", "travel mm", "max mm", "mean mm", "peak mm/s", "peak N", "ticks"):
+    leads = any(ch.lead_ms for ch in channels)  # the column only where a string has its own lead
+    cols = ("string", "id", "zero", "dir", "r mm", "travel mm", "max mm", "mean mm", "peak mm/s", "peak N", "ticks")
+    for col in cols + (("lead ms",) if leads else ()):
         st.add_column(col, justify="right" if col not in ("string",) else "left")
     speed = np.abs(np.diff(frames.pulls, axis=0)) * frames.rate if len(frames) > 1 else np.zeros((1, len(rig.strings)))
     force = rig.tension(frames.pulls)
@@ -79,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
             sid, f"{ch.id}{configured}", f"{ch.zero:g}", f"{ch.direction:+d}", f"{ch.spool_radius_mm:g}",
             f"{s.travel_mm:g}", f"{frames.pulls[:, j].max():.2f}", f"{frames.pulls[:, j].mean():.2f}",
             f"{speed[:, j].max():.1f}", f"{force[:, j].max():.2f}", f"{ticks[:, j].min()}..{ticks[:, j].max()}",
+            *((f"{ch.lead_ms:g}",) if leads else ()),
         )
     console.print(st)
     if any(sid not in show.channels for sid in rig.strings):
