@@ -219,3 +219,20 @@ def test_the_loop_closes_on_the_face_demo(tmp_path, capsys) -> None:
     for n in trusted:
         assert abs(after["lag"][n]["lag_ms"]) <= FRAME_MS
     assert np.isfinite([after["lag"][n]["lag_ms"] for n in trusted]).all()
+
+
+def test_analyse_tune_prints_the_plan_and_writes_nothing(motion_show, tmp_path, capsys) -> None:
+    show = motion_show(duration=4.0, seed=7)
+    before = show.read_bytes()
+    video = _simulate(show, tmp_path / "a.mkv", "--delay-ms", "100")
+    regions = str(video.with_name("a.regions.toml"))
+    capsys.readouterr()
+    assert main(["analyse", str(video), "--regions", regions, "--show", str(show), "-o", str(tmp_path / "r"),
+                 "--no-plots", "--tune"]) == 0
+    out = capsys.readouterr()
+    row = next(line for line in out.out.splitlines() if line.startswith("e "))
+    assert "0 → " in row and abs(float(row.split("→")[1].split()[0]) - 100) <= FRAME_MS
+    assert "to set these leads: animatronic tune" in out.err and show.read_bytes() == before
+    # --tune without a show is refused before any work
+    assert main(["analyse", str(video), "--regions", regions, "-o", str(tmp_path / "r2"), "--tune"]) == 2
+    assert "--tune needs --show" in capsys.readouterr().err and not (tmp_path / "r2").exists()
