@@ -82,6 +82,8 @@ class StringTune:
     response_r: float | None = None
     gain: float | None = None
     gain_note: str = ""
+    #: The string whose lag this one takes (``--like``), or None.
+    like: str | None = None
 
 
 @dataclass
@@ -194,7 +196,8 @@ def _response(sig: dict[str, np.ndarray], region: str, component: str, string: s
     return slope, r
 
 
-def plan_tune(show: Show, rig: Rig, report: Path, data: dict[str, Any], *, px_per_mm: float | None = None) -> TunePlan:
+def plan_tune(show: Show, rig: Rig, report: Path, data: dict[str, Any], *, px_per_mm: float | None = None,
+              like: dict[str, str] | None = None) -> TunePlan:
     """What ``tune`` would change, string by string.
 
     Parameters
@@ -207,6 +210,9 @@ def plan_tune(show: Show, rig: Rig, report: Path, data: dict[str, Any], *, px_pe
     px_per_mm : float, optional
         The camera's scale at the face; without it the report's ``px_per_mm``, if any.
         Without either no gain is suggested (the travel is given in px/mm).
+    like : dict of str to str, optional
+        ``{"a": "b"}``: string a (which no region measures, or measures badly) trails like
+        b, so it gets b's lag: the user's word that the two have the same servo and string.
 
     Raises
     ------
@@ -287,6 +293,33 @@ def plan_tune(show: Show, rig: Rig, report: Path, data: dict[str, Any], *, px_pe
                     else:
                         st.gain = round(1.0 / travel, 2)
         out.append(st)
+    for dst, src in (like or {}).items():
+        for name, sid in ((dst, dst), (src, src)):
+            if sid not in rig.strings:
+                raise UserError(f"--like {dst}={src}: {sid!r} is not a string of rig {rig.name!r} "
+                                f"(strings {', '.join(rig.strings)})", where="--like")
+        base = next((x for x in out if x.string == src), None)
+        ch = show.channels.get(dst)
+        lead = ch.lead_ms if ch is not None else 0.0
+        st = StringTune(dst, None, base.component if base else "vy", base.lag_ms if base else None,
+                        base.r if base else None, lead, like=src)
+        if base is None or base.new_lead_ms is None or base.lag_ms is None:
+            st.reason = f"like {src}, which is not tuned"
+        else:
+            if recorded is not None:
+                was = float(recorded.get("bus", bus_now)) + float(recorded.get(dst, lead))
+            else:
+                was = bus_now + lead
+            new = round(was + base.lag_ms - bus_now)
+            if abs(new) > MAX_LEAD_MS:
+                st.reason = f"the lead would be {float(new):+g} ms, beyond ±{MAX_LEAD_MS:g} ms"
+            elif abs(new - lead) <= 500.0 / fps:
+                st.new_lead_ms = lead
+            else:
+                st.new_lead_ms = float(new)
+        out = [x for x in out if x.string != dst] + [st]
+    order = {sid: i for i, sid in enumerate(rig.strings)}
+    out.sort(key=lambda x: order[x.string])
     if not out:
         notes.append("no region of the report names a string")
     return TunePlan(report=report, video=str(data.get("video", "")), fps=fps, strings=out, px_per_mm=px_per_mm, notes=notes)

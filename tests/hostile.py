@@ -536,6 +536,11 @@ def _tune_reports(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
     yield Case("tune/zero", ["tune", ok, "--from", "/dev/zero"], timeout=20)
     yield Case("tune/show-fifo", ["tune", str(fx["fifo"]), "--from", str(folder / "tune-other-robot")], timeout=20)
     yield Case("tune/px-nan", ["tune", ok, "--from", str(folder / "tune-other-robot"), "--px-per-mm", "nan"])
+    good = folder / "tune-good"
+    good.mkdir(exist_ok=True)
+    (good / "report.json").write_text(head + lag + "}", encoding="utf-8")
+    for i, like in enumerate(["a", "=b", "a=", "a=a", "z=e", "a=e,a=b", "a=b,b=e", ",", "a=" + "e" * 5000]):
+        yield Case(f"tune/like-{i}", ["tune", ok, "--from", str(good), "--like", like, "--write"])
 
 
 def _messages(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:

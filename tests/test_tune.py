@@ -236,3 +236,30 @@ def test_analyse_tune_prints_the_plan_and_writes_nothing(motion_show, tmp_path, 
     # --tune without a show is refused before any work
     assert main(["analyse", str(video), "--regions", regions, "-o", str(tmp_path / "r2"), "--tune"]) == 2
     assert "--tune needs --show" in capsys.readouterr().err and not (tmp_path / "r2").exists()
+
+
+def test_like_gives_a_string_the_lag_of_another(write_show, tmp_path) -> None:
+    p = write_show(SHOW.format(bus=0.0, e=0.0))
+    show, rig = load_show(p)
+    from animatronic.tune import load_report
+
+    rep, data = load_report(_report(tmp_path, {"F": _lag("b", 118.7, 0.9), "LE": _lag("c", 60.0, 0.5)}))
+    plan = plan_tune(show, rig, rep, data, like={"a": "b", "d": "c"})
+    by = {s.string: s for s in plan.strings}
+    assert [s.string for s in plan.strings] == ["a", "b", "c", "d"]  # rig order
+    assert by["a"].new_lead_ms == 119.0 and by["a"].like == "b"
+    assert by["d"].new_lead_ms is None and "like c, which is not tuned" in by["d"].reason
+    with pytest.raises(UserError, match="'z' is not a string"):
+        plan_tune(show, rig, rep, data, like={"z": "b"})
+
+
+@pytest.mark.parametrize(("value", "expect"), [
+    ("a", "expected A=B"), ("a=a", "cannot be like itself"), ("a=b,a=c", "'a' given twice"),
+    ("a=b,b=e", "'b' is itself like 'e'"), ("z=b", "'z' is not a string"),
+])
+def test_bad_like_is_one_line_exit_2(write_show, tmp_path, capsys, value, expect) -> None:
+    p = write_show(SHOW.format(bus=0.0, e=0.0))
+    d = _report(tmp_path, {"F": _lag("b", 118.7, 0.9)})
+    assert main(["tune", str(p), "--from", str(d), "--like", value, "--write"]) == 2
+    err = capsys.readouterr().err
+    assert expect in err and len(err.strip().splitlines()) == 1 and "lead_ms = 119" not in p.read_text()

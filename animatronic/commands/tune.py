@@ -41,6 +41,21 @@ example:
 """
 
 
+def _likes(text: str) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for part in text.split(","):
+        a, eq, b = (x.strip() for x in part.partition("="))
+        if not eq or not a or not b:
+            raise argparse.ArgumentTypeError(f"expected A=B such as a=b (string a trails like b), got {part.strip()!r}")
+        if a == b or a in out:
+            raise argparse.ArgumentTypeError(f"{part.strip()!r}: " + ("a string cannot be like itself" if a == b else f"{a!r} given twice"))
+        out[a] = b
+    for a, b in out.items():
+        if b in out:
+            raise argparse.ArgumentTypeError(f"{a}={b}: {b!r} is itself like {out[b]!r}; name the measured string")
+    return out
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     from animatronic.commands.common import add_show_argument
 
@@ -52,6 +67,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--write", action="store_true", help="save the new leads into SHOW (default: only print the table)")
     p.add_argument("--px-per-mm", type=number(1e-3, 1e4, lo_open=True, unit="px/mm"), metavar="N",
                    help="camera scale at the face, for a gain suggestion per string")
+    p.add_argument("--like", type=_likes, default={}, metavar="A=B[,C=D]",
+                   help="string A trails like B (same servo and string): A gets B's lag, e.g. a=b for the "
+                        "top layers, which only the forehead's region (b) measures")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
 
@@ -81,7 +99,8 @@ def format_plan(plan: Any, show_name: str) -> str:
         travel = f"{st.response:+.2f}" if st.response is not None else "—"
         if st.response_r is not None and abs(st.response_r) < MIN_R:
             travel += "?"
-        row = f"{st.string:<8}{st.region or '—':<8}{lag}{r}   {lead:<20}{travel:>14}"
+        region = f"like {st.like}" if st.like else (st.region or "—")
+        row = f"{st.string:<8}{region:<8}{lag}{r}   {lead:<20}{travel:>14}"
         if gain_col:
             row += f"{st.gain:>7.2f}" if st.gain is not None else f"{'—':>7}"
         if st.reason:
@@ -103,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
 
     show, rig = load_show(args.show)
     report, data = load_report(args.report)
-    plan = plan_tune(show, rig, report, data, px_per_mm=args.px_per_mm)
+    plan = plan_tune(show, rig, report, data, px_per_mm=args.px_per_mm, like=args.like)
     if not args.quiet:
         print(format_plan(plan, args.show))
     changes = plan.changes()
