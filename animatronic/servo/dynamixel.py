@@ -60,10 +60,11 @@ _RETRY_S = 2.0
 #: X-series firmware that has Fast Sync Read and Fast Bulk Read.
 FAST_READ_FIRMWARE = 45
 #: Extra reply timeout on a pseudo-terminal (see :class:`DynamixelBus`). The virtual bus
-#: answers when the OS runs its process: beside ``stress-ng --cpu 4`` on 2 cores at load 15,
-#: 21 % of 1000 ping round trips took over the SDK's 34 ms, p99 72 ms, the worst 105 ms
-#: (``bench/stress.py`` measures it first); about five times that worst case. It costs
-#: time only when a servo is silent (set-up, scans), never a frame's deadline.
+#: answers when the OS runs its process: beside ``stress-ng --cpu 4`` on 2 cores, of 1000
+#: ping round trips 21 % took over the SDK's 34 ms at load 15 (worst 105 ms), 50 % at load 19
+#: (p99 125 ms, worst 172 ms; ``bench/stress.py`` measures it first); three to five times
+#: the worst. It costs time only when a servo is silent (set-up, scans), never a frame's
+#: deadline.
 PTY_SLACK_MS = 500.0
 #: Reply latency allowed while setting up and scanning, where nothing is due on a clock:
 #: a patient wait instead of a "no answer" from a busy machine or a slow adapter.
