@@ -82,12 +82,14 @@ def espeak_items() -> list[Item]:
 # -- synthetic music under the voice ---------------------------------------------------------
 
 
-def music(n: int, sr: int, *, seed: int = 0) -> np.ndarray:
-    """A chord pad, a bass line and a drum kit (kick, snare, hi-hat) at 120 bpm, shape=(n,)."""
+def music(n: int, sr: int, *, seed: int = 0, bpm: float = 120.0, transpose: float = 0.0) -> np.ndarray:
+    """A chord pad, a bass line and a drum kit (kick, snare, hi-hat) at ``bpm``, the chords
+    ``transpose`` semitones up, shape=(n,)."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) / sr
-    beat = 0.5
-    chords = [(220.0, 277.2, 329.6), (196.0, 246.9, 293.7), (174.6, 220.0, 261.6), (196.0, 246.9, 311.1)]
+    beat = 60.0 / bpm
+    k = 2.0 ** (transpose / 12.0)
+    chords = [tuple(k * x for x in c) for c in ((220.0, 277.2, 329.6), (196.0, 246.9, 293.7), (174.6, 220.0, 261.6), (196.0, 246.9, 311.1))]
     bar = (t // (4 * beat)).astype(int) % len(chords)
     pad = np.zeros(n)
     for k in range(3):
@@ -105,10 +107,10 @@ def music(n: int, sr: int, *, seed: int = 0) -> np.ndarray:
     return (y / (np.sqrt(np.mean(y**2)) + 1e-12)).astype(np.float32)
 
 
-def over_music(item: Item, snr_db: float = 6.0) -> Item:
+def over_music(item: Item, snr_db: float = 6.0, *, seed: int = 0, bpm: float = 120.0, transpose: float = 0.0) -> Item:
     """The voice ``snr_db`` over the music (RMS of the voice where it speaks vs. the music)."""
     y = item.samples
-    m = music(len(y), item.samplerate)
+    m = music(len(y), item.samplerate, seed=seed, bpm=bpm, transpose=transpose)
     fr = max(1, item.samplerate // 100)
     k = len(y) // fr
     rms = np.sqrt(np.mean(y[: k * fr].reshape(k, fr) ** 2, axis=1))

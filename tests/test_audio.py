@@ -47,12 +47,14 @@ def test_jaw_follows_espeak_phonemes(voice, which):
     jaw = jaw_of(f)
     assert len(jaw) == len(f) == int(speech.duration * 100) + 1
     c = corr(jaw, speech)
-    # 0.65–0.79 measured (0.72–0.81 before the real-speech work of issue 10, which traded a
-    # little on espeak-ng's British voice for telephone and studio recordings of people).
-    assert c >= 0.6, f"jaw/phoneme correlation {c:.3f}"
+    # r 0.83–0.88 measured with the learned opening of issue 10 (0.72–0.81 before the
+    # real-speech work, 0.65–0.79 with its first rules); closed (jaw <= 0.1) for 15–19 of 19
+    # and 27–29 of 29 m/b/p: text A with espeak-ng's British voice is the 15 of 19 (the
+    # margin was 0.8 before issue 10, 0.7 with the first rules).
+    assert c >= 0.7, f"jaw/phoneme correlation {c:.3f}"
     ok, total = closures(speech, jaw)
     assert total >= 5
-    assert ok >= 0.7 * total, f"mouth closed for {ok} of {total} m/b/p"
+    assert ok >= 0.75 * total, f"mouth closed for {ok} of {total} m/b/p"
 
 
 def test_lead_moves_the_jaw_earlier(speech_a, tmp_path):

@@ -38,10 +38,13 @@ def pooled(clips, transform=lambda y, sr: (y, sr)) -> ms.Counts:
 def test_default_mouth_follows_real_voices(clips):
     c = pooled(clips)
     r, lag = c.best()
-    assert r >= 0.65, r  # 0.70 measured (0.60 before issue 10)
+    # 0.79 measured with the learned opening (0.70 with the first rules, 0.60 before issue 10;
+    # these clips are among the model's training clips: bench/train_jaw.py prints the
+    # cross-source figures)
+    assert r >= 0.72, r
     assert abs(lag) <= 3
     assert c.closures >= 15 and c.closure_rate >= 0.9  # 17 of 17
-    assert c.vowel_closed_rate <= 0.08  # 3.8 % (the jaw no longer flaps shut inside vowels)
+    assert c.vowel_closed_rate <= 0.05  # 1.8 % (3.8 % with the first rules; 15 % before issue 10)
     assert c.pause_closed_rate >= 0.95
 
 
@@ -77,9 +80,9 @@ def test_room_noise_and_reverb(clips):
         return (wet / np.abs(wet).max() * 0.9).astype(np.float32), sr
 
     n = pooled(clips, noisy)
-    assert n.best()[0] >= 0.6 and n.closure_rate >= 0.5 and n.vowel_closed_rate <= 0.1  # 0.70, 65 %, 5 %
+    assert n.best()[0] >= 0.68 and n.closure_rate >= 0.75 and n.vowel_closed_rate <= 0.06  # 0.77, 88 %, 2.2 %
     rv = pooled(clips, reverb)
-    assert rv.best()[0] >= 0.55 and rv.closure_rate >= 0.5 and rv.vowel_closed_rate <= 0.15
+    assert rv.best()[0] >= 0.62 and rv.closure_rate >= 0.65 and rv.vowel_closed_rate <= 0.1  # 0.70, 82 %, 4.7 %
 
 
 def test_voice_over_music(clips):
@@ -93,7 +96,25 @@ def test_voice_over_music(clips):
 
     mixed = pooled(clips, lambda y, sr: (over_music(Item("", y, sr, [], "")).samples, sr))
     assert mixed.closure_rate >= 0.85  # 17 of 17
-    assert mixed.best()[0] >= 0.55  # 0.65
-    # Music alone, at the level it has under a voice: the jaw is open (> 0.2) on 21 % of frames.
+    assert mixed.best()[0] >= 0.6  # 0.67
+    # Music alone, at the level it has under a voice: the jaw is open (> 0.2) on 0 % of frames
+    # (21 % with the first rules). The model was trained with this synthesis too, in other
+    # keys and tempi (bench/train_jaw.py).
     jaw = run_generator("jaw", features_from_array(0.1 * music(6 * 16000, 16000), 16000))
-    assert np.mean(jaw > 0.2) < 0.35
+    assert np.mean(jaw > 0.2) < 0.1
+
+
+def test_learned_opening_and_the_rules(clips):
+    """The shipped weights fit the inputs; model_blend = 0 gives the hand-made rules back,
+    which follow the real voices less well."""
+    from animatronic.audio.openness import N_BASE, OFFSETS, load_model
+
+    m = load_model()
+    assert m["W1"].shape[0] == N_BASE * len(OFFSETS) + 1 == len(m["mu"])
+    rules, learned = ms.Counts(), ms.Counts()
+    for c in clips:
+        f = features_from_array(c.samples, c.samplerate)
+        segs = ms.aligned_segments(c.phones, c.duration)
+        rules.add(ms.score(run_generator("jaw", f, {"model_blend": 0.0}), segs))
+        learned.add(ms.score(run_generator("jaw", f), segs))
+    assert learned.best()[0] >= rules.best()[0] + 0.04  # 0.79 vs 0.70

@@ -154,14 +154,22 @@ def mouth_classes(
 # -- the generators ----------------------------------------------------------------------
 
 
-def _jaw(f: Features, p: Mapping[str, Any], cls: np.ndarray) -> np.ndarray:
+#: A rule-based closure (mouth class ``closed``) is kept only where the learned opening is
+#: below this: the 1–3 kHz dip also fires inside some vowels, where the model knows better.
+LEARNED_CLOSE_BELOW = 0.35
+#: ... and a local minimum of the learned opening below this is a closure too.
+LEARNED_SHUT = 0.2
+
+
+def _jaw(f: Features, p: Mapping[str, Any], cls: np.ndarray, model: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
     rate = f.rate
     table = np.array([p["openness"][c] for c in CLASSES])
     base = table[cls]
     # Vowels: the class's opening blended with the F1-like estimate, which grades it.
     vowel = cls >= NARROW
     f1 = np.maximum(f["openness"], table[NARROW] * 0.5)
-    w = p["f1_blend"] if p["phonemes"] == "features" else 0.0
+    features_mode = p["phonemes"] == "features"
+    w = p["f1_blend"] if features_mode else 0.0
     target = np.where(vowel, (1.0 - w) * base + w * f1, base)
     e = p["envelope"]
     target = target * ((1.0 - e) + e * f["envelope"])
@@ -169,6 +177,30 @@ def _jaw(f: Features, p: Mapping[str, Any], cls: np.ndarray) -> np.ndarray:
     # Lip closures: every closure lasts at least min_closed_ms, extended backwards from
     # its release (the closure before a plosive release is what the eye looks for).
     closed = cls == CLOSED
+    learned = p["model_blend"] if features_mode else 0.0
+    if learned > 0:
+        # The learned opening (animatronic.audio.openness), scaled like the class table
+        # (its "open" entry is a fully open jaw); rest stays rest.
+        from animatronic.audio.openness import predict
+
+        est = predict(f, cls, dict(model) if model is not None else None) * table[CLASSES.index("open")]
+        est = np.where(cls == CLASSES.index("rest"), table[0], est)
+        # Unvoiced noise (s, sh, f or hiss) never opens the jaw wide, whatever the model says.
+        fric = cls == CLASSES.index("fricative")
+        est = np.where(fric, np.minimum(est, 2.0 * table[CLASSES.index("fricative")]), est)
+        target = (1.0 - learned) * target + learned * est
+        closed &= est < LEARNED_CLOSE_BELOW + (1.0 - learned)
+        # And where the model itself has the mouth nearly shut (a local minimum within
+        # ±40 ms below LEARNED_SHUT, at least 0.15 under the most open frame within ±100 ms),
+        # inside speech and not in a fricative's noise: the closures the dip rule missed.
+        from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+        dip = (
+            (est <= minimum_filter1d(est, 9, mode="nearest")) & (est < LEARNED_SHUT * learned)
+            & (maximum_filter1d(est, 21, mode="nearest") - est >= LEARNED_SHUT * 0.75)  # a dip, not a plateau
+            & (f["speech"] > 0) & (cls != CLASSES.index("rest")) & ~fric
+        )
+        closed |= maximum_filter1d(dip.astype(np.uint8), 2) > 0
     spans = runs(closed)
     hold = int(round(p["min_closed_ms"] * rate / 1000.0))
     if len(spans) and hold > 0:
@@ -297,7 +329,8 @@ DEFAULT_KINDS: tuple[str, ...] = ("jaw", "nod", "brow", "tilt", "turn", "breath"
 
 
 def run_generator(
-    kind: str, features: Features, params: Mapping[str, Any] | None = None, *, classes: np.ndarray | None = None
+    kind: str, features: Features, params: Mapping[str, Any] | None = None, *, classes: np.ndarray | None = None,
+    model: Mapping[str, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Values of one generator on the feature grid, before ``lead_ms``.
 
@@ -311,6 +344,9 @@ def run_generator(
         :func:`animatronic.show.generators.check_params` do that for user input).
     classes : np.ndarray, shape=(len(features),), optional
         Mouth classes per frame (default: from the features).
+    model : mapping, optional
+        Other weights for the jaw's learned opening (default: the shipped ones); for
+        bench/train_jaw.py's cross-source figures.
 
     Returns
     -------
@@ -321,6 +357,8 @@ def run_generator(
         p[k] = {**p[k], **v} if isinstance(p.get(k), dict) else v
     if classes is None:
         classes = mouth_classes(features, "features") if kind == "jaw" else np.zeros(len(features), np.int8)
+    if model is not None and kind == "jaw":
+        return _jaw(features, p, classes, model)
     return GENERATORS[kind](features, p, classes)
 
 
