@@ -99,7 +99,8 @@ def track_values(track: Track, t: np.ndarray, generated: np.ndarray | None = Non
     v = sample_keys(tk, vk, ek, t, track.key_handles())
     if track.generator is not None and generated is not None:
         v = v + generated
-    return track.gain * v
+    out: np.ndarray = track.gain * v  # gain is typed Any by the schema's field helper
+    return out
 
 
 def channels_for(show: Show, rig: Rig) -> list[Channel]:

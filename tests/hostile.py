@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import stat
 import subprocess
@@ -54,6 +55,9 @@ class Case:
         Cannot run in-process (hangs, signals, terminals).
     timeout : float
         Seconds before the run counts as a hang.
+    keys : tuple of bytes
+        Run on a pseudo-terminal of 120×32 (stdin, stdout and stderr, as in a terminal) and
+        type these, one every 0.3 s, once the screen has drawn; the last should quit.
     """
 
     name: str
@@ -65,7 +69,7 @@ class Case:
     rest: bool = False
     subprocess_only: bool = False
     timeout: float = 60.0
-    stdin_tty: bool = False
+    keys: tuple[bytes, ...] = ()
 
 
 @dataclass
@@ -258,7 +262,7 @@ def build(folder: Path) -> list[Case]:
     out = folder / "out"
     out.mkdir(exist_ok=True)
     cases: list[Case] = []
-    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _audio, _signals):
+    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _audio, _signals, _interactive):
         cases.extend(maker(folder, fx, out))
     names = [c.name for c in cases]
     assert len(names) == len(set(names)), "duplicate case names"
@@ -580,6 +584,43 @@ def _signals(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
     del ok
 
 
+#: Keys on a terminal: escape, ctrl+p, ctrl+q, enter.
+ESC, CTRL_P, CTRL_Q, ENTER = b"\x1b", b"\x10", b"\x11", b"\r"
+
+
+def _interactive(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    """The editor on a terminal, with the user's text full of Rich markup: a title, track
+    names, a rig's names and descriptions, gesture names (``[/]`` raised MarkupError)."""
+    d = folder / "tty"
+    d.mkdir(exist_ok=True)
+    gestures = d / "gestures"
+    gestures.mkdir(exist_ok=True)
+    (gestures / "odd.gesture").write_text('format = "animatronic-gesture/1"\nname = "[/]"\ndescription = "[bold]x[/] [/]"\n'
+                                         '[parts]\njaw = [[0.0, 0.0], [0.5, 0.3]]\n', encoding="utf-8")
+    rig = d / "markup.rig"
+    rig.write_text('format = "animatronic-rig/1"\nname = "[/]"\ndescription = "[/b]"\n'
+                   '[strings."[/x]"]\ntravel_mm = 4\nstiffness_n_per_mm = 1\nmax_force_n = 10\nmax_speed_mm_s = 100\n'
+                   'description = "[red]"\n[controls."[/c]"]\nrange = [0, 1]\ndescription = "[/]"\npositive = { "[/x]" = 4 }\n',
+                   encoding="utf-8")
+    title = OK_SHOW.replace('title = "ok"', 'title = "[bold]T[/] [/]"').replace('name = "jaw"', 'name = "[/]"')
+    # A key past the end: the warnings list names the track.
+    title = title.replace("rate = 100", "rate = 100\nduration = 1.0").replace('[1.0, 0.0, "linear"]', '[1.5, 0.0, "linear"]')
+    show = d / "markup.show"
+    show.write_text(title + '\n[[tracks]]\nname = "[bold red]x"\ncontrol = "nod"\nkeys = [[0.2, 0.0], [0.8, 0.4]]\n',
+                    encoding="utf-8")
+    walk = (b"\x1b[B", b"\x1b[A", b".", b"?", ESC, b"w", ENTER, b"w", b"g", ESC, b"a", ESC, CTRL_P, b"ins", ESC,
+            b"\x03",  # ctrl+c: copy (a toast with the track's name)
+            b"X", CTRL_Q, b"d")
+    yield Case("tty/edit-markup-show", ["edit", str(show), "--no-audio", "--gestures", str(gestures)], expect={0},
+               keys=walk, subprocess_only=True, timeout=40)
+    rshow = d / "markup-rig.show"
+    rshow.write_text(OK_SHOW.replace('rig = "head"', 'rig = "markup.rig"').split("[bus]")[0]
+                     + '[[tracks]]\nname = "[/x]"\nstring = "[/x]"\nkeys = [[0.0, 0.0], [0.5, 1.0]]\n'
+                     + '[[tracks]]\nname = "c"\ncontrol = "[/c]"\nkeys = [[0.0, 0.0], [0.5, 1.0]]\n', encoding="utf-8")
+    yield Case("tty/edit-markup-rig", ["edit", str(rshow), "--no-audio", "--gestures", str(gestures)], expect={0},
+               keys=(b".", b"a", b"\x1b[B", ESC, b"g", ESC, CTRL_Q), subprocess_only=True, timeout=40)
+
+
 # -- running --------------------------------------------------------------------------
 
 
@@ -587,6 +628,8 @@ def run_case(case: Case, *, cwd: Path | None = None, env: dict[str, str] | None 
     """Run ``case`` in a fresh process and judge it."""
     for o in case.outputs:
         _remove(o)
+    if case.keys:
+        return _run_on_a_terminal(case, cwd=cwd, env=env)
     cmd = [sys.executable, "-m", "animatronic", *case.argv]
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -608,6 +651,74 @@ def run_case(case: Case, *, cwd: Path | None = None, env: dict[str, str] | None 
     if case.signal is not None:
         text = getattr(proc, "_early", "") + text
     return Outcome(case, status, text, seconds, judge(case, status, text))
+
+
+def _run_on_a_terminal(case: Case, *, cwd: Path | None, env: dict[str, str] | None) -> Outcome:
+    """Run an interactive case (the editor, calibrate) on a pseudo-terminal and type its keys."""
+    import fcntl
+    import pty
+    import select
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 32, 120, 0, 0))
+
+    def child() -> None:
+        _default_signals()
+        os.setsid()
+        fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "animatronic", *case.argv], stdin=slave, stdout=slave, stderr=slave,
+                            cwd=cwd, env=dict(env or os.environ, TERM="xterm-256color"), preexec_fn=child, close_fds=True)
+    os.close(slave)
+    buf = bytearray()
+
+    def read(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            r, _, _ = select.select([master], [], [], 0.05)
+            if r:
+                try:
+                    chunk = os.read(master, 65536)
+                except OSError:
+                    return
+                if not chunk:
+                    return
+                buf.extend(chunk)
+
+    status: int | None = None
+    try:
+        # Drawn: the screen has been quiet for a moment after the first output.
+        end = time.monotonic() + case.timeout
+        while time.monotonic() < end and proc.poll() is None:
+            n = len(buf)
+            read(1.0)
+            if buf and len(buf) == n:
+                break
+        for key in case.keys:
+            if proc.poll() is not None:
+                break
+            try:
+                os.write(master, key)
+            except OSError:
+                break
+            read(0.3)
+        end = time.monotonic() + case.timeout
+        while proc.poll() is None and time.monotonic() < end:
+            read(0.2)
+        status = proc.poll()
+        read(0.2)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        os.close(master)
+    # What the terminal showed, without its escape sequences (a traceback is drawn in colour).
+    text = re.sub(r"\x1b(\[[0-9;?<>=]*[ -/]*[@-~]|\][^\x07\x1b]*(\x07|\x1b\\)|[()][0-9A-Za-z]|[=>NOM78c])", "",
+                  buf.decode("utf-8", "replace"))
+    return Outcome(case, status, text, time.monotonic() - t0, judge(case, status, text))
 
 
 def _default_signals() -> None:

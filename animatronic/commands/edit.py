@@ -141,7 +141,7 @@ def _run_editor(app, show, rig, bus) -> int:
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
-        return 128 + stopped[0] if stopped else 0
+        return 128 + stopped[0] if stopped else _crashed(app)
     real_close = bus.close
     bus.close = lambda **_: None  # the editor closes its transport; the servos rest first
     try:
@@ -155,7 +155,13 @@ def _run_editor(app, show, rig, bus) -> int:
         err = HangupSafe(sys.stderr)
         why = f"stopped by {signal.Signals(stopped[0]).name}; " if stopped else ""
         print(f"{why}servos on {bus.port} {'at rest' if rested else 'NOT at rest'}", file=err)
-    return 128 + stopped[0] if stopped else 0
+    return 128 + stopped[0] if stopped else _crashed(app)
+
+
+def _crashed(app) -> int:
+    """1 if the editor ended on an exception (Textual has printed its traceback), else 0:
+    a crash must not look like a clean quit to a script."""
+    return 1 if app.return_code else 0
 
 
 def _hang_up(app) -> None:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from textual.app import App
+from textual.notifications import SeverityLevel
 from textual.binding import Binding
 from textual.timer import Timer
 
@@ -116,6 +117,12 @@ class EditorApp(App[None]):
         self.playhead_updates = 0
         self._notes = list(notes or [])
         self.state = MainScreen(self)
+
+    def notify(self, message: str, *, title: str = "", severity: SeverityLevel = "information",
+               timeout: float | None = None, markup: bool = True) -> None:
+        """Show a toast; never as markup: messages carry names from the user's files (a track
+        called ``[/]`` raised MarkupError) and error texts."""
+        super().notify(message, title=title, severity=severity, timeout=timeout, markup=False)
 
     def get_default_screen(self) -> MainScreen:
         return self.state

@@ -28,6 +28,7 @@ from rich.text import Text
 from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.message import Message
+from textual.notifications import SeverityLevel
 from textual.widgets import Footer, Header, Input, Static
 
 from animatronic.calibrate.session import ServoLost, ServoMissing, StringSession, SweepResult
@@ -144,6 +145,12 @@ class CalibrateApp(App[CalibrationResult]):
         self._stall: tuple[float, int] | None = None
 
     # -- layout ---------------------------------------------------------------------------
+
+    def notify(self, message: str, *, title: str = "", severity: SeverityLevel = "information",
+               timeout: float | None = None, markup: bool = True) -> None:
+        """Show a toast; never as markup: messages carry names from the user's files (a track
+        called ``[/]`` raised MarkupError) and error texts."""
+        super().notify(message, title=title, severity=severity, timeout=timeout, markup=False)
 
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False, icon="◆")

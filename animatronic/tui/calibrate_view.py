@@ -160,14 +160,14 @@ class SummaryScreen(ModalScreen[str]):
         n = sum(o.status == "calibrated" for o in self.outcomes)
         with Vertical():
             title = f"Write {n} calibrated string{'s' * (n != 1)} into {self.show_name}?" if n else f"No string was calibrated; {self.show_name} stays as it is."
-            yield Static(title, classes="title")
-            table: DataTable[str] = DataTable(show_cursor=False, zebra_stripes=True)
+            yield Static(title, classes="title", markup=False)  # the show's name is not markup
+            table: DataTable[Text] = DataTable(show_cursor=False, zebra_stripes=True)
             table.add_columns("string", "servo", "was: zero dir min..max", "now", "")
             for o in self.outcomes:
                 c = self.old.get(o.string)
                 was = f"{c.zero:g} {c.direction:+d} {c.min:g}..{c.max:g}" if c else ""
                 now = f"{o.channel.zero:g} {o.channel.direction:+d} {o.channel.min:g}..{o.channel.max:g}" if o.channel else "unchanged"
-                table.add_row(o.string, str(o.id), was, now, o.note if o.status != "calibrated" else "calibrated")
+                table.add_row(*(Text(c) for c in (o.string, str(o.id), was, now, o.note if o.status != "calibrated" else "calibrated")))
             yield table
             with Horizontal():
                 if n:

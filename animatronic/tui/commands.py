@@ -6,6 +6,9 @@ from functools import partial
 from typing import TYPE_CHECKING, cast
 
 from textual.command import DiscoveryHit, Hit, Hits, Provider
+from textual.content import Content
+from textual.fuzzy import Matcher
+from textual.markup import escape
 
 if TYPE_CHECKING:
     from animatronic.tui.app import EditorApp
@@ -26,7 +29,8 @@ class EditorCommands(Provider):
     async def discover(self) -> Hits:
         app = cast("EditorApp", self.app)
         for name, action, help_text in self._commands():
-            yield DiscoveryHit(name, partial(app.run_editor_action, action), help=help_text)
+            # Gesture names and descriptions are the user's text: plain, never markup.
+            yield DiscoveryHit(Content(name), partial(app.run_editor_action, action), text=name, help=escape(help_text))
 
     async def search(self, query: str) -> Hits:
         app = cast("EditorApp", self.app)
@@ -34,4 +38,16 @@ class EditorCommands(Provider):
         for name, action, help_text in self._commands():
             score = matcher.match(name)
             if score > 0:
-                yield Hit(score, matcher.highlight(name), partial(app.run_editor_action, action), help=help_text)
+                yield Hit(score, _highlight(matcher, name), partial(app.run_editor_action, action), text=name,
+                          help=escape(help_text))
+
+
+def _highlight(matcher: Matcher, text: str) -> Content:
+    """``matcher.highlight`` for plain text (it reads its candidate as markup: a gesture
+    named ``[/]`` raised MarkupError in the palette)."""
+    content = Content(text)
+    _, offsets = matcher.fuzzy_search.match(matcher.query, text)
+    for i in offsets:
+        if not text[i].isspace():
+            content = content.stylize(matcher.match_style, i, i + 1)
+    return content

@@ -128,14 +128,14 @@ class Inspector(VerticalScroll):
         self._submitted = None
 
     def compose(self) -> ComposeResult:
-        yield Static("Track", classes="section", id="track-title")
-        yield Static("", classes="info", id="track-info")
+        yield Static("Track", classes="section", markup=False, id="track-title")
+        yield Static("", classes="info", markup=False, id="track-info")
         yield Label("name")
         yield Input(id="track-name")
         yield Label("gain")
         yield Input(id="track-gain")
-        yield Static("Keyframe", classes="section", id="key-title")
-        yield Static("", classes="info", id="key-info")
+        yield Static("Keyframe", classes="section", markup=False, id="key-title")
+        yield Static("", classes="info", markup=False, id="key-info")
         yield Label("time (s)")
         yield Input(id="key-t")
         yield Label("value")
@@ -144,7 +144,7 @@ class Inspector(VerticalScroll):
         yield Select([(e, e) for e in EASINGS], allow_blank=True, prompt="(no keyframe)", id="key-ease")
         yield Label("bezier handles x1 y1 x2 y2")
         yield Input(placeholder="e.g. 0.42 0 0.58 1", id="key-h")
-        yield Static("", classes="section", id="gen-title")
+        yield Static("", classes="section", markup=False, id="gen-title")
         yield Vertical(id="gen-params")
 
     # -- showing the selection ---------------------------------------------------------------
@@ -229,10 +229,10 @@ class Inspector(VerticalScroll):
                 value = format_value(g.params[p.name]) if p.name in g.params else ""
                 field = Input(value, placeholder=f"{format_value(p.default)} (default)", name=p.name, classes="gen")
                 field.tooltip = p.help or None
-                rows += [Label(p.name), field]
+                rows += [Label(p.name, markup=False), field]
             for name, v in g.params.items():
                 if name not in {p.name for p in known}:
-                    rows += [Label(name), Input(format_value(v), name=name, classes="gen")]
+                    rows += [Label(name, markup=False), Input(format_value(v), name=name, classes="gen")]
             rows += [Label("add a parameter"), Input(placeholder="name = value", name="+", classes="gen")]
             box.mount_all(rows)
         else:

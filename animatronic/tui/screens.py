@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
+from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
@@ -46,10 +47,10 @@ class HelpScreen(ModalScreen[None]):
     def compose(self) -> ComposeResult:
         with Vertical():
             yield Static("Keys of the timeline editor  (escape closes; ctrl+p searches every command)", classes="title")
-            table: DataTable[str] = DataTable(show_cursor=False, zebra_stripes=True)
+            table: DataTable[Text] = DataTable(show_cursor=False, zebra_stripes=True)
             table.add_columns("key", "action")
             for k, d in self.rows:
-                table.add_row(k, d)
+                table.add_row(Text(k), Text(d))  # a key such as [ is not markup
             yield table
             yield Static(
                 "Mouse: click the ruler to seek (drag to scrub); click a track to select it; "
@@ -75,8 +76,9 @@ class _ChoiceScreen(ModalScreen[str]):
 
     def compose(self) -> ComposeResult:
         with Vertical():
-            yield Static(self.title_text, classes="title")
-            yield Label(self.note)
+            # Titles and notes carry file and track names: plain text, never markup.
+            yield Static(self.title_text, classes="title", markup=False)
+            yield Label(self.note, markup=False)
             with Horizontal():
                 for keys, cid, label, variant in self.CHOICES:
                     # The key hint in brackets must not be read as markup ("[r]" is a style).
@@ -134,8 +136,11 @@ class AddTrackScreen(ModalScreen[tuple[str, str, str] | None]):
         self._auto = unique(first if first is not None else f"string {next(iter(rig.strings))}")
 
     def compose(self) -> ComposeResult:
-        opts = [(f"control {c.name} ({c.lo:g}..{c.hi:g}) {c.description}"[:60], f"control:{c.name}") for c in self.rig.controls.values()]
-        opts += [(f"string {s.id} (0..{s.travel_mm:g} mm) {s.description}"[:60], f"string:{s.id}") for s in self.rig.strings.values()]
+        # A rig file's names and descriptions are the user's text: Content, not markup.
+        opts = [(Content(f"control {c.name} ({c.lo:g}..{c.hi:g}) {c.description}"[:60]), f"control:{c.name}")
+                for c in self.rig.controls.values()]
+        opts += [(Content(f"string {s.id} (0..{s.travel_mm:g} mm) {s.description}"[:60]), f"string:{s.id}")
+                 for s in self.rig.strings.values()]
         with Vertical():
             yield Static("Add a track", classes="title")
             yield Label("drives")
@@ -143,8 +148,9 @@ class AddTrackScreen(ModalScreen[tuple[str, str, str] | None]):
             yield Label("name")
             yield Input(self._auto, id="name")
             with Horizontal():
-                yield Button("Add [enter]", id="add", variant="primary")
-                yield Button("Cancel [esc]", id="cancel")
+                # Content: "[enter]" read as markup is a style, and the hint vanished.
+                yield Button(Content("Add [enter]"), id="add", variant="primary")
+                yield Button(Content("Cancel [esc]"), id="cancel")
 
     def on_select_changed(self, event: Select.Changed) -> None:
         # Follow the target with the name until the user types one of their own.
@@ -186,9 +192,9 @@ class GestureScreen(ModalScreen[Gesture | None]):
 
     def compose(self) -> ComposeResult:
         with Vertical():
-            yield Static(f"Insert a gesture at {self.at}", classes="title")
+            yield Static(f"Insert a gesture at {self.at}", classes="title", markup=False)
             opts = [
-                Option(f"{g.name:<12} {parts_summary(g):<22} {'' if g.builtin else '(yours) '}{g.description}"[:62], id=str(i))
+                Option(Content(f"{g.name:<12} {parts_summary(g):<22} {'' if g.builtin else '(yours) '}{g.description}"[:62]), id=str(i))
                 for i, g in enumerate(self.gestures)
             ]
             yield OptionList(*opts, id="gestures")
@@ -215,9 +221,9 @@ class NameScreen(ModalScreen[str | None]):
 
     def compose(self) -> ComposeResult:
         with Vertical():
-            yield Static(self.title_text, classes="title")
+            yield Static(self.title_text, classes="title", markup=False)
             if self.note:
-                yield Label(self.note)
+                yield Label(self.note, markup=False)
             yield Input(self.value, id="name")
 
     def on_mount(self) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+from textual.content import Content
 from textual.message import Message
 from textual.widgets import OptionList
 from textual.widgets.option_list import Option
@@ -67,7 +68,8 @@ class WarningsList(OptionList):
         if not ws:
             self.add_option(Option("no warnings: the show is as `animatronic check` wants it", disabled=True))
             return
-        self.add_options([Option(warning_label(w), id=str(i)) for i, w in enumerate(ws)])
+        # Warnings name tracks and files: Content (plain), never markup.
+        self.add_options([Option(Content(warning_label(w)), id=str(i)) for i, w in enumerate(ws)])
         # Always one highlighted (the first at first), so enter jumps at once.
         self.highlighted = 0 if highlighted is None else min(highlighted, len(ws) - 1)
 
