@@ -61,6 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
+    _tolerant_streams()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -72,8 +73,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     old = _stop_on_signals()
+    from contextlib import nullcontext
+
+    from animatronic.fileio import all_or_nothing
+
+    # A command's outputs are written all or none (a CSV and its plot, a video and its
+    # regions: a full disk at the second left the first). Not the editor: it saves as it goes.
+    outputs = nullcontext() if args.command == "edit" else all_or_nothing()
     try:
-        return int(args.func(args) or 0)
+        with outputs:
+            return int(args.func(args) or 0)
     except UserError as exc:
         print(f"animatronic: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -92,6 +101,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def _tolerant_streams() -> None:
+    """Output that the terminal's encoding cannot show (a track named 'jäw 😀' under an
+    ASCII or Latin-1 locale, a file name that is not UTF-8) is written escaped
+    (``\\xe4``) instead of ending the command with UnicodeEncodeError."""
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        encoding = (getattr(stream, "encoding", None) or "").lower().replace("-", "")
+        if reconfigure is not None and encoding != "utf8":
+            try:
+                reconfigure(errors="backslashreplace")
+            except (ValueError, OSError):  # a closed or detached stream
+                pass
 
 
 def _stop_on_signals() -> dict[signal.Signals, _Handler]:

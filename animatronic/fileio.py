@@ -2,10 +2,13 @@
 
 The new content goes to a temporary file in the same folder, is flushed and fsynced, then
 renamed over the target (``os.replace`` is atomic on POSIX), and the folder is fsynced.
+Inside :func:`all_or_nothing` the renames wait for the end of the block, so a command
+with several outputs (a CSV and its plot, a video and its regions) writes all or none.
 """
 
 from __future__ import annotations
 
+import contextvars
 import errno
 import fcntl
 import os
@@ -20,8 +23,83 @@ from animatronic.errors import UserError
 
 __all__ = [
     "atomic_write", "atomic_write_bytes", "atomic_write_text", "check_output_path", "check_output_folder",
-    "check_input_file", "read_user_text", "file_sha256",
+    "check_input_file", "read_user_text", "file_sha256", "all_or_nothing", "finish_temporary",
 ]
+
+#: Renames waiting for the end of :func:`all_or_nothing`: ``(open file or None, tmp, target)``.
+_STAGED: contextvars.ContextVar[list[tuple[IO[Any] | None, Path, Path]] | None] = contextvars.ContextVar("staged", default=None)
+
+
+@contextmanager
+def all_or_nothing() -> Iterator[None]:
+    """Atomic writes inside this block replace their targets only when it ends well.
+
+    A command with several outputs writes each to its temporary file as usual; if a later
+    one fails (a full disk, Ctrl-C), every temporary file is removed and no target has
+    changed. The temporary files stay open and locked until the end, so no other save
+    takes them for leftovers. A nested block joins the outer one; when it fails, its own
+    temporary files are removed at once.
+    """
+    outer = _STAGED.get()
+    if outer is not None:
+        start = len(outer)
+        try:
+            yield
+        except BaseException:
+            _discard(outer[start:])
+            del outer[start:]
+            raise
+        return
+    staged: list[tuple[IO[Any] | None, Path, Path]] = []
+    token = _STAGED.set(staged)
+    try:
+        yield
+    except BaseException:
+        _discard(staged)
+        raise
+    finally:
+        _STAGED.reset(token)
+    folders = set()
+    for fh, tmp, target in staged:
+        os.replace(tmp, target)
+        if fh is not None:
+            fh.close()
+        folders.add(target.parent if str(target.parent) else Path("."))
+    for folder in folders:
+        _fsync_folder(folder)
+
+
+def _discard(staged: list[tuple[IO[Any] | None, Path, Path]]) -> None:
+    for fh, tmp, _ in staged:
+        if fh is not None:
+            try:
+                fh.close()
+            except OSError:
+                pass
+        tmp.unlink(missing_ok=True)
+
+
+def finish_temporary(tmp: Path, target: Path) -> None:
+    """Rename a finished temporary file over ``target``: now, or at the end of the
+    enclosing :func:`all_or_nothing` block."""
+    staged = _STAGED.get()
+    if staged is None:
+        os.replace(tmp, target)
+    else:
+        staged.append((None, tmp, target))
+
+
+def _fsync_folder(folder: Path) -> None:
+    try:
+        dir_fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(dir_fd)
+    except OSError:
+        pass
+    finally:
+        os.close(dir_fd)
 
 
 def file_kind(mode: int) -> str:
@@ -184,13 +262,15 @@ def exists(path: str | os.PathLike[str]) -> bool:
 
 
 @contextmanager
-def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[Any]]:
+def atomic_write(path: str | os.PathLike[str], mode: str = "wb", *, staged: bool = True) -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on success it replaces ``path`` atomically.
 
     On an exception (Ctrl-C and the signals the CLI turns into exits included) the
     temporary file is removed and ``path`` is left as it was. The temporary file is
     locked while it is written, so a later save can tell the leftovers of a killed save
-    (unlocked) from another save in progress, and removes them.
+    (unlocked) from another save in progress, and removes them. Inside
+    :func:`all_or_nothing` the rename waits for the end of that block (unless ``staged``
+    is False: a cache file is no output of the command).
 
     Raises
     ------
@@ -208,23 +288,36 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         pass  # a file system without locks: the temporary file is still removed on errors
+    stage = _STAGED.get() if staged else None
+    kept = False
+    fh: IO[Any] | None = None
     try:
-        fh: IO[Any]
-        with (os.fdopen(fd, mode) if "b" in mode else os.fdopen(fd, mode, encoding="utf-8", newline="")) as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-            if target.exists():
-                # Keep the user's permissions on the file we replace.
-                os.chmod(tmp, target.stat().st_mode & 0o7777)
-            else:
-                # mkstemp makes 0600; a new file gets what open() would give it.
-                umask = os.umask(0)
-                os.umask(umask)
-                os.chmod(tmp, 0o666 & ~umask)
-            # Renamed while still open and locked: no other save can take it for a leftover.
-            os.replace(tmp, target)
+        fh = os.fdopen(fd, mode) if "b" in mode else os.fdopen(fd, mode, encoding="utf-8", newline="")
+        yield fh
+        fh.flush()
+        os.fsync(fh.fileno())
+        if target.exists():
+            # Keep the user's permissions on the file we replace.
+            os.chmod(tmp, target.stat().st_mode & 0o7777)
+        else:
+            # mkstemp makes 0600; a new file gets what open() would give it.
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
+        if stage is not None:
+            stage.append((fh, Path(tmp), target))  # renamed (and closed) at the end of the block
+            kept = True
+            return
+        # Renamed while still open and locked: no other save can take it for a leftover.
+        os.replace(tmp, target)
     except BaseException as exc:
+        if fh is not None:
+            try:
+                fh.close()
+            except OSError:
+                pass  # the flush of a full disk: the file goes anyway
+        else:
+            os.close(fd)
         try:
             os.unlink(tmp)
         except FileNotFoundError:
@@ -232,16 +325,10 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[
         if isinstance(exc, OSError) and not isinstance(exc, BlockingIOError):
             raise UserError(f"cannot write: {_os_reason(exc)}", file=target) from None
         raise
-    try:
-        dir_fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
     finally:
-        os.close(dir_fd)
+        if fh is not None and not kept and not fh.closed:
+            fh.close()
+    _fsync_folder(folder)
 
 
 def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:

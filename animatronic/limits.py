@@ -12,6 +12,7 @@ __all__ = [
     "MAX_DURATION_S", "MAX_RATE_HZ", "MIN_RATE_HZ", "MAX_FRAMES", "MAX_FILE_BYTES", "MAX_NESTING",
     "MAX_STRING_CHARS", "MAX_NUMBER", "MAX_INT_DIGITS", "MAX_VIDEO_FPS", "MAX_LEAD_MS", "MAX_DELAY_MS",
     "MAX_SEED", "MAX_KEYS", "MAX_TRACKS", "MAX_RIG_STRINGS", "MAX_RIG_CONTROLS", "SERVO_BAUDS",
+    "MAX_VIDEO_SIZE", "MAX_VIDEO_PIXEL_FRAMES",
 ]
 
 #: Baud rates a show's bus may name: those a Dynamixel X-series servo runs at (the Baud Rate
@@ -39,6 +40,14 @@ MAX_NUMBER = 1e15
 MAX_INT_DIGITS = 16
 #: Video frame rates of ``simulate --fps`` and ``analyse --fps``.
 MAX_VIDEO_FPS = 240.0
+#: Largest ``simulate --size``: 4K UHD. The head's motion fields are a dozen float arrays
+#: of the frame's size: 7680x4320 took 3.4 GB of memory and 6 minutes per second of video.
+MAX_VIDEO_SIZE = (3840, 2160)
+#: Pixels × frames of one ``simulate`` video: an hour at 640x480 and 30 fps (9 minutes at
+#: 1920x1080). The video is drawn a frame at a time (memory stays flat), but each frame
+#: costs time (~40 ms at 640x480 on a busy core, ~200 ms at 1920x1080) and disk (.mkv is
+#: lossless: ~0.7 byte per pixel), so a long show at a large size would run for days.
+MAX_VIDEO_PIXEL_FRAMES = 640 * 480 * 30 * 3600
 #: Lead of the servos over the sound (``[bus] lead_ms``, ``play --lead-ms``).
 MAX_LEAD_MS = 1000.0
 #: ``simulate --delay-ms`` either way.

@@ -354,8 +354,8 @@ def simulate_video(
     rng = np.random.default_rng(seed + 1)
     ids = frames.strings
 
-    def write_all(path: Path) -> None:
-        with video_writer(path, fps=fps, size=size) as w:
+    def write_all(path: Path, staged: bool = True) -> None:
+        with video_writer(path, fps=fps, size=size, staged=staged) as w:
             for k0 in range(0, n, 256):  # pose a block at a time: bounded memory for long shows
                 poses = pose_at(frames, times[k0:k0 + 256])
                 for j, row in enumerate(poses):
@@ -373,7 +373,7 @@ def simulate_video(
         with temp_beside(out) as final:
             silent = final.with_name(final.stem + ".silent" + final.suffix)
             try:
-                write_all(silent)
+                write_all(silent, staged=False)  # read back at once by the muxer
                 mux_audio(silent, audio, final, duration=n / fps, ffmpeg=ffmpeg)
             finally:
                 silent.unlink(missing_ok=True)

@@ -55,6 +55,8 @@ class Case:
         Cannot run in-process (hangs, signals, terminals).
     timeout : float
         Seconds before the run counts as a hang.
+    unchanged : list of Path
+        Files that must be byte for byte the same afterwards (a save in place that fails).
     keys : tuple of bytes
         Run on a pseudo-terminal of 120×32 (stdin, stdout and stderr, as in a terminal) and
         type these, one every 0.3 s, once the screen has drawn; the last should quit.
@@ -70,6 +72,7 @@ class Case:
     subprocess_only: bool = False
     timeout: float = 60.0
     keys: tuple[bytes, ...] = ()
+    unchanged: list[Path] = field(default_factory=list)
 
 
 @dataclass
@@ -250,7 +253,49 @@ def write_fixtures(folder: Path) -> dict[str, Path]:
         main(["new", str(gen), "--audio", str(f["voice.wav"]), "-q"])
     f["gen.show"] = gen
     f["head.regions.toml"] = folder / "head.regions.toml"
+    long = put("long30.show", OK_SHOW.replace("rate = 100", "rate = 100\nduration = 30"))
+    # A full disk and a read-only one (small tmpfs mounts: root only), each with a show
+    # and its audio on it.
+    for name in ("full", "ro"):
+        d = folder / name
+        if _small_disk(d, "1m"):
+            for src in (f["ok.show"], f["gen.show"], f["voice.wav"], long):
+                (d / src.name).write_bytes(src.read_bytes())
+            if name == "full":
+                _fill(d)
+            else:
+                subprocess.run(["mount", "-o", "remount,ro", str(d)], check=True, capture_output=True)
+            f[name] = d
     return f
+
+
+def _small_disk(path: Path, size: str) -> bool:
+    """Mount a fresh tmpfs of ``size`` at ``path`` (unmounted at exit); False if we cannot."""
+    import atexit
+
+    path.mkdir(exist_ok=True)
+    if os.geteuid() != 0 or sys.platform != "linux":
+        return False
+    if os.path.ismount(path):
+        subprocess.run(["umount", "-l", str(path)], capture_output=True)
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True).returncode:
+        return False
+    atexit.register(subprocess.run, ["umount", "-l", str(path)], capture_output=True)
+    return True
+
+
+def _fill(folder: Path) -> None:
+    """Fill the file system of ``folder`` to the last byte."""
+    fd = os.open(folder / "filler", os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    try:
+        for chunk in (65536, 512, 1):
+            try:
+                while True:
+                    os.write(fd, b"\0" * chunk)
+            except OSError:
+                pass
+    finally:
+        os.close(fd)
 
 
 # -- the cases --------------------------------------------------------------------------
@@ -262,7 +307,7 @@ def build(folder: Path) -> list[Case]:
     out = folder / "out"
     out.mkdir(exist_ok=True)
     cases: list[Case] = []
-    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _audio, _signals, _interactive):
+    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _audio, _signals, _interactive, _small_disks):
         cases.extend(maker(folder, fx, out))
     names = [c.name for c in cases]
     assert len(names) == len(set(names)), "duplicate case names"
@@ -584,6 +629,45 @@ def _signals(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
     del ok
 
 
+def _small_disks(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    """Every command that writes, onto a full disk and onto a read-only file system: exit 2,
+    one line, nothing written, and a file saved in place left as it was."""
+    ok, wav, video, rg = str(fx["ok.show"]), str(fx["voice.wav"]), str(fx["head.avi"]), str(fx["head.regions.toml"])
+    for kind in ("full", "ro"):
+        if kind not in fx:
+            continue
+        d = fx[kind]
+        shows = [d / "ok.show", d / "gen.show", d / "long30.show"]
+        table: list[tuple[str, list[str], list[Path]]] = [
+            ("render-csv", ["render", str(d / "long30.show"), "-o", str(d / "r.csv")], [d / "r.csv"]),
+            ("render-fseq", ["render", str(d / "long30.show"), "-o", str(d / "r.fseq")], [d / "r.fseq"]),
+            ("render-here", ["render", ok, "-o", str(d / "r2.csv")], [d / "r2.csv"]),
+            ("features", ["features", wav, "-o", str(d / "f.csv"), "--no-cache"], [d / "f.csv"]),
+            ("features-plot", ["features", wav, "-o", str(out / f"{kind}-f.csv"), "--plot", str(d / "f.png"), "--no-cache"],
+             [out / f"{kind}-f.csv", d / "f.png"]),
+            ("new", ["new", str(d / "n.show"), "--audio", wav, "--no-cache"], [d / "n.show"]),
+            ("new-plot", ["new", str(out / f"{kind}-n.show"), "--audio", wav, "--plot", str(d / "n.png"), "--no-cache"],
+             [out / f"{kind}-n.show", d / "n.png"]),
+            ("regen", ["regen", str(d / "gen.show"), "--set", "lead_ms=37", "--no-cache"], []),
+            ("regen-plot", ["regen", str(fx["gen.show"]), "-n", "--plot", str(d / "rg.png")], [d / "rg.png"]),
+            ("simulate", ["simulate", ok, "-o", str(d / "v.mp4"), "--size", "64x64", "--fps", "5"], [d / "v.mp4"]),
+            ("simulate-regions", ["simulate", ok, "-o", str(out / f"{kind}-v.mp4"), "--size", "64x64", "--fps", "5",
+                                  "--regions-out", str(d / "v.regions.toml")], [out / f"{kind}-v.mp4", d / "v.regions.toml"]),
+            ("regions", ["regions", video, "-o", str(d / "g.png")], [d / "g.png"]),
+            ("analyse", ["analyse", video, "--regions", rg, "-o", str(d / "an")], [d / "an"]),
+            ("play-log", ["play", ok, "--port", "sim", "--no-audio", "--end", "0.3", "--log", str(d / "log.csv")],
+             [d / "log.csv"]),
+            ("edit-new", ["edit", str(d / "e.show"), "--new"], [d / "e.show"]),
+        ]
+        for name, argv, outputs in table:
+            yield Case(f"disk/{kind}/{name}", argv, outputs=outputs, unchanged=shows,
+                       subprocess_only=name.startswith(("play", "edit")), timeout=60)
+        # The editor: an edit, ctrl+s (refused, said in a toast), quit without saving.
+        yield Case(f"disk/{kind}/edit-save", ["edit", str(d / "ok.show"), "--no-audio", "--gestures", str(d / "gestures")],
+                   expect={0}, unchanged=shows, keys=(b"\x1b[C", b"\x1b[C", b"k", b"\x13", CTRL_Q, b"d"),
+                   subprocess_only=True, timeout=40)
+
+
 #: Keys on a terminal: escape, ctrl+p, ctrl+q, enter.
 ESC, CTRL_P, CTRL_Q, ENTER = b"\x1b", b"\x10", b"\x11", b"\r"
 
@@ -628,8 +712,21 @@ def run_case(case: Case, *, cwd: Path | None = None, env: dict[str, str] | None 
     """Run ``case`` in a fresh process and judge it."""
     for o in case.outputs:
         _remove(o)
+    before = _contents(case.unchanged)
     if case.keys:
-        return _run_on_a_terminal(case, cwd=cwd, env=env)
+        out = _run_on_a_terminal(case, cwd=cwd, env=env)
+    else:
+        out = _run_plain(case, cwd=cwd, env=env)
+    if _contents(case.unchanged) != before and "partial" not in out.failures:
+        out.failures.append("partial")
+    return out
+
+
+def _contents(paths: list[Path]) -> list[bytes | None]:
+    return [p.read_bytes() if p.exists() else None for p in paths]
+
+
+def _run_plain(case: Case, *, cwd: Path | None, env: dict[str, str] | None) -> Outcome:
     cmd = [sys.executable, "-m", "animatronic", *case.argv]
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -748,11 +845,17 @@ def _wait_playing(proc: subprocess.Popen, delay: float, timeout: float) -> None:
     proc._early = buf.decode("utf-8", "replace")  # type: ignore[attr-defined]
 
 
+#: Appended to the stderr of an in-process run that changed a file it must not.
+CHANGED = "\n(hostile: a file that must stay as it was has changed)\n"
+
+
 def judge(case: Case, status: int | None, stderr: str) -> list[str]:
     """What broke the promise in one run (empty: nothing)."""
     failures: list[str] = []
     if status is None:
         return ["hang"]
+    if CHANGED in stderr:
+        failures.append("partial")
     if "Traceback (most recent call last)" in stderr:
         failures.append("traceback")
     if status not in case.expect:
@@ -794,6 +897,7 @@ def run_in_process(case: Case, main: Callable[[list[str]], int], capsys) -> tupl
 
     for o in case.outputs:
         _remove(o)
+    before = _contents(case.unchanged)
     try:
         status = main(list(case.argv))
     except SystemExit as exc:
@@ -801,7 +905,10 @@ def run_in_process(case: Case, main: Callable[[list[str]], int], capsys) -> tupl
     except BaseException:  # noqa: BLE001 - exactly what the promise forbids
         err = capsys.readouterr().err
         return 1, err + "Traceback (most recent call last)\n" + traceback.format_exc()
-    return status, capsys.readouterr().err
+    err = capsys.readouterr().err
+    if _contents(case.unchanged) != before:
+        err += CHANGED
+    return status, err
 
 
 def summarise(outcomes: list[Outcome]) -> dict[str, int]:

@@ -40,11 +40,13 @@ def _report(failed: list[tuple[str, list[str], str]]) -> str:
     return "\n".join(lines)
 
 
-@pytest.mark.parametrize("group", ["show/", "msg/", "opt/", "audio/", "special/", "out/"])
+@pytest.mark.parametrize("group", ["show/", "msg/", "opt/", "audio/", "special/", "out/", "disk/"])
 def test_in_process_cases_keep_the_promise(corpus, group, capsys, monkeypatch):
     folder, cases = corpus
     monkeypatch.chdir(folder)
     todo = [c for c in cases if c.name.startswith(group) and not c.subprocess_only]
+    if group == "disk/" and not todo:
+        pytest.skip("the full and read-only disks are tmpfs mounts: root only")
     assert todo, group
     failed = []
     for case in todo:
@@ -59,7 +61,7 @@ def test_in_process_cases_keep_the_promise(corpus, group, capsys, monkeypatch):
 SAMPLE = [
     "special/fifo_rig/check", "special/loop_audio/play", "special/regen-audio-fifo", "special/edit-audio-file-fifo",
     "out/render-self", "msg/calibrate-no-tty", "msg/edit-no-tty", "show/title-10mb/info", "show/comment-40mb/check",
-    "tty/edit-markup-show",
+    "tty/edit-markup-show", "disk/full/edit-save",
 ]
 
 
@@ -320,3 +322,32 @@ def test_names_with_line_breaks_or_escapes_cannot_split_the_error_line(tmp_path,
     warnings = [ln for ln in err.splitlines() if ln]
     assert warnings and all(ln.startswith("warning: ") for ln in warnings), err  # too fast: one line each
     assert "\x1b" not in err
+
+
+def test_a_commands_outputs_are_written_all_or_none(tmp_path):
+    """A CSV then its plot on a full disk left the CSV: inside all_or_nothing the renames
+    wait for the end, and a failure removes every temporary file."""
+    from animatronic.errors import UserError
+    from animatronic.fileio import all_or_nothing, atomic_write, atomic_write_text
+
+    a, b, c = tmp_path / "a.csv", tmp_path / "b.png", tmp_path / "c.txt"
+    a.write_text("old\n")
+    with pytest.raises(UserError, match="disk full"):
+        with all_or_nothing():
+            atomic_write_text(a, "new\n")
+            assert a.read_text() == "old\n"  # not yet
+            with atomic_write(b) as fh:
+                fh.write(b"half")
+                raise UserError("disk full")
+    assert a.read_text() == "old\n" and not b.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["a.csv"]
+    with all_or_nothing():
+        atomic_write_text(a, "new\n")
+        try:
+            with all_or_nothing():  # a nested block that fails takes only its own writes with it
+                atomic_write_text(c, "c\n")
+                raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            pass
+        atomic_write_text(b, "png\n")
+    assert a.read_text() == "new\n" and b.read_text() == "png\n" and not c.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.png"]

@@ -160,3 +160,59 @@ def test_simulate_refuses_a_rig_it_cannot_draw(write_show, tmp_path, capsys):
 def test_bad_size_is_a_usage_error(write_show, tmp_path, size):
     show = _show(write_show, _track("jaw", WOBBLE))
     assert main(["simulate", str(show), "-o", str(tmp_path / "v.mp4"), "--size", size]) == 2
+
+
+def test_a_huge_video_is_refused_before_any_work(write_show, tmp_path, capsys):
+    """Pixels × frames has a limit (limits.MAX_VIDEO_PIXEL_FRAMES): an hour of 1080p was
+    accepted and would have drawn for days."""
+    import time
+
+    show = _show(write_show, _track("jaw", WOBBLE), duration=3600.0)
+    t0 = time.monotonic()
+    assert main(["simulate", str(show), "-o", str(tmp_path / "v.mkv"), "--size", "1920x1080"]) == 2
+    err = capsys.readouterr().err
+    assert "108001 frames of 1920x1080 is 2.24e+11 pixels, more than the limit of 3.32e+10" in err
+    assert "the show may last 9 min: lower --size or --fps" in err and err.count("\n") == 1
+    assert time.monotonic() - t0 < 5  # nothing rendered
+    assert list(tmp_path.glob("v*")) == [] and list(tmp_path.glob(".v*")) == []
+    # The default size and rate for an hour is within it; 8K frames are not (3.4 GB of memory).
+    show = _show(write_show, _track("jaw", WOBBLE), duration=3600.0, name="h.show")
+    assert main(["simulate", str(show), "-o", str(tmp_path / "v.mkv"), "--fps", "30.01"]) == 2
+    assert "at --size 640x480 --fps 30.01 the show may last 60 min" in capsys.readouterr().err
+    assert main(["simulate", str(show), "-o", str(tmp_path / "v.mkv"), "--size", "7680x4320"]) == 2
+    assert "outside 64x64 .. 3840x2160" in capsys.readouterr().err
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A real 12 MB file system (tmpfs; needs root to mount)."""
+    d = tmp_path / "disk"
+    d.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=12m", "tmpfs", str(d)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here (not root)")
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", "-l", str(d)])
+
+
+def test_a_video_that_cannot_fit_is_refused_before_any_work(write_show, small_disk, capsys):
+    show = _show(write_show, _track("jaw", WOBBLE), duration=60.0)
+    assert main(["simulate", str(show), "-o", str(small_disk / "v.mkv"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "v.mkv: this video needs about 442.6 MB;" in err and "has 12.6 MB free" in err
+    assert list(small_disk.iterdir()) == []
+
+
+def test_a_disk_that_fills_while_writing_leaves_no_video(small_disk):
+    """OpenCV does not report a failed write: a full disk gave a truncated video, renamed
+    into place as if whole. The writer watches the free space."""
+    from animatronic.analysis.video import video_writer
+    from animatronic.errors import UserError
+
+    rng = np.random.default_rng(0)
+    with pytest.raises(UserError, match=r"the disk is full \(.* left in .*\) after \d+ frames; the video was not written"):
+        with video_writer(small_disk / "noise.mkv", fps=30, size=(640, 480)) as w:
+            for _ in range(200):  # noise does not compress: ~0.9 MB a frame
+                w.write(rng.integers(0, 255, (480, 640, 3), dtype=np.uint8))
+    assert list(small_disk.iterdir()) == []

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from animatronic.errors import UserError
+from animatronic.fileio import finish_temporary
 
 __all__ = [
     "VideoInfo",
@@ -29,6 +30,8 @@ __all__ = [
     "iter_frames",
     "read_frame",
     "video_writer",
+    "estimated_video_bytes",
+    "check_disk_space",
     "fourcc_for",
     "find_ffmpeg",
     "mux_audio",
@@ -244,57 +247,113 @@ def fourcc_for(path: str | os.PathLike[str]) -> str:
     return FOURCC[suffix]
 
 
+#: Bytes per pixel of a written frame, by FourCC: measured on simulate's head at 640x480
+#: (mp4v 0.028, MJPG 0.21, FFV1 0.67; larger frames compress better) and rounded up.
+BYTES_PER_PIXEL: dict[str, float] = {"mp4v": 0.05, "MJPG": 0.3, "FFV1": 0.8}
+
+#: A video write stops when less than this is left on the disk: OpenCV does not report a
+#: failed write, so a full disk would give a truncated video that looks whole.
+_DISK_RESERVE = 8 * 1024 * 1024
+
+
+def estimated_video_bytes(path: str | os.PathLike[str], *, size: tuple[int, int], frames: int) -> int:
+    """About how many bytes a video of ``frames`` frames of ``size`` takes (upper estimate)."""
+    return int(BYTES_PER_PIXEL[fourcc_for(path)] * size[0] * size[1] * frames)
+
+
+def check_disk_space(path: str | os.PathLike[str], need: int) -> None:
+    """:class:`UserError` if the folder of ``path`` has less than ``need`` bytes free
+    (plus a small reserve): refused before the work, not found out after it."""
+    folder = Path(path).parent if str(Path(path).parent) else Path(".")
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return
+    free = st.f_bavail * st.f_frsize
+    if need + _DISK_RESERVE > free:
+        raise UserError(f"this video needs about {_bytes(need)}; {str(folder)!r} has {_bytes(free)} free", file=path)
+
+
+def _bytes(n: float) -> str:
+    for unit in ("bytes", "KB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
+        n /= 1000
+    raise AssertionError
+
+
 class _Writer:
-    def __init__(self, writer: cv2.VideoWriter, size: tuple[int, int]) -> None:
+    def __init__(self, writer: cv2.VideoWriter, size: tuple[int, int], path: Path, folder: Path) -> None:
         self._w = writer
         self._size = size
+        self._path, self._folder = path, folder
         self.frames = 0
 
     def write(self, frame: np.ndarray) -> None:
         """Append one BGR frame of the writer's size."""
         if (frame.shape[1], frame.shape[0]) != self._size:
             raise ValueError(f"frame of size {frame.shape[1]}x{frame.shape[0]}, writer expects {self._size}")
+        if self.frames % 16 == 0:
+            self.check_space()
         self._w.write(frame)
         self.frames += 1
 
+    def check_space(self) -> None:
+        """:class:`UserError` when the disk is (nearly) full."""
+        try:
+            st = os.statvfs(self._folder)
+        except OSError:
+            return
+        free = st.f_bavail * st.f_frsize
+        if free < _DISK_RESERVE:
+            raise UserError(f"the disk is full ({_bytes(free)} left in {str(self._folder)!r}) after "
+                            f"{self.frames} frames; the video was not written", file=self._path)
+
 
 @contextmanager
-def temp_beside(path: str | os.PathLike[str]) -> Iterator[Path]:
+def temp_beside(path: str | os.PathLike[str], *, staged: bool = True) -> Iterator[Path]:
     """A temporary path beside ``path`` with the same suffix; it replaces ``path`` on success.
 
     On an exception the temporary file is removed and ``path`` is left as it was.
     """
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp" + target.suffix, dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp" + target.suffix, dir=folder)
+    except OSError as exc:
+        raise UserError(f"cannot write: {exc.strerror or exc}", file=target) from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
         yield tmp_path
         if target.exists():
             os.chmod(tmp_path, target.stat().st_mode & 0o7777)
-        os.replace(tmp_path, target)
+        if staged:
+            finish_temporary(tmp_path, target)  # now, or with the command's other outputs
+        else:
+            os.replace(tmp_path, target)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
 
 
 @contextmanager
-def video_writer(path: str | os.PathLike[str], *, fps: float, size: tuple[int, int]) -> Iterator[_Writer]:
+def video_writer(path: str | os.PathLike[str], *, fps: float, size: tuple[int, int], staged: bool = True) -> Iterator[_Writer]:
     """Write a video atomically: frames go to a temporary file that replaces ``path`` at the end.
 
     The codec follows the suffix (see :data:`FOURCC`).
     """
     fourcc = fourcc_for(path)
-    with temp_beside(path) as tmp:
+    with temp_beside(path, staged=staged) as tmp:
         w = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), float(fps), size)
         if not w.isOpened():
             raise UserError(f"OpenCV cannot write a {fourcc} video here", file=path)
         try:
-            writer = _Writer(w, size)
+            writer = _Writer(w, size, Path(path), tmp.parent)
             yield writer
         finally:
             w.release()
+        writer.check_space()  # the last frames are written by release()
 
 
 def find_ffmpeg() -> str | None:

@@ -15,6 +15,7 @@ import numpy as np
 
 from animatronic.audio.features import FEATURE_VERSION, Features, features_from_file
 from animatronic.audio.load import Progress, audio_hash
+from animatronic.errors import UserError
 
 __all__ = ["cache_dir", "cached_features", "cached_phones", "cached_alignment", "clear_memo"]
 
@@ -45,9 +46,9 @@ def _save(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_write(path, "wb") as fh:
+        with atomic_write(path, "wb", staged=False) as fh:  # at once, whatever the command's outputs do
             np.savez(fh, **arrays)
-    except OSError:
+    except (OSError, UserError):
         pass  # no cache, just slower next time
 
 

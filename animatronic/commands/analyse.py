@@ -136,8 +136,20 @@ def run(args: argparse.Namespace) -> int:
         a.notes.append(note)
     if args.scale != 1.0:
         a.notes.append(f"flow computed on frames scaled by {args.scale:g}")
+    made = not out.exists()
     out.mkdir(exist_ok=True)
-    written = write_outputs(a, out, component=args.component, show=args.show, plots=not args.no_plots)
+    try:
+        from animatronic.fileio import all_or_nothing
+
+        with all_or_nothing():  # the command's own block (the CLI's) when run from there
+            written = write_outputs(a, out, component=args.component, show=args.show, plots=not args.no_plots)
+    except BaseException:
+        if made:
+            try:
+                out.rmdir()  # a folder we made, left empty by a failed write: gone too
+            except OSError:
+                pass
+        raise
     if not args.quiet:
         print(format_report(a, component=args.component))
         print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from animatronic.commands.common import add_show_argument, number, print_warnings, seed, video_fps
 from animatronic.errors import UserError
-from animatronic.limits import MAX_DELAY_MS
+from animatronic.limits import MAX_DELAY_MS, MAX_VIDEO_PIXEL_FRAMES, MAX_VIDEO_SIZE
 
 HELP = "render a synthetic front view of the head moving as the show commands"
 
@@ -37,11 +37,16 @@ def _size(text: str) -> tuple[int, int]:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 640x480, got {text!r}") from None
-    if w < 64 or h < 64 or w > 7680 or h > 4320:
-        raise argparse.ArgumentTypeError(f"frame size {text!r} is outside 64x64 .. 7680x4320")
+    mw, mh = MAX_VIDEO_SIZE
+    if w < 64 or h < 64 or w > mw or h > mh:
+        raise argparse.ArgumentTypeError(f"frame size {text!r} is outside 64x64 .. {mw}x{mh}")
     if w % 2 or h % 2:
         raise argparse.ArgumentTypeError(f"frame size {text!r}: width and height must be even (video codecs need it)")
     return w, h
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -65,7 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from animatronic.analysis.regions import dumps_regions
-    from animatronic.analysis.video import find_ffmpeg, fourcc_for
+    from animatronic.analysis.video import check_disk_space, estimated_video_bytes, find_ffmpeg, fourcc_for
+    from animatronic.pipeline import show_duration
     from animatronic.analysis.progress import progress_bar
     from animatronic.fileio import atomic_write_text, check_output_path
     from animatronic.show import load_show
@@ -84,6 +90,16 @@ def run(args: argparse.Namespace) -> int:
     fourcc_for(out)
     regions_path = Path(args.regions_out) if args.regions_out else out.with_name(out.stem + ".regions.toml")
     check_output_path(regions_path, protect=protect + (out,))
+    # The size of the job, before any work: pixels × frames, and the disk it needs.
+    w, h = args.size
+    n = int(show_duration(show) * args.fps + 1e-9) + 1
+    if w * h * n > MAX_VIDEO_PIXEL_FRAMES:
+        longest = MAX_VIDEO_PIXEL_FRAMES / (w * h * args.fps)
+        raise UserError(
+            f"{n} frames of {w}x{h} is {w * h * n:.3g} pixels, more than the limit of {MAX_VIDEO_PIXEL_FRAMES:.3g} "
+            f"(an hour at 640x480 and 30 fps); at --size {w}x{h} --fps {args.fps:g} the show may last "
+            f"{_duration(longest)}: lower --size or --fps", file=args.show)
+    check_disk_space(out, estimated_video_bytes(out, size=args.size, frames=n) * (2 if args.audio else 1))
 
     audio = ffmpeg = None
     if args.audio:
@@ -101,7 +117,6 @@ def run(args: argparse.Namespace) -> int:
 
     result = render_with_progress(show, rig)
     print_warnings(result.warnings)
-    n = int(result.duration * args.fps + 1e-9) + 1
     with progress_bar(f"simulate {out.name}", total=n, quiet=args.quiet) as advance:
         res = simulate_video(
             result.frames, out, duration=result.duration, fps=args.fps, size=args.size, delay_ms=args.delay_ms,
