@@ -57,13 +57,20 @@ class UserError(Exception):
         return one_line(prefix + self.message)
 
 
-_CONTROL = {c: f"\\x{c:02x}" for c in [*range(0x20), 0x7F]} | {0x0A: "\\n", 0x0D: "\\r", 0x09: "\\t"}
+#: Characters escaped in a message: C0 and C1 controls (U+009B is CSI to some terminals),
+#: line and paragraph separators, and the bidirectional overrides and isolates that make a
+#: terminal show text in another order than it is (a name could reverse the error line).
+_CONTROL = (
+    {c: f"\\x{c:02x}" for c in [*range(0x20), *range(0x7F, 0xA0)]}
+    | {c: f"\\u{c:04x}" for c in [0x2028, 0x2029, *range(0x202A, 0x202F), *range(0x2066, 0x206A)]}
+    | {0x0A: "\\n", 0x0D: "\\r", 0x09: "\\t"}
+)
 
 
 def one_line(text: str) -> str:
-    """``text`` with control characters escaped (``\\n``, ``\\x1b``): a file name or a value
-    with a line break or a terminal escape in it cannot split the error line or repaint
-    the user's terminal."""
+    """``text`` with control characters escaped (``\\n``, ``\\x1b``, ``\\u202e``): a file
+    name or a value with a line break, a terminal escape or a bidi override in it cannot
+    split the error line, repaint the user's terminal or reorder what it shows."""
     return text.translate(_CONTROL)
 
 

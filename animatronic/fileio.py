@@ -413,6 +413,12 @@ def read_user_text(path: str | os.PathLike[str], *, what: str, encoding: str = "
         raise UserError(f"cannot read {what}: {_os_reason(exc)}", file=p) from None
     if len(data) > MAX_FILE_BYTES:
         raise UserError(f"{what} is more than the limit of {_size(MAX_FILE_BYTES)}", file=p)
+    for bom, name in ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe", "UTF-16"),
+                      (b"\xfe\xff", "UTF-16")):
+        if data.startswith(bom):
+            raise UserError(f"the {what} is in {name} (Windows editors call it 'Unicode'); save it as UTF-8", file=p)
+    if encoding.lower().replace("-", "") == "utf8" and data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]  # the byte-order mark some Windows editors put first: not part of the text
     try:
         text = data.decode(encoding)
     except UnicodeDecodeError as exc:

@@ -57,6 +57,10 @@ class Case:
         Seconds before the run counts as a hang.
     unchanged : list of Path
         Files that must be byte for byte the same afterwards (a save in place that fails).
+    env : dict
+        Extra environment variables (subprocess only).
+    wait_for : str or None
+        With ``signal``: the text on stderr after which the delay starts (None: from the start).
     keys : tuple of bytes
         Run on a pseudo-terminal of 120×32 (stdin, stdout and stderr, as in a terminal) and
         type these, one every 0.3 s, once the screen has drawn; the last should quit.
@@ -73,6 +77,8 @@ class Case:
     timeout: float = 60.0
     keys: tuple[bytes, ...] = ()
     unchanged: list[Path] = field(default_factory=list)
+    env: dict[str, str] = field(default_factory=dict)
+    wait_for: str | None = "playing "
 
 
 @dataclass
@@ -307,7 +313,7 @@ def build(folder: Path) -> list[Case]:
     out = folder / "out"
     out.mkdir(exist_ok=True)
     cases: list[Case] = []
-    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _audio, _signals, _interactive, _small_disks):
+    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _audio, _signals, _interactive, _small_disks, _unicode):
         cases.extend(maker(folder, fx, out))
     names = [c.name for c in cases]
     assert len(names) == len(set(names)), "duplicate case names"
@@ -365,7 +371,7 @@ def _show_content(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
     yield from show("format-int", OK_SHOW.replace('format = "animatronic-show/1"', "format = 1"))
     yield from show("format-2", OK_SHOW.replace("show/1", "show/2"))
     yield from show("empty", "")
-    yield from show("bom", "\ufeff" + OK_SHOW, expect={0, 2})
+    yield from show("bom", "\ufeff" + OK_SHOW, expect={0})  # Windows Notepad's UTF-8
     yield from show("crlf", OK_SHOW.replace("\n", "\r\n"), expect={0})
     yield from show("nul", OK_SHOW.replace('title = "ok"', 'title = "o\x00k"'))
     yield from show("ctrl-title", OK_SHOW.replace('title = "ok"', 'title = "\\u001b[2J\\u001b[31mred"'), commands=("info",), expect={0, 2})
@@ -627,6 +633,36 @@ def _signals(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
     yield Case("signal/play-noaudio-SIGHUP", ["play", str(long), "--port", "sim", "--no-audio"],
                expect={129}, signal=(1.5, int(signal.SIGHUP)), rest=True, subprocess_only=True, timeout=30)
     del ok
+    # Every other long-running command, mid-work (Ctrl-C also during the final write).
+    big = folder / "big.show"
+    big.write_text(OK_SHOW.replace("rate = 100", "rate = 1000\nduration = 1400"), encoding="utf-8")
+    minute = folder / "minute.show"
+    minute.write_text(OK_SHOW.replace("rate = 100", "rate = 100\nduration = 60"), encoding="utf-8")
+    long_wav = folder / "long-voice.wav"
+    if not long_wav.exists():
+        import soundfile as sf
+
+        sf.write(long_wav, np.tile(_speechlike(), 40), 16000)  # 60 s
+    jobs: list[tuple[str, list[str], list[Path], float]] = [
+        ("render-csv", ["render", str(big), "-o", str(out / "sig.csv")], [out / "sig.csv"], 2.5),
+        ("render-fseq", ["render", str(big), "-o", str(out / "sig.fseq")], [out / "sig.fseq"], 2.5),
+        ("simulate", ["simulate", str(minute), "-o", str(out / "sig.mp4"), "--size", "640x480"],
+         [out / "sig.mp4", out / "sig.regions.toml"], 4.0),
+        ("features", ["features", str(long_wav), "-o", str(out / "sig-f.csv"), "--no-cache"], [out / "sig-f.csv"], 2.0),
+        ("new", ["new", str(out / "sig-n.show"), "--audio", str(long_wav), "--no-cache"], [out / "sig-n.show"], 2.0),
+        ("analyse", ["analyse", str(fx["head.avi"]), "--regions", str(fx["head.regions.toml"]), "-o", str(out / "sig-an"),
+                     "--scale", "1"], [out / "sig-an"], 1.2),
+    ]
+    for name, argv, outputs, delay in jobs:
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            code = 130 if sig == signal.SIGINT else 128 + sig
+            yield Case(f"signal/{name}-{sig.name}", argv, expect={code, 0}, outputs=outputs, signal=(delay, int(sig)),
+                       wait_for=None, subprocess_only=True, timeout=120)
+    for name, argv in (("servos-monitor", ["servos", "monitor", "--port", "sim"]), ("servos-sim", ["servos", "sim"])):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            code = 130 if sig == signal.SIGINT else 128 + sig
+            yield Case(f"signal/{name}-{sig.name}", argv, expect={code, 0}, signal=(2.5, int(sig)), wait_for=None,
+                       subprocess_only=True, timeout=30)
 
 
 def _small_disks(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
@@ -666,6 +702,45 @@ def _small_disks(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]
         yield Case(f"disk/{kind}/edit-save", ["edit", str(d / "ok.show"), "--no-audio", "--gestures", str(d / "gestures")],
                    expect={0}, unchanged=shows, keys=(b"\x1b[C", b"\x1b[C", b"k", b"\x13", CTRL_Q, b"d"),
                    subprocess_only=True, timeout=40)
+
+
+def _unicode(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    """Names a user really types (accents, emoji, right-to-left text, combining marks), file
+    names that are not UTF-8, terminals that cannot show them, a show saved as UTF-16."""
+    d = folder / "uni"
+    d.mkdir(exist_ok=True)
+    (d / "vöice 😀.wav").write_bytes(fx["voice.wav"].read_bytes())
+    names = ["jäw 😀", "\u05e4\u05d4 mouth", "e\u0301tage", "\u202egnp.exe", "zero\u200bwidth", "\U0001f468\u200d\U0001f469"]
+    text = OK_SHOW.replace('title = "ok"', 'title = "Pi\u0301 — 日本語 \u202eRTL"').replace("rate = 100", 'rate = 100\n\n[audio]\npath = "vöice 😀.wav"')
+    text = text.replace('name = "jaw"', f'name = "{names[0]}"') + "".join(
+        f'\n[[tracks]]\nname = "{n}"\ncontrol = "nod"\nkeys = [[0.0, 0.0], [0.5, 0.2]]\n' for n in names[1:])
+    show = d / "ünï 😀.show"
+    show.write_text(text, encoding="utf-8")
+    for enc in ("ascii", "latin-1", "utf-8"):
+        env = {"PYTHONIOENCODING": enc}
+        for cmd in ("info", "check"):
+            yield Case(f"uni/{cmd}-{enc}", [cmd, str(show)], expect={0}, env=env, subprocess_only=True)
+        yield Case(f"uni/render-{enc}", ["render", str(show), "-o", str(d / f"ö-{enc}.csv")], expect={0}, env=env,
+                   subprocess_only=True)
+        yield Case(f"uni/missing-{enc}", ["check", str(d / "nö 😀\u202e.show")], env=env, subprocess_only=True,
+                   mentions="\\u202e.show: show file not found")
+    # File names that are not UTF-8 (a copy from an old Windows or Latin-1 disk).
+    raw = os.fsdecode(os.fsencode(str(d)) + b"/caf\xe9.show")
+    Path(raw).write_text(OK_SHOW, encoding="utf-8")
+    yield Case("uni/latin1-name-check", ["check", raw], expect={0})
+    yield Case("uni/latin1-name-render", ["render", raw, "-o", os.fsdecode(os.fsencode(str(out)) + b"/caf\xe9.csv")], expect={0})
+    yield Case("uni/latin1-name-missing", ["check", raw + "x"])
+    yield Case("uni/latin1-name-ascii", ["info", raw], expect={0}, env={"PYTHONIOENCODING": "ascii"}, subprocess_only=True)
+    # The same text in another encoding.
+    for enc in ("utf-16", "utf-32", "utf-8-sig"):
+        p = d / f"{enc}.show"
+        p.write_bytes(OK_SHOW.encode(enc))
+        yield Case(f"uni/file-{enc}", ["check", str(p)], expect={0} if enc == "utf-8-sig" else {2}, mentions=p.name)
+    # Two track names that look the same (NFC and NFD): a warning or an error, never a crash.
+    p = d / "nfd.show"
+    p.write_text(OK_SHOW + '\n[[tracks]]\nname = "\u00e9"\ncontrol = "nod"\n\n[[tracks]]\nname = "e\u0301"\ncontrol = "tilt"\n',
+                 encoding="utf-8")
+    yield Case("uni/nfc-nfd-names", ["check", str(p)], expect={0, 2})
 
 
 #: Keys on a terminal: escape, ctrl+p, ctrl+q, enter.
@@ -729,13 +804,15 @@ def _contents(paths: list[Path]) -> list[bytes | None]:
 def _run_plain(case: Case, *, cwd: Path | None, env: dict[str, str] | None) -> Outcome:
     cmd = [sys.executable, "-m", "animatronic", *case.argv]
     t0 = time.monotonic()
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            cwd=cwd, env=env, start_new_session=True, preexec_fn=_default_signals)
+    if case.env:
+        env = dict(env or os.environ, **case.env)
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE if case.env else subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, cwd=cwd, env=env, start_new_session=True, preexec_fn=_default_signals)
     status: int | None
     try:
         if case.signal is not None:
             delay, signum = case.signal
-            _wait_playing(proc, delay, case.timeout)
+            _wait_playing(proc, delay, case.timeout, case.wait_for)
             os.kill(proc.pid, signum)
         _, err = proc.communicate(timeout=case.timeout)
         status = proc.returncode
@@ -826,22 +903,31 @@ def _default_signals() -> None:
     signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
-def _wait_playing(proc: subprocess.Popen, delay: float, timeout: float) -> None:
-    """Read stderr until the 'playing' line, then wait ``delay`` s (keeps what was read)."""
+def _wait_playing(proc: subprocess.Popen, delay: float, timeout: float, text: str | None = "playing ") -> None:
+    """Read stderr until ``text`` (the 'playing' line), then wait ``delay`` s, reading on
+    (keeps what was read)."""
     import select
 
     buf = b""
     end = time.monotonic() + timeout
     assert proc.stderr is not None
     fd = proc.stderr.fileno()
-    while b"playing " not in buf and time.monotonic() < end and proc.poll() is None:
+    want = text.encode() if text else b""
+    while want not in buf and time.monotonic() < end and proc.poll() is None:
         r, _, _ = select.select([fd], [], [], 0.2)
         if r:
             chunk = os.read(fd, 65536)
             if not chunk:
                 break
             buf += chunk
-    time.sleep(delay)
+    end = time.monotonic() + delay
+    while time.monotonic() < end and proc.poll() is None:  # keep the pipe drained
+        r, _, _ = select.select([fd], [], [], 0.05)
+        if r:
+            chunk = os.read(fd, 65536)
+            if not chunk:
+                break
+            buf += chunk
     proc._early = buf.decode("utf-8", "replace")  # type: ignore[attr-defined]
 
 
