@@ -281,7 +281,7 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb", *, staged: bool
     folder = target.parent if str(target.parent) else Path(".")
     remove_stale_temporaries(target)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+        fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(target), suffix=".tmp", dir=folder)
     except OSError as exc:
         raise UserError(f"cannot write: {_os_reason(exc)}", file=target) from None
     try:
@@ -331,6 +331,19 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb", *, staged: bool
     _fsync_folder(folder)
 
 
+def _tmp_prefix(target: Path, name_max: int = 255) -> str:
+    """``.NAME.``, the start of a temporary file's name; for a name too long to take the
+    temporary suffix within a folder entry (a 250-byte show name: its save failed with
+    'file name too long'), a shortened name and a hash of the whole one."""
+    raw = os.fsencode(target.name)
+    if len(raw) + _TMP_EXTRA <= name_max:
+        return f".{target.name}."
+    import hashlib
+
+    keep = raw[: name_max - _TMP_EXTRA - 10]
+    return f".{os.fsdecode(keep)}~{hashlib.sha256(raw).hexdigest()[:8]}."
+
+
 def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:
     """Remove the ``.NAME.XXXXXXXX.tmp`` siblings of ``path`` that a killed save left.
 
@@ -344,7 +357,7 @@ def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:
         names = os.listdir(folder)
     except OSError:
         return removed
-    prefix = f".{target.name}."
+    prefix = _tmp_prefix(target)
     for name in names:
         if not (name.startswith(prefix) and name.endswith(".tmp") and len(name) == len(prefix) + 8 + 4):
             continue

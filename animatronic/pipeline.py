@@ -13,6 +13,7 @@ functions of features and parameters). Long analyses report progress through the
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -83,7 +84,7 @@ def check_frames(show: Show, duration: float, rate: float) -> None:
 def audio_warnings(show: Show) -> list[ShowWarning]:
     """A warning when the audio's content no longer matches the hash in the show."""
     path = show.audio_path()
-    if path is None or not show.audio_sha256 or not path.exists():
+    if path is None or not show.audio_sha256 or not os.path.exists(path):  # no OSError for a long name
         return []
     from animatronic.fileio import file_sha256
 

@@ -778,6 +778,22 @@ def _interactive(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]
                      + '[[tracks]]\nname = "c"\ncontrol = "[/c]"\nkeys = [[0.0, 0.0], [0.5, 1.0]]\n', encoding="utf-8")
     yield Case("tty/edit-markup-rig", ["edit", str(rshow), "--no-audio", "--gestures", str(gestures)], expect={0},
                keys=(b".", b"a", b"\x1b[B", ESC, b"g", ESC, CTRL_Q), subprocess_only=True, timeout=40)
+    # Names at the limit of a folder entry: the save and the recovery file failed
+    # ('file name too long'); a gesture folder named too long crashed the editor.
+    longshow = d / ("n" * 245 + ".show")
+    longshow.write_text(OK_SHOW, encoding="utf-8")
+    yield Case("tty/edit-long-name-save", ["edit", str(longshow), "--no-audio", "--gestures", str(gestures)], expect={0},
+               keys=(b"\x1b[C", b"\x1b[C", b"k", b"\x13", CTRL_Q), subprocess_only=True, timeout=40)
+    yield Case("tty/edit-gestures-too-long", ["edit", str(fx["ok.show"]), "--no-audio", "--gestures", str(d / ("L" * 300))],
+               expect={0}, keys=(b"g", ESC, CTRL_Q), subprocess_only=True, timeout=40)
+    # Wide characters (emoji, CJK, combining marks, RTL) in the names the timeline draws.
+    wide = d / "wide.show"
+    wide.write_text(OK_SHOW.replace('title = "ok"', 'title = "日本語 😀 \u05e9\u05dc\u05d5\u05dd"').replace('name = "jaw"', 'name = "口 😀 e\u0301\u200d"')
+                    + '\n[[tracks]]\nname = "\u05e4\u05d4 \U0001f468\u200d\U0001f469\u200d\U0001f467"\ncontrol = "nod"\n'
+                    'keys = [[0.0, 0.0], [0.5, 0.2]]\n', encoding="utf-8")
+    yield Case("tty/edit-wide-names", ["edit", str(wide), "--no-audio", "--gestures", str(gestures)], expect={0},
+               keys=(b"\x1b[B", b".", b"\r", b"\x7f\x7f\xe5\x8f\xa3\r", ESC, b"I", b"I", CTRL_Q, b"d"), subprocess_only=True,
+               timeout=40)
 
 
 # -- running --------------------------------------------------------------------------

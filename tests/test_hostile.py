@@ -351,3 +351,28 @@ def test_a_commands_outputs_are_written_all_or_none(tmp_path):
         atomic_write_text(b, "png\n")
     assert a.read_text() == "new\n" and b.read_text() == "png\n" and not c.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.png"]
+
+
+def test_a_show_named_up_to_the_limit_saves_and_keeps_its_recovery_file(tmp_path):
+    """A 250-byte show name opened, but its save failed ('file name too long': the
+    temporary sibling did not fit in 255 bytes) and so did its recovery file."""
+    from animatronic.fileio import atomic_write_text, remove_stale_temporaries
+    from animatronic.show import load_show, save_show
+    from animatronic.tui.recovery import read_recovery, recovery_files, recovery_path, write_recovery
+
+    path = tmp_path / ("n" * 245 + ".show")
+    path.write_text(OK_SHOW, encoding="utf-8")
+    show, rig = load_show(path)
+    show.title = "changed"
+    save_show(show, path)
+    assert load_show(path)[0].title == "changed" and sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+    rp = write_recovery(show, path)
+    assert rp == recovery_path(path) and len(rp.name.encode()) <= 220 and rp.exists()
+    assert recovery_files(path) == [rp] and read_recovery(path, rig).show.title == "changed"
+    # Two long names that share their start keep their temporary files apart.
+    other = tmp_path / ("n" * 245 + ".csv")
+    atomic_write_text(other, "x\n")
+    assert remove_stale_temporaries(path) == [] and other.read_text() == "x\n"
+    # A name in a folder named too long is "not there", never an OSError.
+    deep = tmp_path / ("L" * 300) / "x.show"
+    assert main(["check", str(deep)]) == 2

@@ -90,6 +90,10 @@ def test_play_osc_takes_cues_and_answers_every_one(tmp_path):
             assert c.ask("/animatronic/show", "short.show") == ("/animatronic/ok", ["show", "loaded short.show"])
             assert c.ask("/animatronic/status")[1][2:] == ["short.show", 1.0]
             assert c.ask("/animatronic/show", "none.show")[0] == "/animatronic/error"
+            # Names from the network that are no path: too long, a NUL (OSError, ValueError).
+            for bad in ("x" * 300 + ".show", "a/" + "y" * 300 + "/b.show", "nul\x00.show"):
+                assert c.ask("/animatronic/show", bad)[0] == "/animatronic/error"
+            assert c.ask("/animatronic/status")[1][2:] == ["short.show", 1.0]
             assert c.ask("/animatronic/quit") == ("/animatronic/ok", ["quit", "bye"])
             _, err = proc.communicate(timeout=20)
         finally:

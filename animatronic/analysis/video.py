@@ -84,9 +84,9 @@ class VideoInfo:
 
 
 def _capture(path: Path) -> cv2.VideoCapture:
-    if not path.exists():
+    if not os.path.exists(path):  # False, not OSError, for a name too long
         raise UserError("video file not found", file=path)
-    if path.is_dir():
+    if os.path.isdir(path):
         raise UserError("is a folder, expected a video file", file=path)
     if not os.access(path, os.R_OK):
         raise UserError("cannot read the video file (permission denied)", file=path)

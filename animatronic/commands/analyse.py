@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -136,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
         a.notes.append(note)
     if args.scale != 1.0:
         a.notes.append(f"flow computed on frames scaled by {args.scale:g}")
-    made = not out.exists()
+    made = not os.path.exists(out)
     out.mkdir(exist_ok=True)
     try:
         from animatronic.fileio import all_or_nothing

@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     check_output_path(show_path, protect=(audio_path,))
     if args.plot:  # checked now: a bad --plot must not cost the show
         check_output_path(args.plot, protect=(audio_path, show_path))
-    if show_path.exists() and not args.force:
+    if os.path.exists(show_path) and not args.force:
         raise UserError("show file exists; use 'animatronic regen' to update it, or --force to replace it", file=show_path)
     folder = show_path.parent if str(show_path.parent) else Path(".")
     info = check_audio(audio_path)

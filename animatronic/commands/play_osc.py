@@ -9,6 +9,7 @@ same bus and transport, easing from wherever the servos are into its first frame
 from __future__ import annotations
 
 import argparse
+import os
 import queue
 import signal
 import sys
@@ -158,9 +159,10 @@ class Figure:
             if name in (p.name, p.stem, str(p)):
                 return p
         cand = Path(name)
-        if not cand.is_absolute() and not cand.exists():
+        # os.path.exists: a name from the network may be too long for a path (OSError).
+        if not cand.is_absolute() and not os.path.exists(cand):
             cand = self.paths[0].parent / name
-        if not cand.exists():
+        if not os.path.exists(cand):
             raise UserError(f"no show {name!r} (give a path, or the name of one on the command line)")
         self.paths.append(cand)
         return cand

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -106,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
         audio = show.audio_path()
         if audio is None:
             raise UserError("--audio: the show has no audio file", file=args.show)
-        if not audio.exists():
+        if not os.path.exists(audio):
             raise UserError(f"--audio: audio file {str(audio)!r} not found", file=args.show, where="audio.path")
         ffmpeg = find_ffmpeg()
         if ffmpeg is None:

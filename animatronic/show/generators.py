@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -204,7 +205,7 @@ def _value(par: Param, value: Any, path: tuple[str | int, ...], fail: Fail, fold
         if par.kind == "source" and value not in MOUTH_SOURCES and folder is not None:
             p = Path(value)
             full = p if p.is_absolute() else folder / p
-            if not full.is_file():
+            if not os.path.isfile(full):  # False, not OSError, for a name too long
                 raise fail(path, f"expected {', '.join(repr(s) for s in MOUTH_SOURCES)} or a Rhubarb/Audacity label file; {str(full)!r} does not exist")
         return value
     if par.kind == "table":

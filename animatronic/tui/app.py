@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import gc
+import os
 import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -270,7 +271,7 @@ class EditorApp(App[None]):
             rec = read_recovery(self.path, self.editor.rig, path)
             if rec is None:
                 found.pop(0)
-                if path.exists():
+                if os.path.exists(path):
                     why = recovery_problem(path, self.editor.rig) or "unreadable"
                     self.notify(f"recovery file {path.name} cannot be read ({why}); it is left as it is", severity="warning")
                 continue

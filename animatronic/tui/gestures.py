@@ -167,7 +167,7 @@ def load_user_gestures(folder: Path | None = None) -> tuple[list[Gesture], list[
     folder = folder or gesture_dir()
     out: list[Gesture] = []
     errors: list[UserError] = []
-    if not folder.is_dir():
+    if not os.path.isdir(folder):  # also a folder name too long (OSError from Path.is_dir)
         return out, errors
     for p in sorted(folder.glob("*.gesture")):
         try:
@@ -215,7 +215,7 @@ def save_gesture(g: Gesture, folder: Path | None = None, *, overwrite: bool = Fa
     """
     folder = folder or gesture_dir()
     path = folder / f"{_slug(g.name)}.gesture"
-    if path.exists() and not overwrite:
+    if os.path.exists(path) and not overwrite:
         raise UserError(f"a gesture file named {path.name!r} already exists", file=path)
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -251,7 +251,7 @@ def load_clipboard(folder: Path | None = None) -> Gesture | None:
     """The clipboard of the gesture library, or None (also when it cannot be read)."""
     path = (folder or gesture_dir()) / f"{CLIPBOARD}.gesture"
     try:
-        return load_gesture(path) if path.exists() else None
+        return load_gesture(path) if os.path.exists(path) else None
     except UserError:
         return None
 

@@ -16,6 +16,7 @@ session's own edits then go to ``.<name>.show.recovery-2``, the first free name)
 from __future__ import annotations
 
 import hashlib
+import os
 import queue
 import sys
 import threading
@@ -50,8 +51,16 @@ _HEADER = "# animatronic editor recovery file: unsaved edits of {name} (based on
 
 
 def recovery_path(show_path: Path, n: int = 1) -> Path:
-    """``.NAME.show.recovery`` (``n`` = 1), or ``.NAME.show.recovery-N``."""
-    return show_path.with_name(f".{show_path.name}.recovery" + (f"-{n}" if n > 1 else ""))
+    """``.NAME.show.recovery`` (``n`` = 1), or ``.NAME.show.recovery-N``.
+
+    A show name too long for that (over 200 bytes: the file name would pass the 255 of a
+    folder entry, and a crash would lose the edits) is shortened, with a hash of the whole.
+    """
+    raw = os.fsencode(show_path.name)
+    name = show_path.name
+    if len(raw) > 200:
+        name = f"{os.fsdecode(raw[:180])}~{hashlib.sha256(raw).hexdigest()[:8]}"
+    return show_path.with_name(f".{name}.recovery" + (f"-{n}" if n > 1 else ""))
 
 
 def recovery_files(show_path: Path) -> list[Path]:
@@ -110,7 +119,7 @@ def read_recovery(show_path: Path, rig: Rig, path: Path | None = None) -> Recove
     alone, never deleted behind the user's back (:func:`recovery_problem` says why).
     """
     p = path or recovery_path(show_path)
-    if not p.exists():
+    if not os.path.exists(p):
         return None
     try:
         text = read_user_text(p, what="recovery file")  # a regular file only: a FIFO would hang
@@ -277,7 +286,7 @@ class RecoveryKeeper:
     def _write(self, show: Show) -> None:
         if self.own is None:
             n = 1
-            while recovery_path(self.show_path, n).exists():  # a file of another session
+            while os.path.exists(recovery_path(self.show_path, n)):  # a file of another session
                 n += 1
             self.own = recovery_path(self.show_path, n)
         with _short_switch():
