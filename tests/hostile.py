@@ -786,6 +786,16 @@ def _interactive(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]
                keys=(b"\x1b[C", b"\x1b[C", b"k", b"\x13", CTRL_Q), subprocess_only=True, timeout=40)
     yield Case("tty/edit-gestures-too-long", ["edit", str(fx["ok.show"]), "--no-audio", "--gestures", str(d / ("L" * 300))],
                expect={0}, keys=(b"g", ESC, CTRL_Q), subprocess_only=True, timeout=40)
+    # Signals from outside (kill, timeout, a supervisor): unsaved edits to the recovery file.
+    sig_show = d / "signal.show"
+    sig_show.write_text(OK_SHOW, encoding="utf-8")
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        yield Case(f"tty/edit-{sig.name}", ["edit", str(sig_show), "--no-audio", "--gestures", str(gestures)],
+                   expect={128 + sig}, keys=(b"\x1b[C", b"k"), signal=(1.0, int(sig)), unchanged=[sig_show],
+                   subprocess_only=True, timeout=40)
+        yield Case(f"tty/calibrate-{sig.name}", ["servos", "calibrate", str(sig_show), "--port", "sim", "--string", "e"],
+                   expect={130, 128 + sig}, keys=(b"\x1b[A",), signal=(1.0, int(sig)), unchanged=[sig_show],
+                   subprocess_only=True, timeout=40)
     # Wide characters (emoji, CJK, combining marks, RTL) in the names the timeline draws.
     wide = d / "wide.show"
     wide.write_text(OK_SHOW.replace('title = "ok"', 'title = "日本語 😀 \u05e9\u05dc\u05d5\u05dd"').replace('name = "jaw"', 'name = "口 😀 e\u0301\u200d"')
@@ -895,6 +905,9 @@ def _run_on_a_terminal(case: Case, *, cwd: Path | None, env: dict[str, str] | No
             except OSError:
                 break
             read(0.3)
+        if case.signal is not None and proc.poll() is None:
+            read(case.signal[0])
+            os.kill(proc.pid, case.signal[1])
         end = time.monotonic() + case.timeout
         while proc.poll() is None and time.monotonic() < end:
             read(0.2)

@@ -61,7 +61,7 @@ def test_in_process_cases_keep_the_promise(corpus, group, capsys, monkeypatch):
 SAMPLE = [
     "special/fifo_rig/check", "special/loop_audio/play", "special/regen-audio-fifo", "special/edit-audio-file-fifo",
     "out/render-self", "msg/calibrate-no-tty", "msg/edit-no-tty", "show/title-10mb/info", "show/comment-40mb/check",
-    "tty/edit-markup-show", "disk/full/edit-save",
+    "tty/edit-markup-show", "disk/full/edit-save", "tty/edit-SIGINT",
 ]
 
 

@@ -110,8 +110,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_editor(app, show, rig, bus) -> int:
-    """Run the editor. SIGTERM and SIGHUP (a closed terminal) flush unsaved edits to the
-    recovery file and leave it (exit 143 / 129). With live servos, however it ends (quit,
+    """Run the editor. SIGINT, SIGTERM and SIGHUP (a closed terminal) flush unsaved edits to the
+    recovery file and leave it (exit 130 / 143 / 129). With live servos, however it ends (quit,
     a signal, a crash) the servos ease to the rest pose, torque stays as configured, and a
     line says so."""
     import asyncio
@@ -134,7 +134,8 @@ def _run_editor(app, show, rig, bus) -> int:
             return
         loop.call_soon_threadsafe(_hang_up, app)
 
-    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS[1:] if signal.getsignal(s) is not signal.SIG_IGN}
+    # SIGINT too: in the editor ctrl+c is a key, so an INT comes from outside (kill, timeout).
+    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     if bus is None:
         try:
             app.run()
