@@ -157,6 +157,16 @@ def _size(n: int) -> str:
 _TMP_EXTRA = len(".") + len(".XXXXXXXX") + len(".tmp")
 
 
+def through_links(path: Path) -> Path:
+    """Where a write to ``path`` goes: the file a symlink names (followed to the end, also
+    when it does not exist yet), else ``path``. A save through ``current.show ->
+    v3.show`` updates v3.show, as the shell's ``>`` and editors do; it used to replace
+    the link by a file and leave v3.show as it was."""
+    if os.path.islink(path):
+        return Path(os.path.realpath(path))
+    return path
+
+
 def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path | None, ...] = ()) -> Path:
     """Validate an output path before any work is done, so a bad one costs nothing.
 
@@ -178,7 +188,8 @@ def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path | Non
     out = Path(text)
     if text.endswith("/"):
         raise UserError("output path ends with '/', expected a file name", file=out)
-    parent = out.parent if str(out.parent) else Path(".")
+    real = through_links(out)  # a symlink: the checks are of the file it names
+    parent = real.parent if str(real.parent) else Path(".")
     try:
         pst = os.stat(parent)
     except FileNotFoundError:
@@ -191,7 +202,7 @@ def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path | Non
         name_max = os.pathconf(parent, "PC_NAME_MAX")
     except (OSError, ValueError):
         name_max = 255
-    size = len(os.fsencode(out.name))
+    size = len(os.fsencode(real.name))
     if size + _TMP_EXTRA > name_max:
         raise UserError(f"file name is {size} bytes long; the folder takes at most {name_max - _TMP_EXTRA}", file=out)
     try:
@@ -214,7 +225,7 @@ def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path | Non
         if same:
             raise UserError(f"refusing to overwrite the input file {str(p)!r}", file=out)
     try:
-        fd, probe = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent)
+        fd, probe = tempfile.mkstemp(prefix=f".{real.name}.", suffix=".tmp", dir=parent)
     except OSError as exc:
         raise UserError(f"cannot write in folder {str(parent)!r}: {_os_reason(exc)}", file=out) from None
     os.close(fd)
@@ -277,7 +288,7 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb", *, staged: bool
     UserError
         The file cannot be created or written (a full disk, a read-only folder).
     """
-    target = Path(path)
+    target = through_links(Path(path))  # a symlink's file is written, the link stays
     folder = target.parent if str(target.parent) else Path(".")
     remove_stale_temporaries(target)
     try:
@@ -329,6 +340,18 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb", *, staged: bool
         if fh is not None and not kept and not fh.closed:
             fh.close()
     _fsync_folder(folder)
+
+
+def _looks_like_text(data: bytes, encoding: str) -> bool:
+    """Does ``data`` (with its byte-order mark) read as mostly ASCII text in ``encoding``?
+    (A TOML file is; binary data that happens to start like a BOM is not.)"""
+    try:
+        text = data[:4096 - 4096 % 4].decode(encoding.lower().replace("-", ""), errors="strict")
+    except UnicodeDecodeError:
+        return False
+    text = text.lstrip("\ufeff")
+    plain = sum(c.isascii() and (c.isprintable() or c in "\t\r\n") for c in text)
+    return bool(text) and plain >= 0.9 * len(text)
 
 
 def _tmp_prefix(target: Path, name_max: int = 255) -> str:
@@ -428,7 +451,7 @@ def read_user_text(path: str | os.PathLike[str], *, what: str, encoding: str = "
         raise UserError(f"{what} is more than the limit of {_size(MAX_FILE_BYTES)}", file=p)
     for bom, name in ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe", "UTF-16"),
                       (b"\xfe\xff", "UTF-16")):
-        if data.startswith(bom):
+        if data.startswith(bom) and _looks_like_text(data, name):
             raise UserError(f"the {what} is in {name} (Windows editors call it 'Unicode'); save it as UTF-8", file=p)
     if encoding.lower().replace("-", "") == "utf8" and data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]  # the byte-order mark some Windows editors put first: not part of the text

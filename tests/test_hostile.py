@@ -376,3 +376,24 @@ def test_a_show_named_up_to_the_limit_saves_and_keeps_its_recovery_file(tmp_path
     # A name in a folder named too long is "not there", never an OSError.
     deep = tmp_path / ("L" * 300) / "x.show"
     assert main(["check", str(deep)]) == 2
+
+
+def test_a_save_through_a_symlink_updates_the_file_it_names(tmp_path):
+    """current.show -> v3.show: saving replaced the link by a file and left v3.show as it
+    was (the edits were in a file the user did not think they were in)."""
+    from animatronic.show import load_show, save_show
+
+    (tmp_path / "v3.show").write_text(OK_SHOW, encoding="utf-8")
+    link = tmp_path / "current.show"
+    link.symlink_to("v3.show")
+    show, _ = load_show(link)
+    show.title = "edited"
+    save_show(show, link)
+    assert link.is_symlink() and load_show(tmp_path / "v3.show")[0].title == "edited"
+    # An output through a link that names no file yet creates that file; the link stays.
+    out = tmp_path / "latest.csv"
+    out.symlink_to("renders/today.csv")
+    (tmp_path / "renders").mkdir()
+    assert main(["render", str(link), "-o", str(out), "-q"]) == 0
+    assert out.is_symlink() and (tmp_path / "renders" / "today.csv").read_text().startswith("time_s,")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["current.show", "latest.csv", "renders", "v3.show"]

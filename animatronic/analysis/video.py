@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from animatronic.errors import UserError
-from animatronic.fileio import finish_temporary
+from animatronic.fileio import finish_temporary, through_links
 
 __all__ = [
     "VideoInfo",
@@ -382,7 +382,7 @@ def temp_beside(path: str | os.PathLike[str], *, staged: bool = True) -> Iterato
 
     On an exception the temporary file is removed and ``path`` is left as it was.
     """
-    target = Path(path)
+    target = through_links(Path(path))
     folder = target.parent if str(target.parent) else Path(".")
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp" + target.suffix, dir=folder)
