@@ -313,7 +313,7 @@ def build(folder: Path) -> list[Case]:
     out = folder / "out"
     out.mkdir(exist_ok=True)
     cases: list[Case] = []
-    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _audio, _signals, _interactive, _small_disks, _unicode):
+    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _audio, _signals, _interactive, _small_disks, _unicode, _odd_audio_cases):
         cases.extend(maker(folder, fx, out))
     names = [c.name for c in cases]
     assert len(names) == len(set(names)), "duplicate case names"
@@ -609,6 +609,76 @@ def _messages(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
                outputs=[out / "ln.csv"])
     yield Case("msg/calibrate-no-tty", ["servos", "calibrate", str(fx["ok.show"]), "--port", "sim"], subprocess_only=True, timeout=20)
     yield Case("msg/edit-no-tty", ["edit", str(fx["ok.show"])], subprocess_only=True, timeout=20)
+
+
+def _odd_audio(folder: Path) -> dict[str, tuple[Path, set[int]]]:
+    """Audio files a user really meets, and the exit statuses that keep the promise."""
+    import soundfile as sf
+
+    d = folder / "audio"
+    d.mkdir(exist_ok=True)
+    sr = 16000
+    x = _speechlike(sr, 1.5)
+    files: dict[str, tuple[Path, set[int]]] = {}
+
+    def put(name: str, data, rate: int = sr, ok: set[int] | None = None, **kw) -> None:
+        p = d / name
+        if not p.exists():
+            sf.write(p, data, rate, **kw)
+        files[name] = (p, ok or {0})
+
+    put("u8.wav", x, subtype="PCM_U8")
+    put("s24.wav", x, subtype="PCM_24")
+    put("s32.wav", x, subtype="PCM_32")
+    put("f64.wav", x.astype(np.float64), subtype="DOUBLE")
+    put("six-channels.wav", np.stack([x] * 6, 1))
+    put("stereo-opposite.wav", np.stack([x, -x], 1))  # a channel wired backwards: the mix cancels
+    put("flac-named.wav", x, format="FLAC")
+    put("voice.flac", x)
+    put("voice.ogg", x)
+    put("voice.aiff", x)
+    put("rf64.wav", x, format="RF64")
+    put("one-sample.wav", x[:1])
+    put("no-samples.wav", x[:0], ok={2})
+    put("silence.wav", np.zeros(sr, np.float32))
+    put("dc-offset.wav", (x + 0.4).astype(np.float32))
+    put("clipped.wav", np.clip(x * 50, -1, 1))
+    put("loud-float.wav", x * 1e30, subtype="FLOAT")
+    put("denormal.wav", x * 1e-40, subtype="FLOAT")
+    put("rate-100.wav", x[:200], 100, ok={2})
+    put("rate-384k.wav", np.tile(x, 8), 384000, ok={2})
+    put("rate-8k.wav", x[::2], 8000)
+    s24 = (d / "s24.wav").read_bytes()
+    for name, data in (("truncated.wav", s24[: len(s24) // 2]), ("header-only.wav", s24[:44]), ("empty.wav", b""),
+                       ("text.wav", b"hello, I am not audio\n"), ("garbage.mp3", b"ID3\x03\x00\x00\x00\x00\x00\x00junk" * 10)):
+        (d / name).write_bytes(data)
+        files[name] = (d / name, {0} if name == "truncated.wav" else {2})
+    import shutil
+
+    ffmpeg = shutil.which("ffmpeg")
+    if ffmpeg:
+        for name, ok in (("voice.mp3", {0}), ("voice.m4a", {2})):
+            p = d / name
+            if not p.exists():
+                subprocess.run([ffmpeg, "-loglevel", "error", "-y", "-i", str(d / "s24.wav"), str(p)], check=False)
+            if p.exists():
+                files[name] = (p, ok)
+    return files
+
+
+def _odd_audio_cases(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    for name, (p, ok) in _odd_audio(folder).items():
+        stem = name.replace(".", "-")
+        yield Case(f"odd-audio/{stem}/features", ["features", str(p), "-o", str(out / f"oa-{stem}.csv"), "--no-cache"],
+                   expect=ok, outputs=[out / f"oa-{stem}.csv"], mentions=name if ok == {2} else None)
+        yield Case(f"odd-audio/{stem}/new", ["new", str(out / f"oa-{stem}.show"), "--audio", str(p), "--no-cache"],
+                   expect=ok, outputs=[out / f"oa-{stem}.show"], mentions=name if ok == {2} else None)
+        show = p.parent / f"{stem}.show"
+        show.write_text(OK_SHOW.replace("rate = 100", f'rate = 100\n\n[audio]\npath = "{name}"'), encoding="utf-8")
+        yield Case(f"odd-audio/{stem}/check", ["check", str(show)], expect={0, 2})
+        if ok == {0}:
+            yield Case(f"odd-audio/{stem}/play", ["play", str(show), "--port", "sim", "--audio-device", "null", "-q"],
+                       expect={0}, rest=True, subprocess_only=True, timeout=40)
 
 
 def _audio(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
