@@ -51,21 +51,26 @@ def all_or_nothing() -> Iterator[None]:
             raise
         return
     staged: list[tuple[IO[Any] | None, Path, Path]] = []
-    token = _STAGED.set(staged)
+    token: contextvars.Token[list[tuple[IO[Any] | None, Path, Path]] | None] | None = _STAGED.set(staged)
+    done = 0
     try:
         yield
+        _STAGED.reset(token)  # type: ignore[arg-type]
+        token = None
+        # The renames, inside the try: a signal (SIGTERM, SIGHUP) between the end of the
+        # block and a rename must still remove the temporary files not yet renamed.
+        for fh, tmp, target in staged:
+            os.replace(tmp, target)
+            done += 1
+            if fh is not None:
+                fh.close()
     except BaseException:
-        _discard(staged)
+        _discard(staged[done:])
         raise
     finally:
-        _STAGED.reset(token)
-    folders = set()
-    for fh, tmp, target in staged:
-        os.replace(tmp, target)
-        if fh is not None:
-            fh.close()
-        folders.add(target.parent if str(target.parent) else Path("."))
-    for folder in folders:
+        if token is not None:
+            _STAGED.reset(token)
+    for folder in {t.parent if str(t.parent) else Path(".") for _, _, t in staged}:
         _fsync_folder(folder)
 
 
@@ -228,8 +233,10 @@ def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path | Non
         fd, probe = tempfile.mkstemp(prefix=f".{real.name}.", suffix=".tmp", dir=parent)
     except OSError as exc:
         raise UserError(f"cannot write in folder {str(parent)!r}: {_os_reason(exc)}", file=out) from None
-    os.close(fd)
-    os.unlink(probe)
+    try:
+        os.close(fd)
+    finally:
+        os.unlink(probe)  # also when a signal lands here
     return out
 
 
