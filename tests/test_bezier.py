@@ -217,3 +217,52 @@ def test_fitted_handles_are_rounded_inward(editor: ShowEditor) -> None:
     assert editor.show.tracks[0].keys[1].handles[1] == -0.1428  # (0.9 − 1) / 0.7 = −0.142857...
     save_show(editor.show)
     assert load_show(editor.show.path)[0].tracks == editor.show.tracks
+
+
+def test_h_steps_through_handle_shapes_kept_inside_the_range(editor: ShowEditor) -> None:
+    """Handles without typing numbers: anticipation and overshoot, the animator's shapes."""
+    from animatronic.tui.edits import HANDLE_SHAPES
+
+    names = []
+    for _ in range(len(HANDLE_SHAPES) + 1):
+        name, h = editor.cycle_handle_shape(0, [1], 1)  # key 2: 0.9 at 1 s, down to 0.2 at 2 s
+        names.append(name)
+        k = editor.show.tracks[0].keys[1]
+        assert k.ease == "bezier" and k.handles == h
+        v = track_values(editor.show.tracks[0], np.linspace(0, 4, 40001))
+        assert v.max() <= 1.0 + 1e-9 and v.min() >= 0.0 - 1e-9  # jaw's range, overshoot or not
+    assert names == [n for n, _ in HANDLE_SHAPES] + [HANDLE_SHAPES[0][0]]  # from smooth: the first; then round
+    # Anticipation on the way down from 0.9 would rise past 1.0 (y1 -0.3 × -0.7 = +0.21): fitted.
+    for _ in range(len(HANDLE_SHAPES)):  # back to the first step
+        editor.undo()
+    assert editor.show.tracks[0].keys[1].handles == DEFAULT_HANDLES
+    _, h = editor.cycle_handle_shape(0, [1], 1)
+    assert h[0] == 0.36 and -0.3 < h[1] < 0.0 and 0.9 - 0.7 * h[1] == pytest.approx(1.0, abs=1e-3)
+    # All selected keys take the shape (overshoot, kept inside 0..1 each), in one undo step.
+    editor.cycle_handle_shape(0, [0, 1], 1)
+    hs = [k.handles for k in editor.show.tracks[0].keys[:2]]
+    assert all(h[0] == 0.34 and h[2] == 0.64 and 1.0 < h[3] <= 1.3 for h in hs), hs
+    editor.undo()
+    assert editor.show.tracks[0].keys[0].handles == (0.1, 0.9, 0.3, 1.0)
+
+
+def test_h_in_the_editor(write_show) -> None:
+    import asyncio
+
+    from test_tui_app import make_app, settle
+
+    path = write_show(SHOW)
+
+    async def run() -> None:
+        app = make_app(path)
+        async with app.run_test(size=(120, 40), notifications=True) as pilot:
+            await settle(pilot)
+            await pilot.press("full_stop", "h", "h")  # key 2: ease-in-out, then anticipate
+            await pilot.pause()
+            k = app.show.tracks[0].keys[1]
+            assert k.ease == "bezier" and k.handles[0] == 0.36
+            assert any(str(n.message).startswith("handles: anticipate (0.36 ") for n in app._notifications)
+            await pilot.press("ctrl+z", "ctrl+z")
+            assert app.show.tracks[0].keys[1].ease == "smooth" and app.show.tracks[0].keys[1].handles is None
+
+    asyncio.run(run())

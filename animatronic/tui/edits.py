@@ -29,6 +29,18 @@ from animatronic.show.schema import key_range, output_range
 if TYPE_CHECKING:
     from animatronic.tui.gestures import Gesture
 
+#: Handle shapes that ``h`` steps through, ``(name, (x1, y1, x2, y2))`` as CSS
+#: cubic-bezier: the default ease-in-out first, then the animator's anticipation and
+#: overshoot (the curve goes back before it goes, or past the key and back: the handles
+#: are kept inside the track's range, so near a limit the overshoot is smaller), a snap.
+HANDLE_SHAPES: tuple[tuple[str, Handles], ...] = (
+    ("ease-in-out", DEFAULT_HANDLES),
+    ("anticipate", (0.36, -0.3, 0.66, 1.0)),
+    ("overshoot", (0.34, 0.0, 0.64, 1.3)),
+    ("anticipate and overshoot", (0.5, -0.3, 0.5, 1.3)),
+    ("snap", (0.16, 1.0, 0.3, 1.0)),
+)
+
 __all__ = [
     "EditError",
     "Edit",
@@ -423,6 +435,28 @@ class ShowEditor:
         fitted = self.show.tracks[ti].keys[ki].handles
         assert fitted is not None  # a bezier key keeps its handles (the transaction fits their y)
         return fitted
+
+    def cycle_handle_shape(self, ti: int, kis: Sequence[int], current: int) -> tuple[str, Handles]:
+        """The handle shape after the one key ``current`` has (the nearest of
+        :data:`HANDLE_SHAPES`), for all of ``kis``: they become bezier keys with it, kept
+        inside the track's range. Returns the shape's name and ``current``'s handles."""
+        ti = self._track_index(ti)
+        tr0 = self.show.tracks[ti]
+        ki = self._key_index(tr0, current)
+        idx = self._key_indices(tr0, kis or [ki])
+        h = tr0.keys[ki].handles if tr0.keys[ki].ease == "bezier" else None
+        if h is None:
+            name, shape = HANDLE_SHAPES[0]
+        else:
+            near = min(range(len(HANDLE_SHAPES)), key=lambda i: sum((a - b) ** 2 for a, b in zip(HANDLE_SHAPES[i][1], h)))
+            name, shape = HANDLE_SHAPES[(near + 1) % len(HANDLE_SHAPES)]
+        with self.transaction(f"handles {name} on {tr0.name!r}") as tx:
+            tr = tx.track(ti)
+            for i in idx:
+                tr.keys[i].ease, tr.keys[i].handles = "bezier", shape
+        fitted = self.show.tracks[ti].keys[ki].handles
+        assert fitted is not None
+        return name, fitted
 
     def cycle_ease_keys(self, ti: int, kis: Sequence[int], current: int) -> str:
         """The easing after key ``current``'s, for all of ``kis``; returns it."""

@@ -97,6 +97,7 @@ class MainScreen(EditorState):
         _b("ctrl+up,right_square_bracket", "nudge(1)", "Raise the selected keyframes 1 %"),
         _b("ctrl+down,left_square_bracket", "nudge(-1)", "Lower the selected keyframes 1 %"),
         _b("e", "cycle_ease", "Next easing of the selected keyframes"),
+        _b("h", "cycle_handles", "Next bezier handle shape of the selected keyframes (anticipate, overshoot, snap…)"),
         _b("ctrl+c", "copy", "Copy the selected keyframes (also to the gesture library's clipboard)"),
         _b("ctrl+x", "cut", "Cut the selected keyframes"),
         _b("ctrl+v", "paste", "Paste keyframes at the playhead on the selected track"),
@@ -505,6 +506,15 @@ class MainScreen(EditorState):
         ease = self.edit(self.editor.cycle_ease_keys, self.track, self.selection(), self.key)
         if ease:
             self.notify(f"easing: {ease}", timeout=1.5)
+
+    def action_cycle_handles(self) -> None:
+        if self.key is None:
+            self.notify("select a keyframe first (, or .)", severity="warning")
+            return
+        done = self.edit(self.editor.cycle_handle_shape, self.track, self.selection(), self.key)
+        if done:
+            name, h = done
+            self.notify(f"handles: {name} ({' '.join(f'{x:g}' for x in h)})", timeout=2)
 
     def action_copy(self) -> bool:
         tr = self.selected_track
