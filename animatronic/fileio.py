@@ -31,17 +31,18 @@ _STAGED: contextvars.ContextVar[list[tuple[IO[Any] | None, Path, Path]] | None] 
 
 
 @contextmanager
-def all_or_nothing() -> Iterator[None]:
+def all_or_nothing(*, own: bool = False) -> Iterator[None]:
     """Atomic writes inside this block replace their targets only when it ends well.
 
     A command with several outputs writes each to its temporary file as usual; if a later
     one fails (a full disk, Ctrl-C), every temporary file is removed and no target has
     changed. The temporary files stay open and locked until the end, so no other save
     takes them for leftovers. A nested block joins the outer one; when it fails, its own
-    temporary files are removed at once.
+    temporary files are removed at once. With ``own`` it renames at its own end (a
+    command that reads back what it wrote).
     """
     outer = _STAGED.get()
-    if outer is not None:
+    if outer is not None and not own:
         start = len(outer)
         try:
             yield

@@ -150,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         from animatronic.fileio import all_or_nothing
 
-        with all_or_nothing():  # the command's own block (the CLI's) when run from there
+        with all_or_nothing(own=True):  # renamed here: --tune reads report.json back
             written = write_outputs(a, out, component=args.component, show=args.show, plots=not args.no_plots, extra=extra)
     except BaseException:
         if made:
