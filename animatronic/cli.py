@@ -100,7 +100,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
     finally:
         for s, h in old.items():
-            signal.signal(s, h)
+            # The command line itself (no argv) is about to exit: a SIGTERM/SIGHUP now
+            # would kill it by the default action after its work is done and written
+            # (exit -1 beside a complete file). Ignored instead; callers in-process get
+            # their handlers back.
+            signal.signal(s, signal.SIG_IGN if argv is None and h == signal.SIG_DFL else h)
 
 
 def _tolerant_streams() -> None:
