@@ -13,7 +13,7 @@ import shutil
 import subprocess
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -209,7 +209,8 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
                  only: list[str] | None = None, configs: dict[str, dict] | None = None) -> None:
     bases = make_bases(frames, folder, seconds, size)
     reg = HeadView(*size).regions()
-    preg = HeadView(*open_video(bases["portrait"]).size).regions()
+    # The portrait head fills the frame: no background box (the frame outside the regions).
+    preg = replace(HeadView(*open_video(bases["portrait"]).size).regions(), background=None)
     n30 = int(np.floor(seconds * 30 + 1e-9)) + 1
     truth = truth_table(frames, reg, size, n30, 30.0)
     ptruth = truth_table(frames, preg, open_video(bases["portrait"]).size, n30, 30.0)

@@ -143,3 +143,108 @@ def test_portrait_video_with_a_rotation_tag(head, tmp_path):
     assert np.abs(read_frame(info, 30).astype(float) - upright).mean() < 4.0
     rep = analyse(tagged, regions_of(src), show, tmp_path / "o")
     assert abs(rep["lag_ms"]["M"] - DELAY_MS) < 1000 / 30 / 2, rep["lag"]
+
+
+def _rewrite(src: Path, out: Path, fn) -> Path:
+    """Re-write ``src`` frame by frame through ``fn(k, t, bgr)`` (lossless FFV1)."""
+    from animatronic.analysis.video import iter_frames, video_writer
+
+    info = open_video(src)
+    with video_writer(out, fps=info.fps, size=info.size) as w:
+        for k, img in iter_frames(info, grey=False):
+            w.write(fn(k, k / info.fps, img))
+    return out
+
+
+def _lib(video: Path, regions: Path, **kw):
+    from animatronic.analysis.analyse import analyse as run
+    from animatronic.analysis.regions import load_regions
+
+    info = open_video(video)
+    reg, _ = load_regions(regions).fit_to(info.width, info.height)
+    return run(info, reg, **kw)
+
+
+def _change(a, clean: dict) -> float:
+    return float(np.nanmax(np.abs(a.tables["vy"] - np.array(clean["correlation"]["vy"], float))))
+
+
+def test_flicker_and_auto_exposure_leave_the_tables(head, clean, tmp_path):
+    """50 Hz LED flicker (±10 % at 100 Hz, seen at 30 fps) on top of an auto-exposure ramp."""
+    _, video, _ = head
+    src = video()
+
+    def light(k: int, t: float, img: np.ndarray) -> np.ndarray:
+        gain = (1.0 + 0.1 * np.sin(2 * np.pi * 100 * t + 0.3)) * (1.0 - 0.3 * np.sin(np.pi * min(t / 4.0, 1.0)))
+        return np.clip(img.astype(np.float32) * gain + 10 * (gain - 1), 0, 255).astype(np.uint8)
+
+    lit = _rewrite(src, tmp_path / "lit.mkv", light)
+    a = _lib(lit, regions_of(src))
+    assert _change(a, clean) <= 0.05
+    assert any("brightness changed" in n for n in a.notes), a.notes
+    raw = _lib(lit, regions_of(src), normalise=False)
+    assert _change(raw, clean) > 0.1  # the flow alone reads flicker as motion
+
+
+def _truth_vy(show: Path, regions: Path, size: tuple[int, int], n: int, fps: float = 30.0, gain: float = 1.0) -> np.ndarray:
+    """The true vy table from the simulator's displacement fields (mean over each box)."""
+    from animatronic.analysis.correlate import correlation_matrix
+    from animatronic.analysis.regions import load_regions
+    from animatronic.pipeline import render_show
+    from animatronic.show import load_show
+    from animatronic.simulate import HeadView, pose_at
+
+    s, rig = load_show(show)
+    frames = render_show(s, rig).frames
+    view = HeadView(*size, gain=gain)
+    reg = load_regions(regions)
+    dy = np.zeros((n, len(reg.regions)))
+    for k, row in enumerate(pose_at(frames, np.arange(n) / fps - DELAY_MS / 1000)):
+        _, d = view.displacement(dict(zip(frames.strings, row)))
+        full = np.zeros((size[1], size[0]), np.float32)
+        full[view._y0:view._y0 + d.shape[0], view._x0:view._x0 + d.shape[1]] = d
+        for j, r in enumerate(reg.regions):
+            dy[k, j] = full[r.box.y:r.box.y + r.box.h, r.box.x:r.box.x + r.box.w].mean()
+    return correlation_matrix(np.diff(dy, axis=0))
+
+
+def test_zooming_panning_camera_is_taken_out(head, tmp_path):
+    """A slow 6 % zoom about a drifting centre and a pan: a similarity on the background."""
+    show, video, _ = head
+    src = video()
+    truth = _truth_vy(show, regions_of(src), (320, 240), 181)
+
+    def camera(k: int, t: float, img: np.ndarray) -> np.ndarray:
+        h, w = img.shape[:2]
+        s = 1.0 + 0.06 * 0.5 * (1 - np.cos(2 * np.pi * t / 6.0))
+        m = cv2.getRotationMatrix2D((w / 2 + 6 * np.sin(t), h / 2), 0.0, s)
+        m[0, 2] += 8 * np.sin(2 * np.pi * t / 5.0)
+        m[1, 2] += 4 * np.sin(2 * np.pi * t / 3.0)
+        return cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+
+    moved = _rewrite(src, tmp_path / "zoom.mkv", camera)
+    err = {}
+    for name, kw in (("clean", {}), ("similarity", {}), ("translation", {"camera": "translation"}),
+                     ("kept", {"remove_camera": False})):
+        a = _lib(src if name == "clean" else moved, regions_of(src), **kw)
+        err[name] = float(np.nanmax(np.abs(a.tables["vy"] - truth)))
+    print(err)
+    assert err["similarity"] <= err["clean"] + 0.05, err
+    assert err["similarity"] < err["translation"] and err["kept"] > 0.3, err
+
+
+def test_a_flat_background_is_reported(head, tmp_path):
+    _, video, _ = head
+    src = video()
+    from animatronic.analysis.regions import load_regions
+
+    bg = load_regions(regions_of(src)).background
+    assert bg is not None
+
+    def flat(k: int, t: float, img: np.ndarray) -> np.ndarray:
+        img = img.copy()
+        img[bg.y:bg.y + bg.h, bg.x:bg.x + bg.w] = 128
+        return img
+
+    rep = analyse(_rewrite(src, tmp_path / "flat.mkv", flat), regions_of(src), None, tmp_path / "o")
+    assert any("too uniform" in n for n in rep["notes"]), rep.get("notes")

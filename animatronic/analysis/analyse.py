@@ -127,6 +127,10 @@ def analyse(
     max_lag_ms: float = 1000.0,
     scale: float = 1.0,
     remove_camera: bool = True,
+    camera: str = "similarity",
+    normalise: bool = True,
+    track: bool = False,
+    track_every: int = 15,
     on_frame: Callable[[int], None] | None = None,
 ) -> Analysis:
     """Measure region motion in a video and everything derived from it.
@@ -152,7 +156,9 @@ def analyse(
         Default component of the lag estimates (a region's own ``component`` wins).
     max_lag_ms : float
         Largest lag searched either way.
-    scale, remove_camera, on_frame
+    track : bool
+        Boxes follow their patch (``follow="track"`` of :func:`measure_motion`).
+    scale, remove_camera, camera, normalise, track_every, on_frame
         See :func:`animatronic.analysis.flow.measure_motion`.
     """
     first, last = frame_span(info, start, end)
@@ -161,7 +167,8 @@ def analyse(
         _check_show(frames, float(show_duration if show_duration is not None else frames.t[-1]), regions, info,
                     last_frame / info.fps, show_offset, show_name)
     sig = measure_motion(info, regions, method=method, preset=preset, first=first, last=last, scale=scale,
-                         remove_camera=remove_camera, on_frame=on_frame)
+                         remove_camera=remove_camera, camera=camera, normalise=normalise,
+                         follow="track" if track else None, track_every=track_every, on_frame=on_frame)
     t0, t1 = float(sig.frame_times[0]), float(sig.frame_times[-1])
     if frames is not None:  # the header may have undercounted: check what was read
         _check_show(frames, float(show_duration if show_duration is not None else frames.t[-1]), regions, info,

@@ -129,6 +129,8 @@ def report_dict(a: Analysis, *, component: str = "vy", show: str | None = None) 
             }
             for lag in a.lags
         }
+    if a.signals.travel:
+        d["region_travel_px"] = {k: round(v, 2) for k, v in a.signals.travel.items()}
     if a.notes:
         d["notes"] = a.notes
     return d

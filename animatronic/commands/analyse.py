@@ -15,9 +15,16 @@ HELP = "measure region motion in a video by optical flow: correlation tables, la
 DESCRIPTION = """\
 Dense optical flow between every pair of frames (OpenCV DIS by default, Farneback with
 --method farneback); for each region of the regions file, the median flow in its box,
-minus the camera's motion (the median flow over the [background] box, or over the frame
-outside the regions; --keep-camera-motion leaves it in). Frames are streamed: any length
-and size of video, 1080p included, in bounded memory.
+minus the camera's motion: a similarity (shift, zoom, roll) fitted by RANSAC to the flow
+over the [background] box, or over the frame outside the regions (--camera-model
+translation: the median shift; --keep-camera-motion leaves it in); the boxes are carried
+with the camera's motion. Each frame is scaled to the mean brightness of the one before it
+(LED flicker, auto-exposure; --no-brightness-match turns it off). Frame times are the
+container's timestamps (variable frame rate, dropped frames). With --track-regions, each
+box follows its patch (median flow inside it, re-anchored by template matching every
+--track-every frames) for shows with large turns and nods; the report says how far each
+box travelled. Frames are streamed: any length and size of video, 1080p included, in
+bounded memory.
 
 Prints the correlation table between regions over the analysed span, and one per
 --window, in the layout of the paper's tables 2 and 3, for --component (default vy: the
@@ -83,6 +90,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scale", type=_scale, default=1.0, metavar="F",
                    help="compute flow on frames shrunk by F (0 < F <= 1), faster for big videos")
     p.add_argument("--keep-camera-motion", action="store_true", help="do not subtract the background's motion")
+    p.add_argument("--camera-model", choices=["similarity", "translation"], default="similarity",
+                   help="the camera's motion on the background: shift+zoom+roll (default) or shift only")
+    p.add_argument("--no-brightness-match", action="store_true",
+                   help="do not scale each frame to the brightness of the one before it")
+    p.add_argument("--track-regions", action="store_true",
+                   help="boxes follow their patch across the video (large turns and nods)")
+    p.add_argument("--track-every", type=lambda t: int(number(1, 10_000, integer=True)(t)), default=15, metavar="N",
+                   help="with --track-regions: re-anchor the boxes by template matching every N frames (default: 15)")
     p.add_argument("--no-plots", action="store_true", help="skip correlation.png and signals.png")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no printed report")
     p.set_defaults(func=run)
@@ -130,7 +145,9 @@ def run(args: argparse.Namespace) -> int:
             info, regions, method=args.method, preset=args.preset, start=args.start, end=args.end,
             windows=args.window, frames=frames, show_duration=duration, show_name=args.show or "<show>",
             show_offset=args.show_offset, component=args.component, max_lag_ms=args.max_lag_ms,
-            scale=args.scale, remove_camera=not args.keep_camera_motion, on_frame=lambda i: advance(1),
+            scale=args.scale, remove_camera=not args.keep_camera_motion, camera=args.camera_model,
+            normalise=not args.no_brightness_match, track=args.track_regions, track_every=args.track_every,
+            on_frame=lambda i: advance(1),
         )
     if note:
         a.notes.append(note)
