@@ -248,3 +248,54 @@ def test_a_flat_background_is_reported(head, tmp_path):
 
     rep = analyse(_rewrite(src, tmp_path / "flat.mkv", flat), regions_of(src), None, tmp_path / "o")
     assert any("too uniform" in n for n in rep["notes"]), rep.get("notes")
+
+
+def _feature_at(c: np.ndarray, field, first) -> np.ndarray:
+    """Where the point seen at ``c`` in the first frame is seen in a frame with ``field``.
+
+    The simulator's frame shows the rest picture at p − D(p); the rest point q = c − D₀(c)
+    is seen where p = q + D(p) (solved by fixed-point iteration; D is smooth).
+    """
+    def at(d, p):
+        return np.array([cv2.getRectSubPix(d[i], (1, 1), (float(p[0]), float(p[1])))[0, 0] for i in (0, 1)])
+
+    q = c - at(first, c)
+    p = q.copy()
+    for _ in range(20):
+        p = q + at(field, p)
+    return p
+
+
+def test_tracked_regions_follow_their_feature(head, tmp_path):
+    """Motion exaggerated 3× (turns and nods of up to ~25 px, more than the boxes' 18 px):
+    tracked boxes stay on their feature."""
+    from animatronic.pipeline import render_show
+    from animatronic.show import load_show
+    from animatronic.simulate import HeadView, pose_at
+
+    show, _, folder = head
+    big = tmp_path / "big.mkv"
+    assert main(["simulate", str(show), "-o", str(big), "--size", "320x240", "--gain", "3",
+                 "--delay-ms", f"{DELAY_MS:g}", "-q"]) == 0
+    a = _lib(big, regions_of(big), track=True)
+    off = a.signals.box_offsets
+    assert off is not None and off.shape == (a.signals.frames, 6, 2)
+    # Where the simulator moved the feature under each box's centre since frame 0.
+    s, rig = load_show(show)
+    frames = render_show(s, rig).frames
+    view = HeadView(320, 240, gain=3)
+    poses = pose_at(frames, np.arange(a.signals.frames) / 30 - DELAY_MS / 1000)
+    fields = [view.displacement(dict(zip(frames.strings, p))) for p in poses]
+    for j, r in enumerate(a.regions.regions):
+        c = np.array([r.box.x + (r.box.w - 1) / 2 - view._x0, r.box.y + (r.box.h - 1) / 2 - view._y0])
+        true = np.array([_feature_at(c, d, fields[0]) for d in fields]) - c
+        err, fixed = np.hypot(*(off[:, j] - true).T), np.hypot(*true.T)
+        assert fixed.max() > 10, r.name  # the feature really moved, by half a box or more
+        # The forehead and chin deform as they move (brow, open mouth): a box follows the
+        # median of its patch, within ~2 px of the point at its centre (5.6 at worst here).
+        assert np.median(err) < 0.3 * np.median(fixed) and err.max() < 0.5 * fixed.max(), \
+            (r.name, np.median(err), err.max(), np.median(fixed), fixed.max())
+    assert max(a.signals.travel.values()) > 4
+    assert any("regions tracked" in n for n in a.notes)
+    rep = analyse(big, regions_of(big), None, tmp_path / "o", "--track-regions", "--track-every", "10")
+    assert set(rep["region_travel_px"]) == {"F", "LE", "RE", "N", "M", "C"}
