@@ -152,6 +152,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=20.0, help="--variants: seconds of the Life of Pi show")
     ap.add_argument("--only", action="append", help="--variants: only variants whose name contains this")
     ap.add_argument("--track", action="store_true", help="--variants: also a column with --track-regions")
+    ap.add_argument("--preset", action="append", help="--variants: a column per DIS preset (default: analyse's own)")
     args = ap.parse_args()
 
     folder = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-video-"))
@@ -163,7 +164,7 @@ def main() -> int:
 
         s, rig = load_show(ROOT / "shows" / "life_of_pi.show")
         rendered = render_show(s, rig)
-        configs: dict[str, dict] = {"analyse": {}}
+        configs: dict[str, dict] = {p: {"preset": p} for p in args.preset} if args.preset else {"analyse": {}}
         if args.track:
             configs["track"] = {"track": True}
         print(f"cores: {os.cpu_count()}, OpenCV {cv2.__version__}; Life of Pi head, first {args.seconds:g} s, "
