@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from animatronic.analysis.correlate import LagEstimate, correlation_matrix, estimate_lag, frame_velocity
-from animatronic.analysis.flow import DEFAULT_PRESET, MotionSignals, measure_motion
+from animatronic.analysis.flow import DEFAULT_PRESET, MotionSignals, auto_preset, measure_motion
 from animatronic.analysis.regions import COMPONENTS, Regions
 from animatronic.analysis.video import VideoInfo
 from animatronic.errors import UserError
@@ -115,7 +115,7 @@ def analyse(
     regions: Regions,
     *,
     method: str = "dis",
-    preset: str = DEFAULT_PRESET,
+    preset: str = "auto",
     start: float | None = None,
     end: float | None = None,
     windows: Sequence[tuple[float, float]] = (),
@@ -141,7 +141,8 @@ def analyse(
     regions : Regions
         Already fitted to the video (:meth:`Regions.fit_to`).
     method, preset : str
-        Optical flow (see :func:`animatronic.analysis.flow.make_flow`).
+        Optical flow (see :func:`animatronic.analysis.flow.make_flow`); ``preset="auto"``
+        picks by the codec (:func:`animatronic.analysis.flow.auto_preset`).
     start, end : float, optional
         Span of the video to analyse, seconds.
     windows : sequence of (start, end)
@@ -166,6 +167,13 @@ def analyse(
         last_frame = info.frame_count - 1 if last is None else min(last, info.frame_count - 1)
         _check_show(frames, float(show_duration if show_duration is not None else frames.t[-1]), regions, info,
                     last_frame / info.fps, show_offset, show_name)
+    chosen: str | None = None
+    if preset == "auto":
+        preset = auto_preset(info.modern_codec)
+        if info.modern_codec and method == "dis":
+            chosen = (f"lossy {info.codec or 'compressed'} video: DIS preset '{preset}' (closer than 'fine' on "
+                      "such video); compression loses part of a face's small motions, so tables can be "
+                      "off by 0.1 or more (see the README's limits)")
     sig = measure_motion(info, regions, method=method, preset=preset, first=first, last=last, scale=scale,
                          remove_camera=remove_camera, camera=camera, normalise=normalise,
                          follow="track" if track else None, track_every=track_every, on_frame=on_frame)
@@ -187,7 +195,7 @@ def analyse(
 
     out = Analysis(video=info, regions=regions, signals=sig, tables=tables, windows=wins, method=method,
                    preset=preset, camera_removed=remove_camera)
-    out.notes.extend(sig.notes)
+    out.notes.extend(([chosen] if chosen else []) + sig.notes)
     if frames is not None:
         used = list(dict.fromkeys(r.string for r in regions.regions if r.string))
         out.pulls = commanded_pulls(frames, used, sig.frame_times + show_offset)

@@ -23,7 +23,7 @@ from animatronic.analysis.video import VideoInfo, frame_times_or_nominal, iter_t
 from animatronic.errors import UserError
 
 __all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "median_xy", "MotionSignals", "make_flow", "RegionReducer", "measure_motion",
-           "CAMERA_MODELS", "match_brightness", "BoxMover", "FOLLOW"]
+           "CAMERA_MODELS", "match_brightness", "auto_preset", "LOSSY_PRESET", "BoxMover", "FOLLOW"]
 
 METHODS: tuple[str, ...] = ("dis", "farneback")
 Method = Literal["dis", "farneback"]
@@ -42,6 +42,17 @@ PRESETS: dict[str, tuple[int, dict[str, int]]] = {
     "medium": (cv2.DISOPTICAL_FLOW_PRESET_MEDIUM, {}),
 }
 DEFAULT_PRESET = "fine"
+#: The preset for H.264, HEVC, VP9 and AV1 video: "fine" reads the encoder's artefacts in
+#: small boxes as motion; OpenCV's "fast" (coarser, with variational refinement) came out
+#: closer to the truth on every such variant of the head and never worse than a bare
+#: ULTRAFAST loop (bench/video.py --variants). On MPEG-4 part 2 (mp4v) and lossless video
+#: "fine" stays better (tests/test_analysis_synthetic.py).
+LOSSY_PRESET = "fast"
+
+
+def auto_preset(modern_codec: bool) -> str:
+    """The DIS preset ``--preset auto`` picks: :data:`LOSSY_PRESET` for H.264/HEVC/VP9/AV1."""
+    return LOSSY_PRESET if modern_codec else DEFAULT_PRESET
 
 #: Background pixels sampled per frame for the camera's motion: a sparse grid is enough
 #: for a median (its standard error is ~2 % of the spread) and costs ~0.05 ms, not ~0.8 ms

@@ -48,6 +48,12 @@ except AttributeError:  # pragma: no cover - older builds
 #: Container suffix → FourCC that the OpenCV wheel can write (checked: avc1/H264 cannot).
 FOURCC: dict[str, str] = {".mp4": "mp4v", ".m4v": "mp4v", ".mov": "mp4v", ".avi": "MJPG", ".mkv": "FFV1"}
 
+#: FourCCs of lossless codecs (and "" for raw or unknown, taken as lossless).
+LOSSLESS_CODECS = frozenset({"FFV1", "HFYU", "FFVH", "UTVD", "UTVY", "RAW", "I420", "Y800", "RGB", "BGR", "RGBA", ""})
+
+#: FourCCs of the motion-compensated codecs phones and webcams record with.
+MODERN_CODECS = frozenset({"AVC1", "AVC3", "H264", "X264", "HEV1", "HVC1", "HEVC", "H265", "VP80", "VP90", "VP09", "AV01"})
+
 _QUEUE_FRAMES = 4  # frames decoded ahead: enough to overlap decoding with flow, small in memory
 
 
@@ -64,6 +70,8 @@ class VideoInfo:
         Frames per second (the header's, or the one the user gave).
     frame_count : int
         Frames according to the header; containers can be approximate, so readers count.
+    codec : str
+        The stream's FourCC as OpenCV reports it ("avc1", "FFV1", "VP90", ...; "" unknown).
     """
 
     path: Path
@@ -71,6 +79,18 @@ class VideoInfo:
     height: int
     fps: float
     frame_count: int
+    codec: str = ""
+
+    @property
+    def lossy(self) -> bool:
+        """The codec throws detail away (everything but FFV1, HuffYUV, Ut Video and raw)."""
+        return self.codec.strip().upper() not in LOSSLESS_CODECS
+
+    @property
+    def modern_codec(self) -> bool:
+        """H.264, HEVC, VP8/9 or AV1: what phones and webcams record, with motion-compensated
+        prediction that smooths away sub-pixel motion in flat-ish areas."""
+        return self.codec.strip().upper() in MODERN_CODECS
 
     @property
     def duration(self) -> float:
@@ -124,9 +144,13 @@ def open_video(path: str | os.PathLike[str], *, fps: float | None = None) -> Vid
         if not (rate > 0 and np.isfinite(rate)):
             raise UserError("the video does not say its frame rate; give it with --fps", file=p)
         count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        code = int(cap.get(cv2.CAP_PROP_FOURCC) or 0)
+        codec = "".join(chr((code >> (8 * k)) & 0xFF) for k in range(4)).strip("\0 ") if code > 0 else ""
+        if not codec.isprintable():
+            codec = ""
     finally:
         cap.release()
-    return VideoInfo(path=p, width=int(width), height=int(height), fps=rate, frame_count=max(count, 1))
+    return VideoInfo(path=p, width=int(width), height=int(height), fps=rate, frame_count=max(count, 1), codec=codec)
 
 
 def read_frame(info: VideoInfo, index: int) -> np.ndarray:
