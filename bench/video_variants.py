@@ -79,9 +79,11 @@ def bare_dis(video: Path, regions: Regions) -> tuple[np.ndarray, float, int]:
     return correlation_matrix(np.array(rows)), time.perf_counter() - t0, n
 
 
-def bare_time(video: Path) -> tuple[float, int]:
-    """Decode, grey, DIS ULTRAFAST, nothing else: the throughput reference."""
-    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)
+def bare_time(video: Path, preset: str = "ultrafast") -> tuple[float, int]:
+    """Decode, grey, DIS (ULTRAFAST, or analyse's preset), nothing else: the throughput reference."""
+    from animatronic.analysis.flow import make_dis
+
+    dis = make_dis(preset)
     t0 = time.perf_counter()
     cap = cv2.VideoCapture(str(video), cv2.CAP_FFMPEG)
     ok, frame = cap.read()
@@ -216,7 +218,11 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
     ptruth = truth_table(frames, preg, open_video(bases["portrait"]).size, n30, 30.0)
     configs = configs or {"analyse": {}}
     head = f"{'variant':<22}" + "".join(f"{name + ' err':>14}" for name in configs) + f"{'bare err':>10}" \
-        + "".join(f"{'lag ' + name:>13}" for name in configs) + "".join(f"{'ratio ' + n:>13}" for n in configs)
+        + "".join(f"{'lag ' + name:>13}" for name in configs) + "".join(f"{'ratio ' + n:>13}" for n in configs) \
+        + "".join(f"{'same ' + n:>12}" for n in configs) + "  preset"
+    print("err: largest |Δ| of the vy table against the truth; bare: DIS ULTRAFAST + median per box, nothing else;")
+    print("lag: the mouth's (100 ms put in); ratio: analyse fps / bare ULTRAFAST loop fps, same frames, alternated;")
+    print("same: analyse fps / a bare loop with analyse's own DIS preset")
     print(head)
     for v in VARIANTS:
         if only and not any(o.lower() in v.name.lower() for o in only):
@@ -227,12 +233,16 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
         info = open_video(video)
         fitted, _ = regions.fit_to(info.width, info.height)
         bt, _, _ = bare_dis(video, fitted)
-        errs, lags, ratios, notes = [], [], [], []
+        errs, lags, ratios, same, notes = [], [], [], [], []
+        presets = []
         for name, kw in configs.items():
             tb, nb = bare_time(video)
             t0 = time.perf_counter()
             a = analyse(info, fitted, frames=frames, show_duration=duration, **kw)
             ta = time.perf_counter() - t0
+            ts, ns = bare_time(video, a.preset)
+            same.append((a.signals.frames / ta) / (ns / ts))
+            presets.append(a.preset)
             errs.append(float(np.nanmax(np.abs(a.tables["vy"] - tt))))
             m = next(x.estimate for x in a.lags if x.region == "M")
             lags.append(m.lag_ms if m else float("nan"))
@@ -240,6 +250,7 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
             notes += [n for n in a.notes if n not in notes]
         be = float(np.nanmax(np.abs(bt - tt)))
         print(f"{v.name:<22}" + "".join(f"{e:>14.3f}" for e in errs) + f"{be:>10.3f}"
-              + "".join(f"{x:>13.1f}" for x in lags) + "".join(f"{r:>13.2f}" for r in ratios), flush=True)
+              + "".join(f"{x:>13.1f}" for x in lags) + "".join(f"{r:>13.2f}" for r in ratios)
+              + "".join(f"{r:>12.2f}" for r in same) + "  " + "/".join(dict.fromkeys(presets)), flush=True)
         for n in notes:
             print(f"{'':<22}note: {n[:150]}")
