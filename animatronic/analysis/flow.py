@@ -43,11 +43,13 @@ PRESETS: dict[str, tuple[int, dict[str, int]]] = {
 }
 DEFAULT_PRESET = "fine"
 #: The preset for H.264, HEVC, VP9 and AV1 video: "fine" reads the encoder's artefacts in
-#: small boxes as motion; OpenCV's "fast" (coarser, with variational refinement) came out
-#: closer to the truth on every such variant of the head and never worse than a bare
-#: ULTRAFAST loop (bench/video.py --variants). On MPEG-4 part 2 (mp4v) and lossless video
-#: "fine" stays better (tests/test_analysis_synthetic.py).
-LOSSY_PRESET = "fast"
+#: small boxes as motion and came out further from the truth than a bare ULTRAFAST loop on
+#: every such variant of the head; OpenCV's "fast" was closer on H.264 crf 18 and VP9 but
+#: twice as far on HEVC; "ultrafast" is the bare loop's own flow (so never worse than it but
+#: for what the camera model and brightness match add) at the bare loop's speed
+#: (bench/video.py --variants). On MPEG-4 part 2 (mp4v) and lossless video "fine" stays
+#: better (tests/test_analysis_synthetic.py).
+LOSSY_PRESET = "ultrafast"
 
 
 def auto_preset(modern_codec: bool) -> str:

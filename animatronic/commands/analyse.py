@@ -75,7 +75,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the report files")
     p.add_argument("--method", choices=["dis", "farneback"], default="dis", help="optical flow (default: dis)")
     p.add_argument("--preset", choices=["auto", "fine", "ultrafast", "fast", "medium"], default="auto",
-                   help="DIS settings: auto (default: fine for lossless video, fast for H.264/HEVC/VP9/AV1), "
+                   help="DIS settings: auto (default: fine for lossless and MPEG-4 video, ultrafast for H.264/HEVC/VP9/AV1), "
                         "fine (tuned for region medians), or OpenCV's ultrafast, fast, medium")
     p.add_argument("--component", choices=list(COMPONENTS), default="vy",
                    help="component printed and written to correlation.csv (default: vy)")
