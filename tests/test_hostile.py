@@ -40,11 +40,13 @@ def _report(failed: list[tuple[str, list[str], str]]) -> str:
     return "\n".join(lines)
 
 
-@pytest.mark.parametrize("group", ["show/", "msg/", "opt/", "audio/", "special/", "out/", "tune/"])
+@pytest.mark.parametrize("group", ["show/", "msg/", "opt/", "audio/", "special/", "out/", "tune/", "disk/"])
 def test_in_process_cases_keep_the_promise(corpus, group, capsys, monkeypatch):
     folder, cases = corpus
     monkeypatch.chdir(folder)
     todo = [c for c in cases if c.name.startswith(group) and not c.subprocess_only]
+    if group == "disk/" and not todo:
+        pytest.skip("the full and read-only disks are tmpfs mounts: root only")
     assert todo, group
     failed = []
     for case in todo:
@@ -59,6 +61,7 @@ def test_in_process_cases_keep_the_promise(corpus, group, capsys, monkeypatch):
 SAMPLE = [
     "special/fifo_rig/check", "special/loop_audio/play", "special/regen-audio-fifo", "special/edit-audio-file-fifo",
     "out/render-self", "msg/calibrate-no-tty", "msg/edit-no-tty", "show/title-10mb/info", "show/comment-40mb/check",
+    "tty/edit-markup-show", "disk/full/edit-save", "tty/edit-SIGINT",
 ]
 
 
@@ -319,3 +322,78 @@ def test_names_with_line_breaks_or_escapes_cannot_split_the_error_line(tmp_path,
     warnings = [ln for ln in err.splitlines() if ln]
     assert warnings and all(ln.startswith("warning: ") for ln in warnings), err  # too fast: one line each
     assert "\x1b" not in err
+
+
+def test_a_commands_outputs_are_written_all_or_none(tmp_path):
+    """A CSV then its plot on a full disk left the CSV: inside all_or_nothing the renames
+    wait for the end, and a failure removes every temporary file."""
+    from animatronic.errors import UserError
+    from animatronic.fileio import all_or_nothing, atomic_write, atomic_write_text
+
+    a, b, c = tmp_path / "a.csv", tmp_path / "b.png", tmp_path / "c.txt"
+    a.write_text("old\n")
+    with pytest.raises(UserError, match="disk full"):
+        with all_or_nothing():
+            atomic_write_text(a, "new\n")
+            assert a.read_text() == "old\n"  # not yet
+            with atomic_write(b) as fh:
+                fh.write(b"half")
+                raise UserError("disk full")
+    assert a.read_text() == "old\n" and not b.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["a.csv"]
+    with all_or_nothing():
+        atomic_write_text(a, "new\n")
+        try:
+            with all_or_nothing():  # a nested block that fails takes only its own writes with it
+                atomic_write_text(c, "c\n")
+                raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            pass
+        atomic_write_text(b, "png\n")
+    assert a.read_text() == "new\n" and b.read_text() == "png\n" and not c.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.png"]
+
+
+def test_a_show_named_up_to_the_limit_saves_and_keeps_its_recovery_file(tmp_path):
+    """A 250-byte show name opened, but its save failed ('file name too long': the
+    temporary sibling did not fit in 255 bytes) and so did its recovery file."""
+    from animatronic.fileio import atomic_write_text, remove_stale_temporaries
+    from animatronic.show import load_show, save_show
+    from animatronic.tui.recovery import read_recovery, recovery_files, recovery_path, write_recovery
+
+    path = tmp_path / ("n" * 245 + ".show")
+    path.write_text(OK_SHOW, encoding="utf-8")
+    show, rig = load_show(path)
+    show.title = "changed"
+    save_show(show, path)
+    assert load_show(path)[0].title == "changed" and sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+    rp = write_recovery(show, path)
+    assert rp == recovery_path(path) and len(rp.name.encode()) <= 220 and rp.exists()
+    assert recovery_files(path) == [rp] and read_recovery(path, rig).show.title == "changed"
+    # Two long names that share their start keep their temporary files apart.
+    other = tmp_path / ("n" * 245 + ".csv")
+    atomic_write_text(other, "x\n")
+    assert remove_stale_temporaries(path) == [] and other.read_text() == "x\n"
+    # A name in a folder named too long is "not there", never an OSError.
+    deep = tmp_path / ("L" * 300) / "x.show"
+    assert main(["check", str(deep)]) == 2
+
+
+def test_a_save_through_a_symlink_updates_the_file_it_names(tmp_path):
+    """current.show -> v3.show: saving replaced the link by a file and left v3.show as it
+    was (the edits were in a file the user did not think they were in)."""
+    from animatronic.show import load_show, save_show
+
+    (tmp_path / "v3.show").write_text(OK_SHOW, encoding="utf-8")
+    link = tmp_path / "current.show"
+    link.symlink_to("v3.show")
+    show, _ = load_show(link)
+    show.title = "edited"
+    save_show(show, link)
+    assert link.is_symlink() and load_show(tmp_path / "v3.show")[0].title == "edited"
+    # An output through a link that names no file yet creates that file; the link stays.
+    out = tmp_path / "latest.csv"
+    out.symlink_to("renders/today.csv")
+    (tmp_path / "renders").mkdir()
+    assert main(["render", str(link), "-o", str(out), "-q"]) == 0
+    assert out.is_symlink() and (tmp_path / "renders" / "today.csv").read_text().startswith("time_s,")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["current.show", "latest.csv", "renders", "v3.show"]

@@ -110,8 +110,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_editor(app, show, rig, bus) -> int:
-    """Run the editor. SIGTERM and SIGHUP (a closed terminal) flush unsaved edits to the
-    recovery file and leave it (exit 143 / 129). With live servos, however it ends (quit,
+    """Run the editor. SIGINT, SIGTERM and SIGHUP (a closed terminal) flush unsaved edits to the
+    recovery file and leave it (exit 130 / 143 / 129). With live servos, however it ends (quit,
     a signal, a crash) the servos ease to the rest pose, torque stays as configured, and a
     line says so."""
     import asyncio
@@ -134,14 +134,15 @@ def _run_editor(app, show, rig, bus) -> int:
             return
         loop.call_soon_threadsafe(_hang_up, app)
 
-    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS[1:] if signal.getsignal(s) is not signal.SIG_IGN}
+    # SIGINT too: in the editor ctrl+c is a key, so an INT comes from outside (kill, timeout).
+    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     if bus is None:
         try:
             app.run()
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
-        return 128 + stopped[0] if stopped else 0
+        return 128 + stopped[0] if stopped else _crashed(app)
     real_close = bus.close
     bus.close = lambda **_: None  # the editor closes its transport; the servos rest first
     try:
@@ -155,7 +156,13 @@ def _run_editor(app, show, rig, bus) -> int:
         err = HangupSafe(sys.stderr)
         why = f"stopped by {signal.Signals(stopped[0]).name}; " if stopped else ""
         print(f"{why}servos on {bus.port} {'at rest' if rested else 'NOT at rest'}", file=err)
-    return 128 + stopped[0] if stopped else 0
+    return 128 + stopped[0] if stopped else _crashed(app)
+
+
+def _crashed(app) -> int:
+    """1 if the editor ended on an exception (Textual has printed its traceback), else 0:
+    a crash must not look like a clean quit to a script."""
+    return 1 if app.return_code else 0
 
 
 def _hang_up(app) -> None:

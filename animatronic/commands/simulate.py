@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
 from animatronic.commands.common import add_show_argument, number, print_warnings, seed, video_fps
 from animatronic.errors import UserError
-from animatronic.limits import MAX_DELAY_MS
+from animatronic.limits import MAX_DELAY_MS, MAX_VIDEO_PIXEL_FRAMES, MAX_VIDEO_SIZE
 
 HELP = "render a synthetic front view of the head moving as the show commands"
 
@@ -45,11 +46,16 @@ def _size(text: str) -> tuple[int, int]:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 640x480, got {text!r}") from None
-    if w < 64 or h < 64 or w > 7680 or h > 4320:
-        raise argparse.ArgumentTypeError(f"frame size {text!r} is outside 64x64 .. 7680x4320")
+    mw, mh = MAX_VIDEO_SIZE
+    if w < 64 or h < 64 or w > mw or h > mh:
+        raise argparse.ArgumentTypeError(f"frame size {text!r} is outside 64x64 .. {mw}x{mh}")
     if w % 2 or h % 2:
         raise argparse.ArgumentTypeError(f"frame size {text!r}: width and height must be even (video codecs need it)")
     return w, h
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
 
 
 _delay = number(-MAX_DELAY_MS, MAX_DELAY_MS, unit="ms")
@@ -117,7 +123,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from animatronic.analysis.regions import dumps_regions
-    from animatronic.analysis.video import find_ffmpeg, fourcc_for
+    from animatronic.analysis.video import check_disk_space, estimated_video_bytes, find_ffmpeg, fourcc_for
+    from animatronic.pipeline import show_duration
     from animatronic.analysis.progress import progress_bar
     from animatronic.fileio import atomic_write_text, check_output_path
     from animatronic.show import load_show
@@ -136,13 +143,23 @@ def run(args: argparse.Namespace) -> int:
     fourcc_for(out)
     regions_path = Path(args.regions_out) if args.regions_out else out.with_name(out.stem + ".regions.toml")
     check_output_path(regions_path, protect=protect + (out,))
+    # The size of the job, before any work: pixels × frames, and the disk it needs.
+    w, h = args.size
+    n = int(show_duration(show) * args.fps + 1e-9) + 1
+    if w * h * n > MAX_VIDEO_PIXEL_FRAMES:
+        longest = MAX_VIDEO_PIXEL_FRAMES / (w * h * args.fps)
+        raise UserError(
+            f"{n} frames of {w}x{h} is {w * h * n:.3g} pixels, more than the limit of {MAX_VIDEO_PIXEL_FRAMES:.3g} "
+            f"(an hour at 640x480 and 30 fps); at --size {w}x{h} --fps {args.fps:g} the show may last "
+            f"{_duration(longest)}: lower --size or --fps", file=args.show)
+    check_disk_space(out, estimated_video_bytes(out, size=args.size, frames=n) * (2 if args.audio else 1))
 
     audio = ffmpeg = None
     if args.audio:
         audio = show.audio_path()
         if audio is None:
             raise UserError("--audio: the show has no audio file", file=args.show)
-        if not audio.exists():
+        if not os.path.exists(audio):
             raise UserError(f"--audio: audio file {str(audio)!r} not found", file=args.show, where="audio.path")
         ffmpeg = find_ffmpeg()
         if ffmpeg is None:
