@@ -2,10 +2,13 @@
 
 The new content goes to a temporary file in the same folder, is flushed and fsynced, then
 renamed over the target (``os.replace`` is atomic on POSIX), and the folder is fsynced.
+Inside :func:`all_or_nothing` the renames wait for the end of the block, so a command
+with several outputs (a CSV and its plot, a video and its regions) writes all or none.
 """
 
 from __future__ import annotations
 
+import contextvars
 import errno
 import fcntl
 import os
@@ -20,8 +23,89 @@ from animatronic.errors import UserError
 
 __all__ = [
     "atomic_write", "atomic_write_bytes", "atomic_write_text", "check_output_path", "check_output_folder",
-    "check_input_file", "read_user_text", "file_sha256",
+    "check_input_file", "read_user_text", "file_sha256", "all_or_nothing", "finish_temporary",
 ]
+
+#: Renames waiting for the end of :func:`all_or_nothing`: ``(open file or None, tmp, target)``.
+_STAGED: contextvars.ContextVar[list[tuple[IO[Any] | None, Path, Path]] | None] = contextvars.ContextVar("staged", default=None)
+
+
+@contextmanager
+def all_or_nothing(*, own: bool = False) -> Iterator[None]:
+    """Atomic writes inside this block replace their targets only when it ends well.
+
+    A command with several outputs writes each to its temporary file as usual; if a later
+    one fails (a full disk, Ctrl-C), every temporary file is removed and no target has
+    changed. The temporary files stay open and locked until the end, so no other save
+    takes them for leftovers. A nested block joins the outer one; when it fails, its own
+    temporary files are removed at once. With ``own`` it renames at its own end (a
+    command that reads back what it wrote).
+    """
+    outer = _STAGED.get()
+    if outer is not None and not own:
+        start = len(outer)
+        try:
+            yield
+        except BaseException:
+            _discard(outer[start:])
+            del outer[start:]
+            raise
+        return
+    staged: list[tuple[IO[Any] | None, Path, Path]] = []
+    token: contextvars.Token[list[tuple[IO[Any] | None, Path, Path]] | None] | None = _STAGED.set(staged)
+    done = 0
+    try:
+        yield
+        _STAGED.reset(token)  # type: ignore[arg-type]
+        token = None
+        # The renames, inside the try: a signal (SIGTERM, SIGHUP) between the end of the
+        # block and a rename must still remove the temporary files not yet renamed.
+        for fh, tmp, target in staged:
+            os.replace(tmp, target)
+            done += 1
+            if fh is not None:
+                fh.close()
+    except BaseException:
+        _discard(staged[done:])
+        raise
+    finally:
+        if token is not None:
+            _STAGED.reset(token)
+    for folder in {t.parent if str(t.parent) else Path(".") for _, _, t in staged}:
+        _fsync_folder(folder)
+
+
+def _discard(staged: list[tuple[IO[Any] | None, Path, Path]]) -> None:
+    for fh, tmp, _ in staged:
+        if fh is not None:
+            try:
+                fh.close()
+            except OSError:
+                pass
+        tmp.unlink(missing_ok=True)
+
+
+def finish_temporary(tmp: Path, target: Path) -> None:
+    """Rename a finished temporary file over ``target``: now, or at the end of the
+    enclosing :func:`all_or_nothing` block."""
+    staged = _STAGED.get()
+    if staged is None:
+        os.replace(tmp, target)
+    else:
+        staged.append((None, tmp, target))
+
+
+def _fsync_folder(folder: Path) -> None:
+    try:
+        dir_fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(dir_fd)
+    except OSError:
+        pass
+    finally:
+        os.close(dir_fd)
 
 
 def file_kind(mode: int) -> str:
@@ -79,6 +163,16 @@ def _size(n: int) -> str:
 _TMP_EXTRA = len(".") + len(".XXXXXXXX") + len(".tmp")
 
 
+def through_links(path: Path) -> Path:
+    """Where a write to ``path`` goes: the file a symlink names (followed to the end, also
+    when it does not exist yet), else ``path``. A save through ``current.show ->
+    v3.show`` updates v3.show, as the shell's ``>`` and editors do; it used to replace
+    the link by a file and leave v3.show as it was."""
+    if os.path.islink(path):
+        return Path(os.path.realpath(path))
+    return path
+
+
 def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path | None, ...] = ()) -> Path:
     """Validate an output path before any work is done, so a bad one costs nothing.
 
@@ -100,7 +194,8 @@ def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path | Non
     out = Path(text)
     if text.endswith("/"):
         raise UserError("output path ends with '/', expected a file name", file=out)
-    parent = out.parent if str(out.parent) else Path(".")
+    real = through_links(out)  # a symlink: the checks are of the file it names
+    parent = real.parent if str(real.parent) else Path(".")
     try:
         pst = os.stat(parent)
     except FileNotFoundError:
@@ -113,7 +208,7 @@ def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path | Non
         name_max = os.pathconf(parent, "PC_NAME_MAX")
     except (OSError, ValueError):
         name_max = 255
-    size = len(os.fsencode(out.name))
+    size = len(os.fsencode(real.name))
     if size + _TMP_EXTRA > name_max:
         raise UserError(f"file name is {size} bytes long; the folder takes at most {name_max - _TMP_EXTRA}", file=out)
     try:
@@ -136,11 +231,13 @@ def check_output_path(path: str | os.PathLike[str], *, protect: tuple[Path | Non
         if same:
             raise UserError(f"refusing to overwrite the input file {str(p)!r}", file=out)
     try:
-        fd, probe = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent)
+        fd, probe = tempfile.mkstemp(prefix=f".{real.name}.", suffix=".tmp", dir=parent)
     except OSError as exc:
         raise UserError(f"cannot write in folder {str(parent)!r}: {_os_reason(exc)}", file=out) from None
-    os.close(fd)
-    os.unlink(probe)
+    try:
+        os.close(fd)
+    finally:
+        os.unlink(probe)  # also when a signal lands here
     return out
 
 
@@ -184,47 +281,62 @@ def exists(path: str | os.PathLike[str]) -> bool:
 
 
 @contextmanager
-def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[Any]]:
+def atomic_write(path: str | os.PathLike[str], mode: str = "wb", *, staged: bool = True) -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on success it replaces ``path`` atomically.
 
     On an exception (Ctrl-C and the signals the CLI turns into exits included) the
     temporary file is removed and ``path`` is left as it was. The temporary file is
     locked while it is written, so a later save can tell the leftovers of a killed save
-    (unlocked) from another save in progress, and removes them.
+    (unlocked) from another save in progress, and removes them. Inside
+    :func:`all_or_nothing` the rename waits for the end of that block (unless ``staged``
+    is False: a cache file is no output of the command).
 
     Raises
     ------
     UserError
         The file cannot be created or written (a full disk, a read-only folder).
     """
-    target = Path(path)
+    target = through_links(Path(path))  # a symlink's file is written, the link stays
     folder = target.parent if str(target.parent) else Path(".")
     remove_stale_temporaries(target)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+        fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(target), suffix=".tmp", dir=folder)
     except OSError as exc:
         raise UserError(f"cannot write: {_os_reason(exc)}", file=target) from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         pass  # a file system without locks: the temporary file is still removed on errors
+    stage = _STAGED.get() if staged else None
+    kept = False
+    fh: IO[Any] | None = None
     try:
-        fh: IO[Any]
-        with (os.fdopen(fd, mode) if "b" in mode else os.fdopen(fd, mode, encoding="utf-8", newline="")) as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-            if target.exists():
-                # Keep the user's permissions on the file we replace.
-                os.chmod(tmp, target.stat().st_mode & 0o7777)
-            else:
-                # mkstemp makes 0600; a new file gets what open() would give it.
-                umask = os.umask(0)
-                os.umask(umask)
-                os.chmod(tmp, 0o666 & ~umask)
-            # Renamed while still open and locked: no other save can take it for a leftover.
-            os.replace(tmp, target)
+        fh = os.fdopen(fd, mode) if "b" in mode else os.fdopen(fd, mode, encoding="utf-8", newline="")
+        yield fh
+        fh.flush()
+        os.fsync(fh.fileno())
+        if target.exists():
+            # Keep the user's permissions on the file we replace.
+            os.chmod(tmp, target.stat().st_mode & 0o7777)
+        else:
+            # mkstemp makes 0600; a new file gets what open() would give it.
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
+        if stage is not None:
+            stage.append((fh, Path(tmp), target))  # renamed (and closed) at the end of the block
+            kept = True
+            return
+        # Renamed while still open and locked: no other save can take it for a leftover.
+        os.replace(tmp, target)
     except BaseException as exc:
+        if fh is not None:
+            try:
+                fh.close()
+            except OSError:
+                pass  # the flush of a full disk: the file goes anyway
+        else:
+            os.close(fd)
         try:
             os.unlink(tmp)
         except FileNotFoundError:
@@ -232,16 +344,35 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO[
         if isinstance(exc, OSError) and not isinstance(exc, BlockingIOError):
             raise UserError(f"cannot write: {_os_reason(exc)}", file=target) from None
         raise
-    try:
-        dir_fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
     finally:
-        os.close(dir_fd)
+        if fh is not None and not kept and not fh.closed:
+            fh.close()
+    _fsync_folder(folder)
+
+
+def _looks_like_text(data: bytes, encoding: str) -> bool:
+    """Does ``data`` (with its byte-order mark) read as mostly ASCII text in ``encoding``?
+    (A TOML file is; binary data that happens to start like a BOM is not.)"""
+    try:
+        text = data[:4096 - 4096 % 4].decode(encoding.lower().replace("-", ""), errors="strict")
+    except UnicodeDecodeError:
+        return False
+    text = text.lstrip("\ufeff")
+    plain = sum(c.isascii() and (c.isprintable() or c in "\t\r\n") for c in text)
+    return bool(text) and plain >= 0.9 * len(text)
+
+
+def _tmp_prefix(target: Path, name_max: int = 255) -> str:
+    """``.NAME.``, the start of a temporary file's name; for a name too long to take the
+    temporary suffix within a folder entry (a 250-byte show name: its save failed with
+    'file name too long'), a shortened name and a hash of the whole one."""
+    raw = os.fsencode(target.name)
+    if len(raw) + _TMP_EXTRA <= name_max:
+        return f".{target.name}."
+    import hashlib
+
+    keep = raw[: name_max - _TMP_EXTRA - 10]
+    return f".{os.fsdecode(keep)}~{hashlib.sha256(raw).hexdigest()[:8]}."
 
 
 def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:
@@ -257,7 +388,7 @@ def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:
         names = os.listdir(folder)
     except OSError:
         return removed
-    prefix = f".{target.name}."
+    prefix = _tmp_prefix(target)
     for name in names:
         if not (name.startswith(prefix) and name.endswith(".tmp") and len(name) == len(prefix) + 8 + 4):
             continue
@@ -326,6 +457,12 @@ def read_user_text(path: str | os.PathLike[str], *, what: str, encoding: str = "
         raise UserError(f"cannot read {what}: {_os_reason(exc)}", file=p) from None
     if len(data) > MAX_FILE_BYTES:
         raise UserError(f"{what} is more than the limit of {_size(MAX_FILE_BYTES)}", file=p)
+    for bom, name in ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe", "UTF-16"),
+                      (b"\xfe\xff", "UTF-16")):
+        if data.startswith(bom) and _looks_like_text(data, name):
+            raise UserError(f"the {what} is in {name} (Windows editors call it 'Unicode'); save it as UTF-8", file=p)
+    if encoding.lower().replace("-", "") == "utf8" and data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]  # the byte-order mark some Windows editors put first: not part of the text
     try:
         text = data.decode(encoding)
     except UnicodeDecodeError as exc:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import stat
 import subprocess
@@ -54,6 +55,15 @@ class Case:
         Cannot run in-process (hangs, signals, terminals).
     timeout : float
         Seconds before the run counts as a hang.
+    unchanged : list of Path
+        Files that must be byte for byte the same afterwards (a save in place that fails).
+    env : dict
+        Extra environment variables (subprocess only).
+    wait_for : str or None
+        With ``signal``: the text on stderr after which the delay starts (None: from the start).
+    keys : tuple of bytes
+        Run on a pseudo-terminal of 120×32 (stdin, stdout and stderr, as in a terminal) and
+        type these, one every 0.3 s, once the screen has drawn; the last should quit.
     """
 
     name: str
@@ -65,7 +75,10 @@ class Case:
     rest: bool = False
     subprocess_only: bool = False
     timeout: float = 60.0
-    stdin_tty: bool = False
+    keys: tuple[bytes, ...] = ()
+    unchanged: list[Path] = field(default_factory=list)
+    env: dict[str, str] = field(default_factory=dict)
+    wait_for: str | None = "playing "
 
 
 @dataclass
@@ -246,7 +259,49 @@ def write_fixtures(folder: Path) -> dict[str, Path]:
         main(["new", str(gen), "--audio", str(f["voice.wav"]), "-q"])
     f["gen.show"] = gen
     f["head.regions.toml"] = folder / "head.regions.toml"
+    long = put("long30.show", OK_SHOW.replace("rate = 100", "rate = 100\nduration = 30"))
+    # A full disk and a read-only one (small tmpfs mounts: root only), each with a show
+    # and its audio on it.
+    for name in ("full", "ro"):
+        d = folder / name
+        if _small_disk(d, "1m"):
+            for src in (f["ok.show"], f["gen.show"], f["voice.wav"], long):
+                (d / src.name).write_bytes(src.read_bytes())
+            if name == "full":
+                _fill(d)
+            else:
+                subprocess.run(["mount", "-o", "remount,ro", str(d)], check=True, capture_output=True)
+            f[name] = d
     return f
+
+
+def _small_disk(path: Path, size: str) -> bool:
+    """Mount a fresh tmpfs of ``size`` at ``path`` (unmounted at exit); False if we cannot."""
+    import atexit
+
+    path.mkdir(exist_ok=True)
+    if os.geteuid() != 0 or sys.platform != "linux":
+        return False
+    if os.path.ismount(path):
+        subprocess.run(["umount", "-l", str(path)], capture_output=True)
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True).returncode:
+        return False
+    atexit.register(subprocess.run, ["umount", "-l", str(path)], capture_output=True)
+    return True
+
+
+def _fill(folder: Path) -> None:
+    """Fill the file system of ``folder`` to the last byte."""
+    fd = os.open(folder / "filler", os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    try:
+        for chunk in (65536, 512, 1):
+            try:
+                while True:
+                    os.write(fd, b"\0" * chunk)
+            except OSError:
+                pass
+    finally:
+        os.close(fd)
 
 
 # -- the cases --------------------------------------------------------------------------
@@ -258,7 +313,8 @@ def build(folder: Path) -> list[Case]:
     out = folder / "out"
     out.mkdir(exist_ok=True)
     cases: list[Case] = []
-    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _tune_reports, _audio, _signals):
+    for maker in (_show_content, _special_files, _output_paths, _cli_numbers, _messages, _tune_reports, _audio, _signals,
+                  _interactive, _small_disks, _unicode, _odd_audio_cases):
         cases.extend(maker(folder, fx, out))
     names = [c.name for c in cases]
     assert len(names) == len(set(names)), "duplicate case names"
@@ -316,7 +372,7 @@ def _show_content(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case
     yield from show("format-int", OK_SHOW.replace('format = "animatronic-show/1"', "format = 1"))
     yield from show("format-2", OK_SHOW.replace("show/1", "show/2"))
     yield from show("empty", "")
-    yield from show("bom", "\ufeff" + OK_SHOW, expect={0, 2})
+    yield from show("bom", "\ufeff" + OK_SHOW, expect={0})  # Windows Notepad's UTF-8
     yield from show("crlf", OK_SHOW.replace("\n", "\r\n"), expect={0})
     yield from show("nul", OK_SHOW.replace('title = "ok"', 'title = "o\x00k"'))
     yield from show("ctrl-title", OK_SHOW.replace('title = "ok"', 'title = "\\u001b[2J\\u001b[31mred"'), commands=("info",), expect={0, 2})
@@ -592,6 +648,76 @@ def _messages(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
     yield Case("msg/edit-no-tty", ["edit", str(fx["ok.show"])], subprocess_only=True, timeout=20)
 
 
+def _odd_audio(folder: Path) -> dict[str, tuple[Path, set[int]]]:
+    """Audio files a user really meets, and the exit statuses that keep the promise."""
+    import soundfile as sf
+
+    d = folder / "audio"
+    d.mkdir(exist_ok=True)
+    sr = 16000
+    x = _speechlike(sr, 1.5)
+    files: dict[str, tuple[Path, set[int]]] = {}
+
+    def put(name: str, data, rate: int = sr, ok: set[int] | None = None, **kw) -> None:
+        p = d / name
+        if not p.exists():
+            sf.write(p, data, rate, **kw)
+        files[name] = (p, ok or {0})
+
+    put("u8.wav", x, subtype="PCM_U8")
+    put("s24.wav", x, subtype="PCM_24")
+    put("s32.wav", x, subtype="PCM_32")
+    put("f64.wav", x.astype(np.float64), subtype="DOUBLE")
+    put("six-channels.wav", np.stack([x] * 6, 1))
+    put("stereo-opposite.wav", np.stack([x, -x], 1))  # a channel wired backwards: the mix cancels
+    put("flac-named.wav", x, format="FLAC")
+    put("voice.flac", x)
+    put("voice.ogg", x)
+    put("voice.aiff", x)
+    put("rf64.wav", x, format="RF64")
+    put("one-sample.wav", x[:1])
+    put("no-samples.wav", x[:0], ok={2})
+    put("silence.wav", np.zeros(sr, np.float32))
+    put("dc-offset.wav", (x + 0.4).astype(np.float32))
+    put("clipped.wav", np.clip(x * 50, -1, 1))
+    put("loud-float.wav", x * 1e30, subtype="FLOAT")
+    put("denormal.wav", x * 1e-40, subtype="FLOAT")
+    put("rate-100.wav", x[:200], 100, ok={2})
+    put("rate-384k.wav", np.tile(x, 8), 384000, ok={2})
+    put("rate-8k.wav", x[::2], 8000)
+    s24 = (d / "s24.wav").read_bytes()
+    for name, data in (("truncated.wav", s24[: len(s24) // 2]), ("header-only.wav", s24[:44]), ("empty.wav", b""),
+                       ("text.wav", b"hello, I am not audio\n"), ("garbage.mp3", b"ID3\x03\x00\x00\x00\x00\x00\x00junk" * 10)):
+        (d / name).write_bytes(data)
+        files[name] = (d / name, {0} if name == "truncated.wav" else {2})
+    import shutil
+
+    ffmpeg = shutil.which("ffmpeg")
+    if ffmpeg:
+        for name, ok in (("voice.mp3", {0}), ("voice.m4a", {2})):
+            p = d / name
+            if not p.exists():
+                subprocess.run([ffmpeg, "-loglevel", "error", "-y", "-i", str(d / "s24.wav"), str(p)], check=False)
+            if p.exists():
+                files[name] = (p, ok)
+    return files
+
+
+def _odd_audio_cases(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    for name, (p, ok) in _odd_audio(folder).items():
+        stem = name.replace(".", "-")
+        yield Case(f"odd-audio/{stem}/features", ["features", str(p), "-o", str(out / f"oa-{stem}.csv"), "--no-cache"],
+                   expect=ok, outputs=[out / f"oa-{stem}.csv"], mentions=name if ok == {2} else None)
+        yield Case(f"odd-audio/{stem}/new", ["new", str(out / f"oa-{stem}.show"), "--audio", str(p), "--no-cache"],
+                   expect=ok, outputs=[out / f"oa-{stem}.show"], mentions=name if ok == {2} else None)
+        show = p.parent / f"{stem}.show"
+        show.write_text(OK_SHOW.replace("rate = 100", f'rate = 100\n\n[audio]\npath = "{name}"'), encoding="utf-8")
+        yield Case(f"odd-audio/{stem}/check", ["check", str(show)], expect={0, 2})
+        if ok == {0}:
+            yield Case(f"odd-audio/{stem}/play", ["play", str(show), "--port", "sim", "--audio-device", "null", "-q"],
+                       expect={0}, rest=True, subprocess_only=True, timeout=40)
+
+
 def _audio(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
     for name in ("nan.wav", "allnan.wav"):
         a = str(fx[name])
@@ -614,6 +740,177 @@ def _signals(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
     yield Case("signal/play-noaudio-SIGHUP", ["play", str(long), "--port", "sim", "--no-audio"],
                expect={129}, signal=(1.5, int(signal.SIGHUP)), rest=True, subprocess_only=True, timeout=30)
     del ok
+    # Every other long-running command, mid-work (Ctrl-C also during the final write).
+    big = folder / "big.show"
+    big.write_text(OK_SHOW.replace("rate = 100", "rate = 1000\nduration = 1400"), encoding="utf-8")
+    minute = folder / "minute.show"
+    minute.write_text(OK_SHOW.replace("rate = 100", "rate = 100\nduration = 60"), encoding="utf-8")
+    long_wav = folder / "long-voice.wav"
+    if not long_wav.exists():
+        import soundfile as sf
+
+        sf.write(long_wav, np.tile(_speechlike(), 40), 16000)  # 60 s
+    jobs: list[tuple[str, list[str], list[Path], float]] = [
+        ("render-csv", ["render", str(big), "-o", str(out / "sig.csv")], [out / "sig.csv"], 2.5),
+        ("render-fseq", ["render", str(big), "-o", str(out / "sig.fseq")], [out / "sig.fseq"], 2.5),
+        ("simulate", ["simulate", str(minute), "-o", str(out / "sig.mp4"), "--size", "640x480"],
+         [out / "sig.mp4", out / "sig.regions.toml"], 4.0),
+        ("features", ["features", str(long_wav), "-o", str(out / "sig-f.csv"), "--no-cache"], [out / "sig-f.csv"], 2.0),
+        ("new", ["new", str(out / "sig-n.show"), "--audio", str(long_wav), "--no-cache"], [out / "sig-n.show"], 2.0),
+        ("analyse", ["analyse", str(fx["head.avi"]), "--regions", str(fx["head.regions.toml"]), "-o", str(out / "sig-an"),
+                     "--scale", "1"], [out / "sig-an"], 1.2),
+    ]
+    for name, argv, outputs, delay in jobs:
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            code = 130 if sig == signal.SIGINT else 128 + sig
+            yield Case(f"signal/{name}-{sig.name}", argv, expect={code, 0}, outputs=outputs, signal=(delay, int(sig)),
+                       wait_for=None, subprocess_only=True, timeout=120)
+    for name, argv in (("servos-monitor", ["servos", "monitor", "--port", "sim"]), ("servos-sim", ["servos", "sim"])):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            code = 130 if sig == signal.SIGINT else 128 + sig
+            yield Case(f"signal/{name}-{sig.name}", argv, expect={code, 0}, signal=(2.5, int(sig)), wait_for=None,
+                       subprocess_only=True, timeout=30)
+
+
+def _small_disks(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    """Every command that writes, onto a full disk and onto a read-only file system: exit 2,
+    one line, nothing written, and a file saved in place left as it was."""
+    ok, wav, video, rg = str(fx["ok.show"]), str(fx["voice.wav"]), str(fx["head.avi"]), str(fx["head.regions.toml"])
+    for kind in ("full", "ro"):
+        if kind not in fx:
+            continue
+        d = fx[kind]
+        shows = [d / "ok.show", d / "gen.show", d / "long30.show"]
+        table: list[tuple[str, list[str], list[Path]]] = [
+            ("render-csv", ["render", str(d / "long30.show"), "-o", str(d / "r.csv")], [d / "r.csv"]),
+            ("render-fseq", ["render", str(d / "long30.show"), "-o", str(d / "r.fseq")], [d / "r.fseq"]),
+            ("render-here", ["render", ok, "-o", str(d / "r2.csv")], [d / "r2.csv"]),
+            ("features", ["features", wav, "-o", str(d / "f.csv"), "--no-cache"], [d / "f.csv"]),
+            ("features-plot", ["features", wav, "-o", str(out / f"{kind}-f.csv"), "--plot", str(d / "f.png"), "--no-cache"],
+             [out / f"{kind}-f.csv", d / "f.png"]),
+            ("new", ["new", str(d / "n.show"), "--audio", wav, "--no-cache"], [d / "n.show"]),
+            ("new-plot", ["new", str(out / f"{kind}-n.show"), "--audio", wav, "--plot", str(d / "n.png"), "--no-cache"],
+             [out / f"{kind}-n.show", d / "n.png"]),
+            ("regen", ["regen", str(d / "gen.show"), "--set", "lead_ms=37", "--no-cache"], []),
+            ("regen-plot", ["regen", str(fx["gen.show"]), "-n", "--plot", str(d / "rg.png")], [d / "rg.png"]),
+            ("simulate", ["simulate", ok, "-o", str(d / "v.mp4"), "--size", "64x64", "--fps", "5"], [d / "v.mp4"]),
+            ("simulate-regions", ["simulate", ok, "-o", str(out / f"{kind}-v.mp4"), "--size", "64x64", "--fps", "5",
+                                  "--regions-out", str(d / "v.regions.toml")], [out / f"{kind}-v.mp4", d / "v.regions.toml"]),
+            ("regions", ["regions", video, "-o", str(d / "g.png")], [d / "g.png"]),
+            ("analyse", ["analyse", video, "--regions", rg, "-o", str(d / "an")], [d / "an"]),
+            ("play-log", ["play", ok, "--port", "sim", "--no-audio", "--end", "0.3", "--log", str(d / "log.csv")],
+             [d / "log.csv"]),
+            ("edit-new", ["edit", str(d / "e.show"), "--new"], [d / "e.show"]),
+        ]
+        for name, argv, outputs in table:
+            yield Case(f"disk/{kind}/{name}", argv, outputs=outputs, unchanged=shows,
+                       subprocess_only=name.startswith(("play", "edit")), timeout=60)
+        # The editor: an edit, ctrl+s (refused, said in a toast), quit without saving.
+        yield Case(f"disk/{kind}/edit-save", ["edit", str(d / "ok.show"), "--no-audio", "--gestures", str(d / "gestures")],
+                   expect={0}, unchanged=shows, keys=(b"\x1b[C", b"\x1b[C", b"k", b"\x13", CTRL_Q, b"d"),
+                   subprocess_only=True, timeout=40)
+
+
+def _unicode(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    """Names a user really types (accents, emoji, right-to-left text, combining marks), file
+    names that are not UTF-8, terminals that cannot show them, a show saved as UTF-16."""
+    d = folder / "uni"
+    d.mkdir(exist_ok=True)
+    (d / "vöice 😀.wav").write_bytes(fx["voice.wav"].read_bytes())
+    names = ["jäw 😀", "\u05e4\u05d4 mouth", "e\u0301tage", "\u202egnp.exe", "zero\u200bwidth", "\U0001f468\u200d\U0001f469"]
+    text = OK_SHOW.replace('title = "ok"', 'title = "Pi\u0301 — 日本語 \u202eRTL"').replace("rate = 100", 'rate = 100\n\n[audio]\npath = "vöice 😀.wav"')
+    text = text.replace('name = "jaw"', f'name = "{names[0]}"') + "".join(
+        f'\n[[tracks]]\nname = "{n}"\ncontrol = "nod"\nkeys = [[0.0, 0.0], [0.5, 0.2]]\n' for n in names[1:])
+    show = d / "ünï 😀.show"
+    show.write_text(text, encoding="utf-8")
+    for enc in ("ascii", "latin-1", "utf-8"):
+        env = {"PYTHONIOENCODING": enc}
+        for cmd in ("info", "check"):
+            yield Case(f"uni/{cmd}-{enc}", [cmd, str(show)], expect={0}, env=env, subprocess_only=True)
+        yield Case(f"uni/render-{enc}", ["render", str(show), "-o", str(d / f"ö-{enc}.csv")], expect={0}, env=env,
+                   subprocess_only=True)
+        yield Case(f"uni/missing-{enc}", ["check", str(d / "nö 😀\u202e.show")], env=env, subprocess_only=True,
+                   mentions="\\u202e.show: show file not found")
+    # File names that are not UTF-8 (a copy from an old Windows or Latin-1 disk).
+    raw = os.fsdecode(os.fsencode(str(d)) + b"/caf\xe9.show")
+    Path(raw).write_text(OK_SHOW, encoding="utf-8")
+    yield Case("uni/latin1-name-check", ["check", raw], expect={0})
+    yield Case("uni/latin1-name-render", ["render", raw, "-o", os.fsdecode(os.fsencode(str(out)) + b"/caf\xe9.csv")], expect={0})
+    yield Case("uni/latin1-name-missing", ["check", raw + "x"])
+    yield Case("uni/latin1-name-ascii", ["info", raw], expect={0}, env={"PYTHONIOENCODING": "ascii"}, subprocess_only=True)
+    # The same text in another encoding.
+    for enc in ("utf-16", "utf-32", "utf-8-sig"):
+        p = d / f"{enc}.show"
+        p.write_bytes(OK_SHOW.encode(enc))
+        yield Case(f"uni/file-{enc}", ["check", str(p)], expect={0} if enc == "utf-8-sig" else {2}, mentions=p.name)
+    # Two track names that look the same (NFC and NFD): a warning or an error, never a crash.
+    p = d / "nfd.show"
+    p.write_text(OK_SHOW + '\n[[tracks]]\nname = "\u00e9"\ncontrol = "nod"\n\n[[tracks]]\nname = "e\u0301"\ncontrol = "tilt"\n',
+                 encoding="utf-8")
+    yield Case("uni/nfc-nfd-names", ["check", str(p)], expect={0, 2})
+
+
+#: Keys on a terminal: escape, ctrl+p, ctrl+q, enter.
+ESC, CTRL_P, CTRL_Q, ENTER = b"\x1b", b"\x10", b"\x11", b"\r"
+
+
+def _interactive(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
+    """The editor on a terminal, with the user's text full of Rich markup: a title, track
+    names, a rig's names and descriptions, gesture names (``[/]`` raised MarkupError)."""
+    d = folder / "tty"
+    d.mkdir(exist_ok=True)
+    gestures = d / "gestures"
+    gestures.mkdir(exist_ok=True)
+    (gestures / "odd.gesture").write_text('format = "animatronic-gesture/1"\nname = "[/]"\ndescription = "[bold]x[/] [/]"\n'
+                                         '[parts]\njaw = [[0.0, 0.0], [0.5, 0.3]]\n', encoding="utf-8")
+    rig = d / "markup.rig"
+    rig.write_text('format = "animatronic-rig/1"\nname = "[/]"\ndescription = "[/b]"\n'
+                   '[strings."[/x]"]\ntravel_mm = 4\nstiffness_n_per_mm = 1\nmax_force_n = 10\nmax_speed_mm_s = 100\n'
+                   'description = "[red]"\n[controls."[/c]"]\nrange = [0, 1]\ndescription = "[/]"\npositive = { "[/x]" = 4 }\n',
+                   encoding="utf-8")
+    title = OK_SHOW.replace('title = "ok"', 'title = "[bold]T[/] [/]"').replace('name = "jaw"', 'name = "[/]"')
+    # A key past the end: the warnings list names the track.
+    title = title.replace("rate = 100", "rate = 100\nduration = 1.0").replace('[1.0, 0.0, "linear"]', '[1.5, 0.0, "linear"]')
+    show = d / "markup.show"
+    show.write_text(title + '\n[[tracks]]\nname = "[bold red]x"\ncontrol = "nod"\nkeys = [[0.2, 0.0], [0.8, 0.4]]\n',
+                    encoding="utf-8")
+    walk = (b"\x1b[B", b"\x1b[A", b".", b"?", ESC, b"w", ENTER, b"w", b"g", ESC, b"a", ESC, CTRL_P, b"ins", ESC,
+            b"\x03",  # ctrl+c: copy (a toast with the track's name)
+            b"X", CTRL_Q, b"d")
+    yield Case("tty/edit-markup-show", ["edit", str(show), "--no-audio", "--gestures", str(gestures)], expect={0},
+               keys=walk, subprocess_only=True, timeout=40)
+    rshow = d / "markup-rig.show"
+    rshow.write_text(OK_SHOW.replace('rig = "head"', 'rig = "markup.rig"').split("[bus]")[0]
+                     + '[[tracks]]\nname = "[/x]"\nstring = "[/x]"\nkeys = [[0.0, 0.0], [0.5, 1.0]]\n'
+                     + '[[tracks]]\nname = "c"\ncontrol = "[/c]"\nkeys = [[0.0, 0.0], [0.5, 1.0]]\n', encoding="utf-8")
+    yield Case("tty/edit-markup-rig", ["edit", str(rshow), "--no-audio", "--gestures", str(gestures)], expect={0},
+               keys=(b".", b"a", b"\x1b[B", ESC, b"g", ESC, CTRL_Q), subprocess_only=True, timeout=40)
+    # Names at the limit of a folder entry: the save and the recovery file failed
+    # ('file name too long'); a gesture folder named too long crashed the editor.
+    longshow = d / ("n" * 245 + ".show")
+    longshow.write_text(OK_SHOW, encoding="utf-8")
+    yield Case("tty/edit-long-name-save", ["edit", str(longshow), "--no-audio", "--gestures", str(gestures)], expect={0},
+               keys=(b"\x1b[C", b"\x1b[C", b"k", b"\x13", CTRL_Q), subprocess_only=True, timeout=40)
+    yield Case("tty/edit-gestures-too-long", ["edit", str(fx["ok.show"]), "--no-audio", "--gestures", str(d / ("L" * 300))],
+               expect={0}, keys=(b"g", ESC, CTRL_Q), subprocess_only=True, timeout=40)
+    # Signals from outside (kill, timeout, a supervisor): unsaved edits to the recovery file.
+    sig_show = d / "signal.show"
+    sig_show.write_text(OK_SHOW, encoding="utf-8")
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        yield Case(f"tty/edit-{sig.name}", ["edit", str(sig_show), "--no-audio", "--gestures", str(gestures)],
+                   expect={128 + sig}, keys=(b"\x1b[C", b"k"), signal=(1.0, int(sig)), unchanged=[sig_show],
+                   subprocess_only=True, timeout=40)
+        yield Case(f"tty/calibrate-{sig.name}", ["servos", "calibrate", str(sig_show), "--port", "sim", "--string", "e"],
+                   expect={130, 128 + sig}, keys=(b"\x1b[A",), signal=(1.0, int(sig)), unchanged=[sig_show],
+                   subprocess_only=True, timeout=40)
+    # Wide characters (emoji, CJK, combining marks, RTL) in the names the timeline draws.
+    wide = d / "wide.show"
+    wide.write_text(OK_SHOW.replace('title = "ok"', 'title = "日本語 😀 \u05e9\u05dc\u05d5\u05dd"').replace('name = "jaw"', 'name = "口 😀 e\u0301\u200d"')
+                    + '\n[[tracks]]\nname = "\u05e4\u05d4 \U0001f468\u200d\U0001f469\u200d\U0001f467"\ncontrol = "nod"\n'
+                    'keys = [[0.0, 0.0], [0.5, 0.2]]\n', encoding="utf-8")
+    yield Case("tty/edit-wide-names", ["edit", str(wide), "--no-audio", "--gestures", str(gestures)], expect={0},
+               keys=(b"\x1b[B", b".", b"\r", b"\x7f\x7f\xe5\x8f\xa3\r", ESC, b"I", b"I", CTRL_Q, b"d"), subprocess_only=True,
+               timeout=40)
 
 
 # -- running --------------------------------------------------------------------------
@@ -623,15 +920,32 @@ def run_case(case: Case, *, cwd: Path | None = None, env: dict[str, str] | None 
     """Run ``case`` in a fresh process and judge it."""
     for o in case.outputs:
         _remove(o)
+    before = _contents(case.unchanged)
+    if case.keys:
+        out = _run_on_a_terminal(case, cwd=cwd, env=env)
+    else:
+        out = _run_plain(case, cwd=cwd, env=env)
+    if _contents(case.unchanged) != before and "partial" not in out.failures:
+        out.failures.append("partial")
+    return out
+
+
+def _contents(paths: list[Path]) -> list[bytes | None]:
+    return [p.read_bytes() if p.exists() else None for p in paths]
+
+
+def _run_plain(case: Case, *, cwd: Path | None, env: dict[str, str] | None) -> Outcome:
     cmd = [sys.executable, "-m", "animatronic", *case.argv]
     t0 = time.monotonic()
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            cwd=cwd, env=env, start_new_session=True, preexec_fn=_default_signals)
+    if case.env:
+        env = dict(env or os.environ, **case.env)
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE if case.env else subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, cwd=cwd, env=env, start_new_session=True, preexec_fn=_default_signals)
     status: int | None
     try:
         if case.signal is not None:
             delay, signum = case.signal
-            _wait_playing(proc, delay, case.timeout)
+            _wait_playing(proc, delay, case.timeout, case.wait_for)
             os.kill(proc.pid, signum)
         _, err = proc.communicate(timeout=case.timeout)
         status = proc.returncode
@@ -646,6 +960,77 @@ def run_case(case: Case, *, cwd: Path | None = None, env: dict[str, str] | None 
     return Outcome(case, status, text, seconds, judge(case, status, text))
 
 
+def _run_on_a_terminal(case: Case, *, cwd: Path | None, env: dict[str, str] | None) -> Outcome:
+    """Run an interactive case (the editor, calibrate) on a pseudo-terminal and type its keys."""
+    import fcntl
+    import pty
+    import select
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 32, 120, 0, 0))
+
+    def child() -> None:
+        _default_signals()
+        os.setsid()
+        fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "animatronic", *case.argv], stdin=slave, stdout=slave, stderr=slave,
+                            cwd=cwd, env=dict(env or os.environ, TERM="xterm-256color"), preexec_fn=child, close_fds=True)
+    os.close(slave)
+    buf = bytearray()
+
+    def read(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            r, _, _ = select.select([master], [], [], 0.05)
+            if r:
+                try:
+                    chunk = os.read(master, 65536)
+                except OSError:
+                    return
+                if not chunk:
+                    return
+                buf.extend(chunk)
+
+    status: int | None = None
+    try:
+        # Drawn: the screen has been quiet for a moment after the first output.
+        end = time.monotonic() + case.timeout
+        while time.monotonic() < end and proc.poll() is None:
+            n = len(buf)
+            read(1.0)
+            if buf and len(buf) == n:
+                break
+        for key in case.keys:
+            if proc.poll() is not None:
+                break
+            try:
+                os.write(master, key)
+            except OSError:
+                break
+            read(0.3)
+        if case.signal is not None and proc.poll() is None:
+            read(case.signal[0])
+            os.kill(proc.pid, case.signal[1])
+        end = time.monotonic() + case.timeout
+        while proc.poll() is None and time.monotonic() < end:
+            read(0.2)
+        status = proc.poll()
+        read(0.2)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        os.close(master)
+    # What the terminal showed, without its escape sequences (a traceback is drawn in colour).
+    text = re.sub(r"\x1b(\[[0-9;?<>=]*[ -/]*[@-~]|\][^\x07\x1b]*(\x07|\x1b\\)|[()][0-9A-Za-z]|[=>NOM78c])", "",
+                  buf.decode("utf-8", "replace"))
+    return Outcome(case, status, text, time.monotonic() - t0, judge(case, status, text))
+
+
 def _default_signals() -> None:
     """A run starts with SIGINT and SIGHUP at their defaults, as from a terminal: a runner
     started under nohup or in the background would hand down 'ignored' (which play and
@@ -654,23 +1039,36 @@ def _default_signals() -> None:
     signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
-def _wait_playing(proc: subprocess.Popen, delay: float, timeout: float) -> None:
-    """Read stderr until the 'playing' line, then wait ``delay`` s (keeps what was read)."""
+def _wait_playing(proc: subprocess.Popen, delay: float, timeout: float, text: str | None = "playing ") -> None:
+    """Read stderr until ``text`` (the 'playing' line), then wait ``delay`` s, reading on
+    (keeps what was read)."""
     import select
 
     buf = b""
     end = time.monotonic() + timeout
     assert proc.stderr is not None
     fd = proc.stderr.fileno()
-    while b"playing " not in buf and time.monotonic() < end and proc.poll() is None:
+    want = text.encode() if text else b""
+    while want not in buf and time.monotonic() < end and proc.poll() is None:
         r, _, _ = select.select([fd], [], [], 0.2)
         if r:
             chunk = os.read(fd, 65536)
             if not chunk:
                 break
             buf += chunk
-    time.sleep(delay)
+    end = time.monotonic() + delay
+    while time.monotonic() < end and proc.poll() is None:  # keep the pipe drained
+        r, _, _ = select.select([fd], [], [], 0.05)
+        if r:
+            chunk = os.read(fd, 65536)
+            if not chunk:
+                break
+            buf += chunk
     proc._early = buf.decode("utf-8", "replace")  # type: ignore[attr-defined]
+
+
+#: Appended to the stderr of an in-process run that changed a file it must not.
+CHANGED = "\n(hostile: a file that must stay as it was has changed)\n"
 
 
 def judge(case: Case, status: int | None, stderr: str) -> list[str]:
@@ -678,6 +1076,8 @@ def judge(case: Case, status: int | None, stderr: str) -> list[str]:
     failures: list[str] = []
     if status is None:
         return ["hang"]
+    if CHANGED in stderr:
+        failures.append("partial")
     if "Traceback (most recent call last)" in stderr:
         failures.append("traceback")
     if status not in case.expect:
@@ -719,6 +1119,7 @@ def run_in_process(case: Case, main: Callable[[list[str]], int], capsys) -> tupl
 
     for o in case.outputs:
         _remove(o)
+    before = _contents(case.unchanged)
     try:
         status = main(list(case.argv))
     except SystemExit as exc:
@@ -726,7 +1127,10 @@ def run_in_process(case: Case, main: Callable[[list[str]], int], capsys) -> tupl
     except BaseException:  # noqa: BLE001 - exactly what the promise forbids
         err = capsys.readouterr().err
         return 1, err + "Traceback (most recent call last)\n" + traceback.format_exc()
-    return status, capsys.readouterr().err
+    err = capsys.readouterr().err
+    if _contents(case.unchanged) != before:
+        err += CHANGED
+    return status, err
 
 
 def summarise(outcomes: list[Outcome]) -> dict[str, int]:

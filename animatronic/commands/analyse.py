@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -15,9 +16,16 @@ HELP = "measure region motion in a video by optical flow: correlation tables, la
 DESCRIPTION = """\
 Dense optical flow between every pair of frames (OpenCV DIS by default, Farneback with
 --method farneback); for each region of the regions file, the median flow in its box,
-minus the camera's motion (the median flow over the [background] box, or over the frame
-outside the regions; --keep-camera-motion leaves it in). Frames are streamed: any length
-and size of video, 1080p included, in bounded memory.
+minus the camera's motion: a similarity (shift, zoom, roll) fitted by RANSAC to the flow
+over the [background] box, or over the frame outside the regions (--camera-model
+translation: the median shift; --keep-camera-motion leaves it in); the boxes are carried
+with the camera's motion. Each frame is scaled to the mean brightness of the one before it
+(LED flicker, auto-exposure; --no-brightness-match turns it off). Frame times are the
+container's timestamps (variable frame rate, dropped frames). With --track-regions, each
+box follows its patch (median flow inside it, re-anchored by template matching every
+--track-every frames) for shows with large turns and nods; the report says how far each
+box travelled. Frames are streamed: any length and size of video, 1080p included, in
+bounded memory.
 
 Prints the correlation table between regions over the analysed span, and one per
 --window, in the layout of the paper's tables 2 and 3, for --component (default vy: the
@@ -67,8 +75,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--show", metavar="SHOW", help="the show the robot played, for the lag of each region's string")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the report files")
     p.add_argument("--method", choices=["dis", "farneback"], default="dis", help="optical flow (default: dis)")
-    p.add_argument("--preset", choices=["fine", "ultrafast", "fast", "medium"], default="fine",
-                   help="DIS settings: fine (default; tuned for region medians), or OpenCV's ultrafast, fast, medium")
+    p.add_argument("--preset", choices=["auto", "fine", "ultrafast", "fast", "medium"], default="auto",
+                   help="DIS settings: auto (default: fine for lossless and MPEG-4 video, ultrafast for H.264/HEVC/VP9/AV1), "
+                        "fine (tuned for region medians), or OpenCV's ultrafast, fast, medium")
     p.add_argument("--component", choices=list(COMPONENTS), default="vy",
                    help="component printed and written to correlation.csv (default: vy)")
     p.add_argument("--window", type=_window, action="append", default=[], metavar="START:END",
@@ -83,6 +92,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scale", type=_scale, default=1.0, metavar="F",
                    help="compute flow on frames shrunk by F (0 < F <= 1), faster for big videos")
     p.add_argument("--keep-camera-motion", action="store_true", help="do not subtract the background's motion")
+    p.add_argument("--camera-model", choices=["similarity", "translation"], default="similarity",
+                   help="the camera's motion on the background: shift+zoom+roll (default) or shift only")
+    p.add_argument("--no-brightness-match", action="store_true",
+                   help="do not scale each frame to the brightness of the one before it")
+    p.add_argument("--track-regions", action="store_true",
+                   help="boxes follow their patch across the video (large turns and nods)")
+    p.add_argument("--track-every", type=lambda t: int(number(1, 10_000, integer=True)(t)), default=15, metavar="N",
+                   help="with --track-regions: re-anchor the boxes by template matching every N frames (default: 15)")
     p.add_argument("--no-plots", action="store_true", help="skip correlation.png and signals.png")
     p.add_argument("--tune", action="store_true",
                    help="with --show: then print what 'animatronic tune SHOW --from OUTDIR' would set (nothing written)")
@@ -138,14 +155,28 @@ def run(args: argparse.Namespace) -> int:
             info, regions, method=args.method, preset=args.preset, start=args.start, end=args.end,
             windows=args.window, frames=frames, show_duration=duration, show_name=args.show or "<show>",
             show_offset=args.show_offset, component=args.component, max_lag_ms=args.max_lag_ms,
-            scale=args.scale, remove_camera=not args.keep_camera_motion, on_frame=lambda i: advance(1),
+            scale=args.scale, remove_camera=not args.keep_camera_motion, camera=args.camera_model,
+            normalise=not args.no_brightness_match, track=args.track_regions, track_every=args.track_every,
+            on_frame=lambda i: advance(1),
         )
     if note:
         a.notes.append(note)
     if args.scale != 1.0:
         a.notes.append(f"flow computed on frames scaled by {args.scale:g}")
+    made = not os.path.exists(out)
     out.mkdir(exist_ok=True)
-    written = write_outputs(a, out, component=args.component, show=args.show, plots=not args.no_plots, extra=extra)
+    try:
+        from animatronic.fileio import all_or_nothing
+
+        with all_or_nothing(own=True):  # renamed here: --tune reads report.json back
+            written = write_outputs(a, out, component=args.component, show=args.show, plots=not args.no_plots, extra=extra)
+    except BaseException:
+        if made:
+            try:
+                out.rmdir()  # a folder we made, left empty by a failed write: gone too
+            except OSError:
+                pass
+        raise
     if not args.quiet:
         print(format_report(a, component=args.component))
         print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,6 +101,7 @@ GENERATOR_SCHEMAS: dict[str, GeneratorSchema] = {
             Param("min_closed_ms", 30.0, lo=0.0, hi=500.0, help="every lip closure lasts at least this long (ms)"),
             Param("envelope", 0.5, lo=0.0, hi=1.0, help="how much loudness scales the opening (0 none .. 1 fully)"),
             Param("f1_blend", 0.5, lo=0.0, hi=1.0, help="vowels: class opening (0) .. F1-like estimate (1)"),
+            Param("model_blend", 1.0, lo=0.0, hi=1.0, help="features mode: the rules above (0) .. the learned opening from the voice (1)"),
             Param("max_speed", 35.0, lo=0.0, hi=1000.0, help="fastest change in control units per second (0: no limit)"),
             Param("openness", dict(DEFAULT_OPENNESS), kind="table", lo=0.0, hi=1.0, help="jaw opening of each mouth class"),
         ), lo=0.0, hi=1.0,
@@ -204,7 +206,7 @@ def _value(par: Param, value: Any, path: tuple[str | int, ...], fail: Fail, fold
         if par.kind == "source" and value not in MOUTH_SOURCES and folder is not None:
             p = Path(value)
             full = p if p.is_absolute() else folder / p
-            if not full.is_file():
+            if not os.path.isfile(full):  # False, not OSError, for a name too long
                 raise fail(path, f"expected {', '.join(repr(s) for s in MOUTH_SOURCES)} or a Rhubarb/Audacity label file; {str(full)!r} does not exist")
         return value
     if par.kind == "table":
