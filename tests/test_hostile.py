@@ -82,6 +82,8 @@ def test_a_sample_of_the_subprocess_cases_keeps_the_promise(corpus):
 
 
 @pytest.mark.slow
+# 775 fresh processes (plus retries): 8–13 min on 2 cores, past the suite's 300 s per test.
+@pytest.mark.timeout(3600)
 def test_the_whole_corpus_in_fresh_processes(corpus):
     from concurrent.futures import ThreadPoolExecutor
 
