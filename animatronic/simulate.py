@@ -131,8 +131,8 @@ class HeadView:
     # -- the rest picture ------------------------------------------------------------------
 
     def _speckle(self, rng: np.random.Generator, sigma: float, amp: float) -> np.ndarray:
-        n = rng.standard_normal((self.height, self.width)).astype(np.float32)
-        n = cv2.GaussianBlur(n, (0, 0), sigma)
+        white = rng.standard_normal((self.height, self.width)).astype(np.float32)
+        n = np.asarray(cv2.GaussianBlur(white, (0, 0), sigma))
         return n * (amp / (n.std() + 1e-6))
 
     def _draw_rest(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -437,7 +437,7 @@ def simulate_video(
                     img = view.frame(dict(zip(ids, row)))
                     if shake_px > 0:
                         sx, sy = rng.normal(0.0, shake_px, 2)
-                        img = cv2.warpAffine(img, np.float32([[1, 0, sx], [0, 1, sy]]), size,
+                        img = cv2.warpAffine(img, np.array([[1, 0, sx], [0, 1, sy]], dtype=np.float32), size,
                                              flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
                     w.write(img)
                     if on_frame is not None:

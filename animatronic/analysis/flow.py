@@ -67,7 +67,7 @@ FlowFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 def make_dis(preset: str = DEFAULT_PRESET) -> cv2.DISOpticalFlow:
     """An OpenCV DIS optical-flow object with the settings of :data:`PRESETS` ``[preset]``."""
     base, settings = PRESETS[preset]
-    dis = cv2.DISOpticalFlow_create(base)
+    dis = cv2.DISOpticalFlow.create(base)
     for name, value in settings.items():
         getattr(dis, "set" + name)(value)
     return dis
@@ -84,7 +84,8 @@ def make_flow(method: str = "dis", *, preset: str = DEFAULT_PRESET) -> FlowFn:
     """
     if method == "dis":
         dis = make_dis(preset)
-        return lambda a, b: dis.calc(a, b, None)
+        # `flow` is an optional output (None: DIS allocates it); cv2's stub omits the None.
+        return lambda a, b: dis.calc(a, b, None)  # type: ignore[call-overload]
     if method == "farneback":
         # OpenCV's documented example parameters: 3 pyramid levels, 15 px window.
         return lambda a, b: cv2.calcOpticalFlowFarneback(a, b, None, 0.5, 3, 15, 3, 5, 1.2, 0)
@@ -219,7 +220,7 @@ class RegionReducer:
                 # noise: leave them out (a still or shaking camera gets the median shift).
                 if float(np.abs(a @ np.array([w / 2, h / 2])).max() + np.abs(a @ np.array([w / 2, -h / 2])).max()) >= 0.1:
                     cx, cy = (w - 1) / 2, (h - 1) / 2
-                    rel = self._sim_pts - np.float32([cx, cy])
+                    rel = self._sim_pts - np.array([cx, cy], dtype=np.float32)
                     shift = median_xy(f - rel @ a.T.astype(np.float32)).astype(float)
                     self.camera_at = (self._centres - [cx, cy]) @ a.T + shift
                     out -= self.camera_at

@@ -16,14 +16,17 @@ def progress_bar(description: str, *, total: int | None, quiet: bool = False) ->
     drawn only on a terminal, so logs and pipes stay clean.
     """
     if quiet:
-        yield lambda n=1: None
+        def nothing(n: int = 1) -> None:
+            pass
+
+        yield nothing
         return
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeRemainingColumn
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, Task, TextColumn, TimeRemainingColumn
     from rich.text import Text
 
     class FramesPerSecond(ProgressColumn):
-        def render(self, task) -> Text:  # noqa: ANN001 - rich's Task
+        def render(self, task: Task) -> Text:
             return Text(f"{task.speed:6.1f} frames/s" if task.speed else "", style="progress.data.speed")
 
     console = Console(stderr=True)
@@ -32,4 +35,8 @@ def progress_bar(description: str, *, total: int | None, quiet: bool = False) ->
         console=console, transient=True, disable=not console.is_terminal,
     ) as progress:
         task = progress.add_task(description, total=total)
-        yield lambda n=1: progress.advance(task, n)
+
+        def advance(n: int = 1) -> None:
+            progress.advance(task, n)
+
+        yield advance

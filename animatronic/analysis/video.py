@@ -224,11 +224,11 @@ def iter_timed_frames(
     time the picture was taken. The caller checks that the times increase (some containers
     give none: they come back as ``index / fps``, see :func:`frame_times_or_nominal`).
     """
-    q: queue.Queue = queue.Queue(maxsize=_QUEUE_FRAMES)
+    # A frame, the reader's exception, or None: the end.
+    q: queue.Queue[tuple[int, float, np.ndarray] | BaseException | None] = queue.Queue(maxsize=_QUEUE_FRAMES)
     stop = threading.Event()
-    done = object()
 
-    def put(item) -> bool:
+    def put(item: tuple[int, float, np.ndarray] | BaseException | None) -> bool:
         while not stop.is_set():
             try:
                 q.put(item, timeout=0.1)
@@ -244,7 +244,7 @@ def iter_timed_frames(
             origin: float | None = None  # timestamp of frame 0: times count from the first frame
             while i < first:
                 if not cap.grab():
-                    put(done)
+                    put(None)
                     return
                 if origin is None:
                     origin = cap.get(cv2.CAP_PROP_POS_MSEC)
@@ -263,7 +263,7 @@ def iter_timed_frames(
                 if not put((i, (ms - origin) / 1000.0, frame)):
                     return
                 i += 1
-            put(done)
+            put(None)
         except BaseException as exc:  # handed to the consumer, which re-raises it
             put(exc)
         finally:
@@ -274,7 +274,7 @@ def iter_timed_frames(
     try:
         while True:
             item = q.get()
-            if item is done:
+            if item is None:
                 return
             if isinstance(item, BaseException):
                 raise item
@@ -435,7 +435,7 @@ def video_writer(path: str | os.PathLike[str], *, fps: float, size: tuple[int, i
     """
     fourcc = fourcc_for(path)
     with temp_beside(path, staged=staged) as tmp:
-        w = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), float(fps), size)
+        w = cv2.VideoWriter(str(tmp), cv2.VideoWriter.fourcc(*fourcc), float(fps), size)
         if not w.isOpened():
             raise UserError(f"OpenCV cannot write a {fourcc} video here", file=path)
         try:

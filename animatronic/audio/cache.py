@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,13 +18,22 @@ from animatronic.audio.features import FEATURE_VERSION, Features, features_from_
 from animatronic.audio.load import Progress, audio_hash
 from animatronic.errors import UserError
 
+if TYPE_CHECKING:
+    from animatronic.audio.align import Alignment
+
 __all__ = ["cache_dir", "cached_features", "cached_phones", "cached_alignment", "clear_memo"]
 
 PHONES_VERSION = 1
 ALIGN_VERSION = 1
 
-# In-process memo: the editor and `play` re-render often; this keeps it instant.
-_memo: dict[str, object] = {}
+#: Recognised phones: ``(starts s, ends s, phones)``.
+Phones = tuple[np.ndarray, np.ndarray, list[str]]
+
+# In-process memos (one per kind, so each keeps its type): the editor and `play` re-render
+# often; this keeps it instant.
+_features_memo: dict[str, Features] = {}
+_phones_memo: dict[str, Phones] = {}
+_align_memo: dict[str, Alignment] = {}
 
 
 def cache_dir() -> Path:
@@ -34,7 +44,9 @@ def cache_dir() -> Path:
 
 def clear_memo() -> None:
     """Forget what this process has loaded (the files stay)."""
-    _memo.clear()
+    _features_memo.clear()
+    _phones_memo.clear()
+    _align_memo.clear()
 
 
 def _entry(kind: str, key: str) -> Path:
@@ -47,7 +59,7 @@ def _save(path: Path, arrays: dict[str, np.ndarray]) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_write(path, "wb", staged=False) as fh:  # at once, whatever the command's outputs do
-            np.savez(fh, **arrays)
+            np.savez(fh, allow_pickle=False, **arrays)  # arrays only; loaded with allow_pickle=False
     except (OSError, UserError):
         pass  # no cache, just slower next time
 
@@ -73,8 +85,8 @@ def cached_features(path: str | os.PathLike[str], *, progress: Progress | None =
         False to analyse again and refresh the cache entry.
     """
     key = f"{audio_hash(path)}-f{FEATURE_VERSION}"
-    if use_cache and key in _memo:
-        return _memo[key]  # type: ignore[return-value]
+    if use_cache and key in _features_memo:
+        return _features_memo[key]
     entry = _entry("features", key)
     data = _load(entry) if use_cache else None
     if data is not None and "meta" in data:
@@ -87,13 +99,13 @@ def cached_features(path: str | os.PathLike[str], *, progress: Progress | None =
         f = features_from_file(path, progress=progress)
         meta = {"rate": f.rate, "duration": f.duration, "speech_db": f.speech_db, "hf_vowel_db": f.hf_vowel_db, "warnings": f.warnings}
         _save(entry, {**f.columns, "meta": np.array(json.dumps(meta))})
-    _memo[key] = f
+    _features_memo[key] = f
     return f
 
 
 def cached_phones(
     path: str | os.PathLike[str], *, engine: str = "pocketsphinx", progress: Progress | None = None, use_cache: bool = True
-) -> tuple[np.ndarray, np.ndarray, list[str]]:
+) -> Phones:
     """Recognised phones of an audio file: ``(starts s, ends s, phones)`` (cached).
 
     Only ``engine="pocketsphinx"`` exists (see :func:`animatronic.audio.phonemes.recognise_phones`).
@@ -101,8 +113,8 @@ def cached_phones(
     from animatronic.audio.phonemes import recognise_phones
 
     key = f"{audio_hash(path)}-{engine}{PHONES_VERSION}"
-    if use_cache and key in _memo:
-        return _memo[key]  # type: ignore[return-value]
+    if use_cache and key in _phones_memo:
+        return _phones_memo[key]
     entry = _entry("phones", key)
     data = _load(entry) if use_cache else None
     if data is not None and {"starts", "ends", "phones"} <= set(data):
@@ -110,13 +122,13 @@ def cached_phones(
     else:
         out = recognise_phones(path, progress=progress)
         _save(entry, {"starts": out[0], "ends": out[1], "phones": np.array(out[2], dtype=str)})
-    _memo[key] = out
+    _phones_memo[key] = out
     return out
 
 
 def cached_alignment(
     audio: str | os.PathLike[str], transcript: str | os.PathLike[str], *, progress: Progress | None = None, use_cache: bool = True
-):
+) -> Alignment:
     """Forced alignment of a transcript file to an audio file (cached by both hashes).
 
     Returns
@@ -132,8 +144,8 @@ def cached_alignment(
 
     text = read_transcript(transcript)
     key = f"{audio_hash(audio)}-{transcript_hash(transcript)}-a{ALIGN_VERSION}"
-    if use_cache and key in _memo:
-        return _memo[key]
+    if use_cache and key in _align_memo:
+        return _align_memo[key]
     entry = _entry("align", key)
     data = _load(entry) if use_cache else None
     if data is not None and {"starts", "ends", "phones", "words", "word_times", "aligned", "guessed"} <= set(data):
@@ -150,5 +162,5 @@ def cached_alignment(
             "word_times": np.array([(w.start, w.end) for w in out.words], float).reshape(-1, 2),
             "aligned": np.array([w.aligned for w in out.words], bool), "guessed": np.array(out.guessed, dtype=str),
         })
-    _memo[key] = out
+    _align_memo[key] = out
     return out

@@ -60,7 +60,7 @@ class NonFinite:
         return x
 
     def warning(self) -> str | None:
-        if not self.count:
+        if not self.count or self.first is None:  # first is set with the first count
             return None
         at = f"{self.first / self.samplerate:.3f} s" if self.samplerate else f"sample {self.first}"
         return (f"the audio has {self.count} non-finite sample{'s' * (self.count != 1)} (NaN or infinity), "

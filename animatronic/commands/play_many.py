@@ -17,7 +17,7 @@ def run_many(args: argparse.Namespace) -> int:
     from animatronic.playback.player import Player, bus_frames, servo_channels
     from animatronic.playback.shared import SharedSource
     from animatronic.render import channels_for
-    from animatronic.servo import EXIT_FAULT, BusError, make_bus, port_units
+    from animatronic.servo import EXIT_FAULT, BusError, ServoBus, make_bus, port_units
     from animatronic.show import load_show
 
     err = sys.stderr
@@ -33,7 +33,8 @@ def run_many(args: argparse.Namespace) -> int:
     first = figures[0][1]
     transport = open_transport(args, first, err)
     shared = SharedSource(transport, len(figures))
-    buses, players = [], []
+    buses: list[ServoBus] = []
+    players: list[Player] = []
     interrupted: list[int] = []
 
     def on_signal(signum: int, _frame: object) -> None:

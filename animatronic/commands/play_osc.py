@@ -14,20 +14,35 @@ import queue
 import signal
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
 
 from animatronic.errors import UserError
+
+if TYPE_CHECKING:
+    from animatronic.playback.audio import Transport
+    from animatronic.playback.player import BusFrames, Player
+    from animatronic.servo import ServoBus
+    from animatronic.show import Show
 
 
 class Figure:
     """One show on one bus, played on cue."""
 
-    def __init__(self, args: argparse.Namespace, err) -> None:
+    # Set by :meth:`load` (the first in ``__init__``): the show on cue, its bus and audio.
+    show_path: Path
+    show: Show
+    frames: BusFrames
+    transport: Transport
+    bus: ServoBus
+    duration: float
+    lead: float
+
+    def __init__(self, args: argparse.Namespace, err: TextIO) -> None:
         self.args = args
         self.err = err
         self.paths = [Path(args.show)]
-        self.bus = None
-        self.transport = None
-        self.player = None
+        self._loaded = False
+        self.player: Player | None = None
         self.held = False
         self.pos = 0.0
         self.last_report: list[str] = []
@@ -49,7 +64,7 @@ class Figure:
         result = render_show(show, rig, rate=args.rate, leads=True)
         transport = open_transport(args, show, self.err)
         channels = channels_for(show, rig)
-        bus = self.bus
+        bus: ServoBus | None = self.bus if self._loaded else None  # another show: same bus
         if bus is None:
             spec = args.port or show.bus.port
             bus = make_bus(spec, baud=args.baud or show.bus.baud, channels=servo_channels(channels, port_units(spec)))
@@ -63,9 +78,10 @@ class Figure:
         missing = bus.configure(frames.servos, speeds=frames.speeds, watchdog_ms=1000.0)
         for dxl_id in missing:
             print(f"warning: {bus.id_name(dxl_id)} did not answer on {bus.port}; the show goes on without it", file=self.err)
-        if self.transport is not None:
+        if self._loaded:
             self.transport.close()
         self.show_path, self.show, self.frames, self.transport, self.bus = Path(path), show, frames, transport, bus
+        self._loaded = True
         self.duration = result.duration
         self.lead = (args.lead_ms if args.lead_ms is not None else show.bus.lead_ms) / 1000.0
         self.pos = 0.0
@@ -169,10 +185,8 @@ class Figure:
 
     def close(self) -> None:
         self._finish(hold=False)
-        if self.bus is not None:
-            self.bus.close(torque_off=self.args.torque_off_at_end)
-        if self.transport is not None:
-            self.transport.close()
+        self.bus.close(torque_off=self.args.torque_off_at_end)
+        self.transport.close()
 
 
 def run_osc(args: argparse.Namespace) -> int:

@@ -20,13 +20,17 @@ import os
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from animatronic.errors import UserError
 from animatronic.playback.clock import MONOTONIC, AudioClock, Timer, WallClock
+
+if TYPE_CHECKING:
+    import miniaudio
 
 __all__ = ["Transport", "load_audio", "playback_devices", "NULL", "DEFAULT"]
 
@@ -156,7 +160,7 @@ class Transport:
         self.warnings: list[str] = []
         self.backend = "none" if device is None else ""
         self.callback_log: list[tuple[float, int]] | None = [] if record else None
-        self._device = None
+        self._device: miniaudio.PlaybackDevice | None = None
         self._lock = threading.Lock()
         self._wall = WallClock(timer)
         self._audio = AudioClock(self.samplerate, self.latency, warmup=periods, log=self.callback_log)
@@ -170,26 +174,31 @@ class Transport:
 
     def open(self) -> None:
         """Open the output device now (``start`` does it on first use)."""
-        if self.device_name is None or self._device is not None:
-            return
+        if self.device_name is not None:
+            self._open(self.device_name)
+
+    def _open(self, name: str) -> miniaudio.PlaybackDevice:
+        """The output device ``name``, opened on first use."""
+        if self._device is not None:
+            return self._device
         import miniaudio
 
         kw = dict(
             output_format=miniaudio.SampleFormat.FLOAT32, nchannels=self.nchannels, sample_rate=self.samplerate,
             buffersize_msec=self.period_ms, callback_periods=self.periods,
         )
-        name = self.device_name
+        device: miniaudio.PlaybackDevice | None = None
         if name == NULL:
-            self._device = miniaudio.PlaybackDevice(backends=[miniaudio.Backend.NULL], **kw)
+            device = miniaudio.PlaybackDevice(backends=[miniaudio.Backend.NULL], **kw)
         elif name == DEFAULT:
             with _quiet_stderr():
                 try:
-                    self._device = miniaudio.PlaybackDevice(**kw)
+                    device = miniaudio.PlaybackDevice(**kw)
                 except miniaudio.MiniaudioError:
-                    self._device = None
-            if self._device is None or self._device.backend.lower() == "null":
-                if self._device is None:
-                    self._device = miniaudio.PlaybackDevice(backends=[miniaudio.Backend.NULL], **kw)
+                    device = None
+            if device is None or device.backend.lower() == "null":
+                if device is None:
+                    device = miniaudio.PlaybackDevice(backends=[miniaudio.Backend.NULL], **kw)
                 self.warnings.append("no sound device found; playing on the null audio device (silent, real time)")
         else:
             names = playback_devices()
@@ -200,8 +209,10 @@ class Transport:
             devices = miniaudio.Devices()
             info = next(d for d in devices.get_playbacks() if d["name"] == match[0])
             with _quiet_stderr():
-                self._device = miniaudio.PlaybackDevice(device_id=info["id"], **kw)
-        self.backend = self._device.backend
+                device = miniaudio.PlaybackDevice(device_id=info["id"], **kw)
+        self._device = device
+        self.backend = device.backend
+        return device
 
     def close(self) -> None:
         self.stop()
@@ -211,7 +222,7 @@ class Transport:
 
     # -- transport -------------------------------------------------------------------------
 
-    def _generator(self, first: int):
+    def _generator(self, first: int) -> Generator[bytes, int, None]:
         """Feed the device from sample ``first`` on (negative: silence before the audio)."""
         samples = self.samples
         nch = self.nchannels
@@ -223,7 +234,9 @@ class Transport:
         while True:
             clock.callback(delivered, time.monotonic())
             end = pos + want
-            if pos >= 0 and end <= n_total:
+            if samples is None:  # a device without audio: its clock alone
+                data = bytes(want * nch * 4)
+            elif pos >= 0 and end <= n_total:
                 data = samples[pos:end].tobytes()
             elif end <= 0 or pos >= n_total:
                 data = bytes(want * nch * 4)
@@ -249,13 +262,13 @@ class Transport:
                 self.origin = self._at - preroll
                 self._wall.start(self.origin)
             else:
-                self.open()
+                device = self._open(self.device_name)
                 first = int(round(self._at * self.samplerate)) - int(round(preroll * self.samplerate))
                 self.origin = first / self.samplerate
                 self._audio.start(self.origin)
                 gen = self._generator(first)
                 next(gen)
-                self._device.start(gen)
+                device.start(gen)
             self.playing = True
 
     def _stop_locked(self) -> None:

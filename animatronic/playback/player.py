@@ -396,8 +396,10 @@ class Player:
         self._phase = "playing"
         self.transport.start(self._at)
         end = self.end
-        if end is None and getattr(self.transport, "samples", None) is not None:
-            end = len(self.transport.samples) / self.transport.samplerate
+        samples: np.ndarray | None = getattr(self.transport, "samples", None)  # optional (see Source)
+        if end is None and samples is not None:
+            rate: int = getattr(self.transport, "samplerate")
+            end = len(samples) / rate
         timer = self.timer
         while not self._stop.is_set():
             if end is not None and self.transport.position() >= end:
@@ -405,9 +407,14 @@ class Player:
             timer.sleep_until(timer.now() + 0.01, spin=0.0, stop=self._stop)
         self.result.stopped = self._stop.is_set()
 
+    def _on_bus(self) -> tuple[ServoBus, BusFrames]:
+        """The bus and its frames: the methods below run only when playing on a bus."""
+        if self.bus is None or self.frames is None:
+            raise RuntimeError("this Player plays audio alone (no bus)")
+        return self.bus, self.frames
+
     def _play(self) -> None:
-        bus, fr, res, timer = self.bus, self.frames, self.result, self.timer
-        assert bus is not None and fr is not None
+        (bus, fr), res, timer = self._on_bus(), self.result, self.timer
         period = 1.0 / fr.rate
         t = fr.t
         values = fr.values
@@ -530,7 +537,7 @@ class Player:
     def _join(self, pos: float, k: int, k_end: int, period: float) -> int:
         """Ease from the held pose into the frame due when the ease ends; returns that
         frame's index (``-1`` if stopped on the way)."""
-        fr, tr, res = self.frames, self.transport, self.result
+        (_, fr), tr, res = self._on_bus(), self.transport, self.result
         start = self._last_sent.astype(float) if self._last_sent is not None else fr.values[k].astype(float)
         guess = min(k_end - 1, int(np.searchsorted(fr.t, pos + self.ease_min)))
         d = self._ease_duration(start, fr.values[guess].astype(float))
@@ -546,7 +553,7 @@ class Player:
         return k_j
 
     def _send(self, values: np.ndarray) -> None:
-        self.bus.send(values)
+        self._on_bus()[0].send(values)
         self._sends += 1
         self._last_sent = values
 
@@ -554,14 +561,14 @@ class Player:
         """Seconds to go from ``a`` to ``target`` at half the speed limit (``ease_min``..10 s)."""
         dist = np.abs(target - a)
         with np.errstate(divide="ignore", invalid="ignore"):
-            need = np.where(dist > 0, dist / (0.5 * self.frames.speeds), 0.0)
+            need = np.where(dist > 0, dist / (0.5 * self._on_bus()[1].speeds), 0.0)
         return float(np.clip(np.nan_to_num(need, nan=0.0, posinf=10.0).max(initial=0.0), self.ease_min, 10.0))
 
     def _ease(self, start: np.ndarray, target: np.ndarray, period: float, *, until: float | None = None) -> bool:
         """Move from ``start`` (``nan``: unknown, go straight) to ``target`` at half the speed
         limit (or by monotonic time ``until``), sending a frame every period; ``False`` if
         stopped on the way."""
-        fr, timer = self.frames, self.timer
+        (_, fr), timer = self._on_bus(), self.timer
         a = np.where(np.isnan(start), target, start)
         t0 = timer.now()
         duration = self._ease_duration(a, target) if until is None else max(until - t0, period)
@@ -594,8 +601,8 @@ class Player:
     def _rest(self, period: float, *, force: bool = False) -> None:
         if not (self.rest_at_end or force):
             return
-        fr = self.frames
-        start = self._last_sent.astype(float) if self._last_sent is not None else self.bus.present()
+        bus, fr = self._on_bus()
+        start = self._last_sent.astype(float) if self._last_sent is not None else bus.present()
         if self._abort.is_set():
             self._send(fr.rest)
         else:
@@ -607,7 +614,7 @@ class Player:
     def _finish_stop(self) -> None:
         """Stopped before the show began: still go to rest."""
         self.result.stopped = True
-        self._rest(1.0 / self.frames.rate)
+        self._rest(1.0 / self._on_bus()[1].rate)
 
     def _rest_safely(self) -> None:
         if self.bus is None or self.frames is None:

@@ -36,7 +36,7 @@ def resolve_targets(specs: list[str] | None, *, where: str = "--sync-to") -> lis
             infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
         except (socket.gaierror, UnicodeError) as exc:
             raise UserError(f"{host!r} does not resolve ({exc.strerror if hasattr(exc, 'strerror') else exc})", where=where) from None
-        out.append((infos[0][4][0], port))
+        out.append((str(infos[0][4][0]), port))  # AF_INET: (host, port)
     return out
 
 

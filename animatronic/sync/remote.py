@@ -105,7 +105,7 @@ class RemoteClock:
         elif pkt.action == STOP:
             self.accepted["stop"] += 1
             if self._state is not None:
-                self._held = now + self._offset(now)
+                self._held = now + _offset(self._state, now)
             self._state = None
             self.stopped_by = "the master stopped"
         elif pkt.action == SYNC:
@@ -125,7 +125,7 @@ class RemoteClock:
         self._last = now
         st = self._state
         if st is not None:
-            self.errors.append(o - self._offset(now))
+            self.errors.append(o - _offset(st, now))
         if st is None or abs(o - self._estimate()) > self.jump_s:
             if st is not None:
                 self.jumps += 1
@@ -141,16 +141,13 @@ class RemoteClock:
         while self._samples and self._samples[0][0] < now - self.window:
             self._samples.popleft()
         target = self._estimate()
-        current = self._offset(now)
+        current = _offset(st, now)
         err = target - current
         rate = self.slew if err > 0 else -self.slew
         self._state = (now, current, rate, now + abs(err) / self.slew, target)
 
     def _estimate(self) -> float:
         return max(o for _, o in self._samples)
-
-    def _offset(self, now: float) -> float:
-        return _offset(self._state, now)
 
     # -- the Source the player follows ---------------------------------------------------------
 
@@ -164,7 +161,7 @@ class RemoteClock:
         if now - self._last > self.timeout:
             with self._lock:
                 if self._state is not None and now - self._last > self.timeout:
-                    self._held = self._last + self._offset(self._last)
+                    self._held = self._last + _offset(self._state, self._last)
                     self._state = None
                     self.stopped_by = f"nothing from {self.source_name} for {self.timeout:g} s"
             return False
@@ -242,7 +239,7 @@ class Listener:
     up, must not look like a master that is behind.
     """
 
-    def __init__(self, sock, clock: RemoteClock, *, timer: Timer = MONOTONIC) -> None:
+    def __init__(self, sock: socket.socket, clock: RemoteClock, *, timer: Timer = MONOTONIC) -> None:
         self.sock = sock
         self.clock = clock
         self.timer = timer
@@ -261,7 +258,7 @@ class Listener:
         self._thread.start()
         return self
 
-    def _arrival(self, anc) -> float:
+    def _arrival(self, anc: list[tuple[int, int, bytes]]) -> float:
         now = self.timer.now()
         for level, kind, data in anc:
             if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= 16:
