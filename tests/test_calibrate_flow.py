@@ -2,9 +2,12 @@
 strings on its servos: marks land in the show's channels and nowhere else, render
 respects them, Esc / Ctrl-C / faults leave the show unchanged and the servos at rest.
 
-The flows are ``realtime``: the virtual bus runs on its pseudo-terminal and the screen polls
-on the wall clock, so the waits (:func:`until`) are for the work, with generous timeouts.
-(The session's steps on an injected clock: test_servo_client.py's string and stall model.)"""
+The flows run on the in-process virtual bus (``SimBus(loopback=True)``) and its clock: the
+session's sweeps and deadlines, the screen's polls (each one ``1 / poll_hz`` of bus time)
+and the stall's duration are bus time, so what the servos do and what the screen says are
+the same on a loaded machine; only the waits for the screen (:func:`until`) are wall-clock,
+with generous timeouts. Two stay ``realtime``, end to end on the pseudo-terminal: the whole
+flow, and a port that vanishes (a pty that closes)."""
 
 from __future__ import annotations
 
@@ -100,13 +103,17 @@ def show_path(tmp_path: Path) -> Path:
     return p
 
 
-def open_flow(show_path: Path, strings: list[str], *, servos: dict[int, int], figure=STRINGS, **kw):
+def open_flow(show_path: Path, strings: list[str], *, servos: dict[int, int], figure=STRINGS, loopback: bool = True, **kw):
+    """The screen on a virtual bus: in this process on the bus's clock (``loopback``), or on a
+    pseudo-terminal and the wall clock."""
     text = show_path.read_text(encoding="utf-8")
     show, rig = loads_show(text, file=show_path)
     chans = {c.string: c for c in channels_for(show, rig)}
-    bus = SimBus(servos, strings={i: s for i, s in figure.items() if i in servos})
+    bus = SimBus(servos, strings={i: s for i, s in figure.items() if i in servos}, loopback=loopback)
     bus.open()
     kw.setdefault("leg_s", 0.15)
+    if loopback:
+        kw["timer"] = bus.clock
     app = CalibrateApp(rig, bus, strings, chans, show_name=show_path.name, **kw)
     return show, text, bus, app
 
@@ -131,10 +138,10 @@ def render_ticks(show_path: Path, tmp_path: Path) -> dict[str, list[int]]:
     return {k: [int(float(r[k])) for r in rows] for k in rows[0] if k != "time_s"}
 
 
-@pytest.mark.realtime
+@pytest.mark.parametrize("loopback", [pytest.param(True, id="loopback"), pytest.param(False, id="pty", marks=pytest.mark.realtime)])
 @aio
-async def test_whole_flow_writes_the_marks_and_nothing_else(show_path, tmp_path, capsys):
-    show, text, bus, app = open_flow(show_path, ["c", "d", "e"], servos={3: 2000, 5: 2048})  # no servo 4 (string d)
+async def test_whole_flow_writes_the_marks_and_nothing_else(show_path, tmp_path, capsys, loopback):
+    show, text, bus, app = open_flow(show_path, ["c", "d", "e"], servos={3: 2000, 5: 2048}, loopback=loopback)  # no servo 4 (string d)
     try:
         async with app.run_test(size=SIZE) as pilot:
             await calibrate_c(pilot)
@@ -179,7 +186,6 @@ async def test_whole_flow_writes_the_marks_and_nothing_else(show_path, tmp_path,
     assert "channel c (id 3)" in capsys.readouterr().err  # the clamp is reported
 
 
-@pytest.mark.realtime
 @aio
 async def test_esc_leaves_the_string_as_it_was(show_path, capsys):
     show, text, bus, app = open_flow(show_path, ["e"], servos={5: 2048}, torque_off_at_end=True)
@@ -206,7 +212,6 @@ async def test_esc_leaves_the_string_as_it_was(show_path, capsys):
     assert "robot.show was not changed" in capsys.readouterr().err
 
 
-@pytest.mark.realtime
 @aio
 async def test_ctrl_c_leaves_the_show_unchanged_and_the_servo_at_rest(show_path, capsys):
     show, text, bus, app = open_flow(show_path, ["c", "e"], servos={3: 2000, 5: 2048})
@@ -230,21 +235,21 @@ async def test_ctrl_c_leaves_the_show_unchanged_and_the_servo_at_rest(show_path,
     assert "the show was not changed" in capsys.readouterr().err
 
 
-@pytest.mark.realtime
 @aio
 async def test_a_stall_past_the_bind_is_reported_and_an_overload_recovered(show_path):
     # The screen calls a stall when two polls (10 Hz) _STALL_S apart find the horn where it
-    # was; the servo has to hold out that long first. A loaded machine can hold the polls
-    # up for a second or more (the stall message was missed beside stress-ng with 0.9 s),
-    # so the overload comes 3 s after the stall: a slow poll, not a lost message.
-    figure = {5: SimString(taut=2148, bind=2250, overload_s=_STALL_S + 2.7)}
+    # was; the servo holds out 0.6 s longer. On the bus's clock the polls are 0.1 s of bus
+    # time each however late the machine runs them (on the pty and the wall clock a loaded
+    # machine held them up past the overload, and the stall message was missed).
+    figure = {5: SimString(taut=2148, bind=2250, overload_s=_STALL_S + 0.6)}
     show, text, bus, app = open_flow(show_path, ["e"], servos={5: 2048}, figure=figure)
+    limit = bus.virtual.get(5, "current_limit")
     try:
         async with app.run_test(size=SIZE) as pilot:
             await until(pilot, lambda: app.phase == "taut")
             await pilot.press("up", "up", "up", "up")  # goal 2304: past the bind at 2250
             await until(pilot, lambda: "stalled at 2250" in app.message, what="stall message")
-            assert app.last.current == bus.virtual.get(5, "current_limit")
+            assert app.last.current == limit
             await until(pilot, lambda: "shut down (overload) at 2250" in app.message, what="overload message")
             await until(pilot, lambda: app.last.torque and not app.last.hardware_error and app.last.goal == 2250, what="recovery")
             threading.Thread(target=app.request_abort).start()  # as SIGTERM does
@@ -258,7 +263,7 @@ async def test_a_stall_past_the_bind_is_reported_and_an_overload_recovered(show_
 @pytest.mark.realtime
 @aio
 async def test_a_port_that_vanishes_is_a_fault_and_the_show_stays(show_path, capsys):
-    show, text, bus, app = open_flow(show_path, ["e"], servos={5: 2048})
+    show, text, bus, app = open_flow(show_path, ["e"], servos={5: 2048}, loopback=False)
     try:
         async with app.run_test(size=SIZE) as pilot:
             await until(pilot, lambda: app.phase == "taut")
@@ -271,6 +276,66 @@ async def test_a_port_that_vanishes_is_a_fault_and_the_show_stays(show_path, cap
     assert app.return_value.action == "fault" and "went away" in app.return_value.message
     assert finish_calibration(show, text, app.return_value) == 1
     assert show_path.read_text(encoding="utf-8") == SHOW
+
+
+# -- the session alone, on the bus's clock (no screen) ------------------------------------------
+
+
+def session_on(servo: int, at: int, string: SimString, channel: str = "e"):
+    """A StringSession for ``channel`` on a loopback bus whose servo ``servo`` starts at ``at``."""
+    from animatronic.calibrate.session import StringSession
+
+    show, rig = loads_show(SHOW)
+    chan = {c.string: c for c in channels_for(show, rig)}[channel]
+    bus = SimBus({servo: at}, strings={servo: string}, loopback=True)
+    bus.open()
+    return bus, StringSession(bus, chan, timer=bus.clock)
+
+
+def test_a_sweep_reaches_both_ends_in_bus_time():
+    bus, session = session_on(5, 2048, SimString(taut=2148, bind=2400))
+    try:
+        assert session.begin().present == 2048
+        t0 = bus.clock.now()
+        seen: list[int] = []
+        result = session.sweep(2148, 2360, leg_s=0.5, on_status=lambda st: seen.append(st.present))
+        took = bus.clock.now() - t0
+    finally:
+        bus.close()
+    assert result.ok and (result.reached, result.back) == (2360, 2148), result
+    # Jog to 2148 (100 ticks at 1400 ticks/s), two legs of 0.5 s at the sweep's speed,
+    # a settle at each end: what the servo model takes, in bus time, not the machine's.
+    assert 1.0 <= took <= 1.0 + 3 * 0.3 + 0.2, took
+    assert max(seen) == 2360 and seen[-1] == 2148
+
+
+def test_a_sweep_into_the_bind_stalls_at_the_deadline_of_bus_time():
+    bus, session = session_on(5, 2148, SimString(taut=2148, bind=2250, overload_s=60.0))
+    try:
+        session.begin()
+        t0 = bus.clock.now()
+        result = session.sweep(2148, 2360, leg_s=0.5)
+        took = bus.clock.now() - t0
+    finally:
+        bus.close()
+    assert not result.ok and result.reached == 2250
+    assert result.message == "the servo stalled at 2250 short of its goal 2360: the figure binds there; mark max pull before it"
+    assert 2 * 0.5 + 1.0 <= took < 2 * 0.5 + 1.0 + 0.1, took  # the leg's deadline, exactly
+
+
+def test_an_overload_at_the_bind_is_a_hardware_stop_then_recovered():
+    bus, session = session_on(5, 2148, SimString(taut=2148, bind=2250, overload_s=0.4))
+    try:
+        session.begin()
+        result = session.sweep(2148, 2360, leg_s=0.5)
+        assert not result.ok and result.message.startswith("the servo shut down at 2250 (")
+        st = session.recover()
+        assert st.answered and st.torque and not st.hardware_error and (st.present, st.goal) == (2250, 2250)
+        assert session.finish(None).startswith("servo 5 at rest (2148)")
+        vb = bus.virtual
+        assert (vb.get(5, "present_position"), vb.get(5, "hardware_error_status")) == (2148, 0)
+    finally:
+        bus.close()
 
 
 @pytest.mark.parametrize("extra, message", [

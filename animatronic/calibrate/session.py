@@ -9,15 +9,20 @@ Profile Velocity for jogging, no Bus Watchdog, and torque on, holding where it w
 :meth:`StringSession.finish` sends it to rest (the new zero, or where it was found when
 the string is left as it was), writes the position limits it should keep (the new ones,
 or the old ones), and leaves torque as configured.
+
+Its deadlines and pauses run on an injected :class:`~animatronic.playback.clock.Timer`:
+the monotonic clock on a real bus, the bus's own clock on the in-process virtual bus
+(``SimBus(loopback=True)``), where a sweep takes no wall time and goes the same on a
+loaded machine.
 """
 
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from animatronic.playback.clock import MONOTONIC, Timer
 from animatronic.servo.bus import BusError
 from animatronic.servo.dynamixel import DynamixelBus, error_text, ticks_s_to_profile_velocity
 from animatronic.servo.monitor import ServoStatus, read_status
@@ -65,10 +70,14 @@ class StringSession:
         The string's channel as the show has it.
     torque_off_at_end : bool
         Leave the servo's torque off after :meth:`finish` (default: on, holding rest).
+    timer : Timer
+        "Now" and waiting (default ``time.monotonic``; the bus's clock on a loopback bus).
     """
 
-    def __init__(self, bus: DynamixelBus, channel: Channel, *, torque_off_at_end: bool = False) -> None:
+    def __init__(self, bus: DynamixelBus, channel: Channel, *, torque_off_at_end: bool = False,
+                 timer: Timer = MONOTONIC) -> None:
         self.bus = bus
+        self.timer = timer
         self.channel = channel
         self.id = channel.id
         self.torque_off_at_end = torque_off_at_end
@@ -124,6 +133,9 @@ class StringSession:
         if torque:
             self._steps([("goal_position", self._present()), ("torque_enable", 1)])
 
+    def _pause(self, seconds: float) -> None:
+        self.timer.sleep_until(self.timer.now() + seconds, spin=0.0)
+
     def _present(self) -> int:
         v = self.bus.read(self.id, "present_position")
         if v is None:
@@ -157,11 +169,11 @@ class StringSession:
         """After a hardware error (an overload against the bind): reboot the servo, which
         clears it, and hold where it stands again."""
         self.bus.reboot(self.id)
-        deadline = time.monotonic() + 2.0
+        deadline = self.timer.now() + 2.0
         while self.bus.ping(self.id, tries=2) is None:  # a real servo takes a moment to boot
-            if time.monotonic() > deadline:
+            if self.timer.now() > deadline:
                 raise ServoLost(f"servo {self.id} did not come back after a reboot")
-            time.sleep(0.05)
+            self._pause(0.05)
         here = self._present()
         self._steps([("profile_velocity", ticks_s_to_profile_velocity(JOG_TICKS_S)), ("goal_position", here), ("torque_enable", 1)])
         self.goal = here
@@ -173,7 +185,7 @@ class StringSession:
         """Go to ``target``; returns the last status and why it stopped: "reached",
         "cancelled", "hardware" or "stalled"."""
         self.goto(target)
-        deadline = time.monotonic() + seconds
+        deadline = self.timer.now() + seconds
         while True:
             st = self.status()
             on_status(st)
@@ -184,15 +196,15 @@ class StringSession:
                     return self._settle(st, on_status), "reached"
             if cancel.is_set():
                 return st, "cancelled"
-            if time.monotonic() > deadline:
+            if self.timer.now() > deadline:
                 return st, "stalled"
-            time.sleep(0.03)
+            self._pause(0.03)
 
     def _settle(self, st: ServoStatus, on_status: Callable[[ServoStatus], None], seconds: float = 0.3) -> ServoStatus:
         """Wait (a little) until the horn stops moving, so the position reported is final."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            time.sleep(0.03)
+        deadline = self.timer.now() + seconds
+        while self.timer.now() < deadline:
+            self._pause(0.03)
             nxt = self.status()
             if not nxt.answered:
                 break
@@ -250,14 +262,14 @@ class StringSession:
             eeprom["operating_mode"] = self.found["operating_mode"]
         self._steps([("profile_velocity", ticks_s_to_profile_velocity(JOG_TICKS_S)), ("goal_position", rest)])
         # Wait until the horn has stopped at rest: torque off on the way would drop it short.
-        deadline = time.monotonic() + wait_s
+        deadline = self.timer.now() + wait_s
         last = None
-        while time.monotonic() < deadline:
+        while self.timer.now() < deadline:
             here = self.bus.read(self.id, "present_position")
             if here is not None and (here == rest or (abs(here - rest) <= TOLERANCE and here == last)):
                 break
             last = here
-            time.sleep(0.03)
+            self._pause(0.03)
         # Goal Position stays at rest through the EEPROM write (a goal outside the old
         # limits could not be written again).
         self._steps([("torque_enable", 0), *eeprom.items()])

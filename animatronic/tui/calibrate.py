@@ -18,7 +18,6 @@ the result says "abort" so nothing is written. A port that vanishes ends it with
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -33,6 +32,7 @@ from textual.widgets import Footer, Header, Input, Static
 
 from animatronic.calibrate.session import ServoLost, ServoMissing, StringSession, SweepResult
 from animatronic.calibrate.showfile import calibrated_channel
+from animatronic.playback.clock import MONOTONIC, Timer
 from animatronic.rig import Rig
 from animatronic.servo.bus import BusError, PortGone
 from animatronic.servo.monitor import ServoStatus
@@ -88,6 +88,13 @@ class CalibrateApp(App[CalibrationResult]):
         Jog steps in ticks.
     torque_off_at_end : bool
         Leave each servo's torque off once it is back at rest.
+    poll_hz : float
+        How often the screen reads the servo while it holds.
+    timer : Timer
+        The bus's clock: the sessions' deadlines, the stall's duration and the time between
+        polls (each poll first waits on it until it is due). Default ``time.monotonic``;
+        the bus's :class:`~animatronic.servo.sim.loopback.VirtualClock` on a loopback bus,
+        where every poll is then ``1 / poll_hz`` of bus time, however late it runs.
     """
 
     TITLE = "animatronic calibrate"
@@ -118,6 +125,7 @@ class CalibrateApp(App[CalibrationResult]):
     def __init__(
         self, rig: Rig, bus: Any, strings: Sequence[str], channels: dict[str, Channel], *, show_name: str = "the show",
         leg_s: float = 1.5, fine: int = 4, coarse: int = 64, torque_off_at_end: bool = False, poll_hz: float = 10.0,
+        timer: Timer = MONOTONIC,
     ) -> None:
         super().__init__()
         self.rig = rig
@@ -129,6 +137,8 @@ class CalibrateApp(App[CalibrationResult]):
         self.fine, self.coarse = fine, coarse
         self.torque_off_at_end = torque_off_at_end
         self.poll_hz = poll_hz
+        self.timer = timer
+        self._poll_due = timer.now()
         self.outcomes: list[StringOutcome] = []
         self.index = -1
         self.phase = "starting"
@@ -222,7 +232,7 @@ class CalibrateApp(App[CalibrationResult]):
             self._summary()
             return
         ch = self.channel
-        self.session = StringSession(self.bus, ch, torque_off_at_end=self.torque_off_at_end)
+        self.session = StringSession(self.bus, ch, torque_off_at_end=self.torque_off_at_end, timer=self.timer)
         self.phase = "starting"
         self.zero = self.max_pull = None
         self.sweep_result = None
@@ -330,7 +340,15 @@ class CalibrateApp(App[CalibrationResult]):
 
     def _poll(self) -> None:
         if self.phase in _HOLDING and self._inflight == 0 and self.session is not None:
-            self._bus(self.session.status, self._status)
+            session, timer, due = self.session, self.timer, self._poll_due
+            # Real time has passed already (the interval); a virtual bus's time moves here.
+            self._poll_due = max(due, timer.now()) + 1.0 / self.poll_hz
+
+            def poll() -> ServoStatus:
+                timer.sleep_until(due, spin=0.0)
+                return session.status()
+
+            self._bus(poll, self._status)
 
     def _status(self, st: ServoStatus) -> None:
         if not st.answered or st.present is None or st.goal is None:  # (an answered status has every value)
@@ -349,7 +367,7 @@ class CalibrateApp(App[CalibrationResult]):
                 self._status(s)
 
             self._bus(self.session.recover, recovered)
-        now = time.monotonic()
+        now = self.timer.now()
         if self._stall is None or self._stall[1] != st.present:
             self._stall = (now, st.present)  # when the horn last moved
         stalled = (self.phase in _HOLDING and st.torque and abs(st.goal - st.present) > _STALL_TICKS

@@ -15,6 +15,7 @@ object with ``now()`` and ``advance(dt)``:
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import deque
 from typing import Protocol
@@ -33,7 +34,12 @@ class Clock(Protocol):
 
 
 class VirtualClock:
-    """Seconds that pass only when told to."""
+    """Seconds that pass only when told to.
+
+    It is also a :class:`~animatronic.playback.clock.Timer` (``now``, ``sleep_until``), so
+    code that waits on a timer (the calibrate session, its screen's polls) runs on the
+    bus's time. One thread moves it on (the bus's); others may read it.
+    """
 
     def __init__(self, start: float = 0.0) -> None:
         self.t = start
@@ -43,6 +49,13 @@ class VirtualClock:
 
     def advance(self, dt: float) -> None:
         self.t += max(0.0, dt)
+
+    def sleep_until(self, deadline: float, *, spin: float = 0.0, stop: threading.Event | None = None) -> bool:
+        """Move on to ``deadline`` at once; ``False`` (and no move) if ``stop`` is set."""
+        if stop is not None and stop.is_set():
+            return False
+        self.advance(deadline - self.t)
+        return True
 
 
 class _RealTime:
