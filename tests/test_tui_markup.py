@@ -9,6 +9,8 @@ test reads what the screen really draws.
 from __future__ import annotations
 
 import textwrap
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from pathlib import Path
 
 import pytest
@@ -68,6 +70,25 @@ def screen_text(app) -> str:
     return "\n".join(strip.text for strip in app.screen._compositor.render_strips())
 
 
+@asynccontextmanager
+async def editor(path: Path, **run) -> AsyncIterator[tuple]:
+    """The editor on ``path`` (no audio), running and settled: ``(app, pilot)``."""
+    app = make_app(path, audio_device=None)
+    async with app.run_test(size=SIZE, **run) as pilot:
+        await settle(pilot)
+        yield app, pilot
+
+
+def rig_show(folder: Path, name: str, *, title: str = "", channels: str = "") -> Path:
+    """A show ``name`` on :data:`RIG` (``m.rig`` beside it) with one track on string ``[/x]``."""
+    (folder / "m.rig").write_text(textwrap.dedent(RIG).lstrip(), encoding="utf-8")
+    p = folder / name
+    p.write_text('format = "animatronic-show/1"\n' + (f'title = "{title}"\n' if title else "")
+                 + 'rig = "m.rig"\nrate = 100\nduration = 1.0\n\n' + channels
+                 + '[[tracks]]\nname = "s"\nstring = "[/x]"\nkeys = [[0.0, 0.0], [0.5, 1.0]]\n', encoding="utf-8")
+    return p
+
+
 @pytest.fixture
 def markup_show(tmp_path: Path) -> Path:
     p = tmp_path / "[red]odd.show"
@@ -79,9 +100,7 @@ def markup_show(tmp_path: Path) -> Path:
 
 @aio
 async def test_titles_names_and_warnings_are_drawn_as_written(markup_show: Path) -> None:
-    app = make_app(markup_show, audio_device=None)
-    async with app.run_test(size=SIZE) as pilot:
-        await settle(pilot)
+    async with editor(markup_show) as (app, pilot):
         text = screen_text(app)
         assert "[bold]T[/] [/]" in text  # the header
         assert "Track: [/]" in text  # the inspector
@@ -95,9 +114,7 @@ async def test_titles_names_and_warnings_are_drawn_as_written(markup_show: Path)
 
 @aio
 async def test_toasts_with_names_are_drawn_as_written(markup_show: Path) -> None:
-    app = make_app(markup_show, audio_device=None)
-    async with app.run_test(size=SIZE, notifications=True) as pilot:
-        await settle(pilot)
+    async with editor(markup_show, notifications=True) as (app, pilot):
         await pilot.press("full_stop", "ctrl+c")  # copied … from '[/]'
         await pilot.pause(0.2)
         await pilot.press("X")  # removed track '[/]'
@@ -109,9 +126,7 @@ async def test_toasts_with_names_are_drawn_as_written(markup_show: Path) -> None
 
 @aio
 async def test_dialogs_show_file_and_gesture_names_as_written(markup_show: Path) -> None:
-    app = make_app(markup_show, audio_device=None)
-    async with app.run_test(size=SIZE) as pilot:
-        await settle(pilot)
+    async with editor(markup_show) as (app, pilot):
         await pilot.press("g")
         await pilot.pause()
         assert isinstance(app.screen, GestureScreen)
@@ -138,9 +153,7 @@ async def test_dialogs_show_file_and_gesture_names_as_written(markup_show: Path)
 
 @aio
 async def test_the_command_palette_lists_a_gesture_named_like_markup(markup_show: Path) -> None:
-    app = make_app(markup_show, audio_device=None)
-    async with app.run_test(size=SIZE) as pilot:
-        await settle(pilot)
+    async with editor(markup_show) as (app, pilot):
         await pilot.press("ctrl+p")
         await pilot.pause(0.3)
         await pilot.press(*"gesture")
@@ -151,13 +164,7 @@ async def test_the_command_palette_lists_a_gesture_named_like_markup(markup_show
 
 @aio
 async def test_a_rig_named_like_markup_opens_and_offers_its_targets(tmp_path: Path) -> None:
-    (tmp_path / "m.rig").write_text(textwrap.dedent(RIG).lstrip(), encoding="utf-8")
-    p = tmp_path / "r.show"
-    p.write_text('format = "animatronic-show/1"\nrig = "m.rig"\nrate = 100\nduration = 1.0\n\n'
-                 '[[tracks]]\nname = "s"\nstring = "[/x]"\nkeys = [[0.0, 0.0], [0.5, 1.0]]\n', encoding="utf-8")
-    app = make_app(p, audio_device=None)
-    async with app.run_test(size=SIZE) as pilot:
-        await settle(pilot)
+    async with editor(rig_show(tmp_path, "r.show")) as (app, pilot):
         assert "string [/x]" in screen_text(app)  # the inspector's "drives string [/x] (mm)"
         await pilot.press("a")
         await pilot.pause()
@@ -173,11 +180,8 @@ async def test_calibrate_shows_string_and_show_names_as_written(tmp_path: Path) 
     from test_calibrate_flow import SIZE as CAL_SIZE
     from test_calibrate_flow import open_flow, until
 
-    (tmp_path / "m.rig").write_text(textwrap.dedent(RIG).lstrip(), encoding="utf-8")
-    p = tmp_path / "[red]robot.show"
-    p.write_text('format = "animatronic-show/1"\ntitle = "[/]"\nrig = "m.rig"\nrate = 100\nduration = 1.0\n\n'
-                 '[channels."[/x]"]\nid = 5\nzero = 2048\nspool_radius_mm = 10.0\nmin = 1900\nmax = 2300\n\n'
-                 '[[tracks]]\nname = "s"\nstring = "[/x]"\nkeys = [[0.0, 0.0], [0.5, 1.0]]\n', encoding="utf-8")
+    p = rig_show(tmp_path, "[red]robot.show", title="[/]",
+                 channels='[channels."[/x]"]\nid = 5\nzero = 2048\nspool_radius_mm = 10.0\nmin = 1900\nmax = 2300\n\n')
     show, text, bus, app = open_flow(p, ["[/x]"], servos={5: 2048}, figure={})
     try:
         async with app.run_test(size=CAL_SIZE) as pilot:
