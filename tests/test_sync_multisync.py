@@ -164,6 +164,30 @@ def test_remote_frame_number_when_seconds_are_zero():
     assert remote.position(0.0) == pytest.approx(2.0)
 
 
+def kernel_stamps_on(timeout: float = 10.0):
+    """A socket with SO_TIMESTAMPNS whose packets are stamped on arrival (kept open: the
+    kernel keeps stamping while one socket asks)."""
+    import socket
+    import struct
+    import time
+
+    from animatronic.sync.remote import _SO_TIMESTAMPNS
+
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    probe.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        probe.sendto(b"probe", probe.getsockname())
+        time.sleep(0.1)
+        _data, anc, _flags, _addr = probe.recvmsg(64, 64)
+        sec, nsec = struct.unpack_from("@ll", anc[0][2])
+        if time.time() - (sec + nsec * 1e-9) > 0.05:  # stamped when it came, 0.1 s ago
+            return probe
+    probe.close()
+    raise AssertionError(f"the kernel did not stamp packets on arrival within {timeout} s")
+
+
 @pytest.mark.realtime
 def test_listener_stamps_packets_when_they_arrived_not_when_read():
     import socket
@@ -176,6 +200,12 @@ def test_listener_stamps_packets_when_they_arrived_not_when_read():
     sock.bind(("127.0.0.1", 0))
     listener = Listener(sock, remote)
     out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    # Linux turns receive stamps on for the whole machine a moment after the first socket
+    # asks (a deferred kernel work item); until then a packet is stamped when it is read.
+    # On a loaded machine that moment came after this test's packet (1 run of 6 at load 9):
+    # wait until a probe socket's packets carry their arrival time, as a master's stream
+    # does once it flows.
+    probe = kernel_stamps_on()
     t0 = time.monotonic()
     out.sendto(encode(SYNC, SEQ, "a.fseq", 0, 0.0), sock.getsockname())
     time.sleep(0.5)  # the packet waits in the socket while the player is still setting up
@@ -190,3 +220,4 @@ def test_listener_stamps_packets_when_they_arrived_not_when_read():
     finally:
         listener.close()
         out.close()
+        probe.close()

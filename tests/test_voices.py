@@ -71,6 +71,8 @@ def test_telephone_band_studio_voice(clips):
 
 
 def test_room_noise_and_reverb(clips):
+    from scipy.signal import fftconvolve
+
     rng = np.random.default_rng(0)
 
     def noisy(y, sr):  # white noise 20 dB under the voice
@@ -80,7 +82,9 @@ def test_room_noise_and_reverb(clips):
         t = np.arange(int(0.3 * sr)) / sr
         ir = rng.standard_normal(len(t)) * np.exp(-6.9 * t / 0.3)
         ir[0] = 8.0
-        wet = np.convolve(y, ir / np.sqrt(np.sum(ir**2)))[: len(y)]
+        # By FFT: the same room to 1e-7 of the peak; np.convolve took 5-50 s on the 48 kHz
+        # clips (a 14 400-tap response), most of this test's time.
+        wet = fftconvolve(y, ir / np.sqrt(np.sum(ir**2)))[: len(y)]
         return (wet / np.abs(wet).max() * 0.9).astype(np.float32), sr
 
     n = pooled(clips, noisy)
