@@ -39,6 +39,7 @@ question       1 on phrase ends whose pitch rises (a question's intonation)
 
 from __future__ import annotations
 
+import contextlib
 import os
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -62,7 +63,7 @@ __all__ = [
 #: Feature frames per second.
 FEATURE_RATE = 100
 #: Bumped whenever the analysis changes, so cached features are recomputed.
-FEATURE_VERSION = 4
+FEATURE_VERSION = 5
 
 _HOP = ANALYSIS_SR // FEATURE_RATE  # 160 samples
 _WIN = 640  # 40 ms: long enough for the autocorrelation of 60 Hz voices
@@ -194,6 +195,17 @@ def _lpc_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return cos_r, np.cos(np.outer(k, w)).astype(np.float32), (-np.sin(np.outer(k, w))).astype(np.float32)
 
 
+@lru_cache(maxsize=1)
+def _lpc_grid() -> tuple[slice, np.ndarray, np.ndarray, np.ndarray]:
+    """The frequencies where F1 is looked for (200–1100 Hz and a bin either side), and the
+    cosines and sines that evaluate an LPC polynomial there."""
+    half = _LPC_N // 2 + 1
+    hz = np.arange(half) * 8000.0 / _LPC_N
+    sl = slice(int(np.argmax(hz >= 200.0)) - 1, int(np.flatnonzero(hz <= 1100.0)[-1]) + 2)
+    _, cos_e, sin_e = _lpc_tables()
+    return sl, hz[sl].astype(np.float32), np.ascontiguousarray(cos_e[:, sl]), np.ascontiguousarray(sin_e[:, sl])
+
+
 def _lpc_f1(p: np.ndarray) -> np.ndarray:
     """F1 of every frame from an all-pole (LPC) model of the 0–4 kHz spectrum.
 
@@ -205,18 +217,18 @@ def _lpc_f1(p: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    p : np.ndarray, shape=(n_freq, n), dtype=float32
-        Power spectrum of the 1024-point STFT at 16 kHz.
+    p : np.ndarray, shape=(n, n_freq), dtype=float32
+        Power spectrum of the 1024-point STFT at 16 kHz, a row per frame.
 
     Returns
     -------
     np.ndarray, shape=(n,), dtype=float32
     """
     half = _LPC_N // 2 + 1
-    cos_r, cos_e, sin_e = _lpc_tables()
+    cos_r = _lpc_tables()[0]
     # The first lags of the autocorrelation (the inverse FFT of the pre-emphasised power
     # spectrum), as one matrix product: only 11 of its 512 lags are needed.
-    r = (cos_r @ p[:half]).T.astype(np.float64)
+    r = (p[:, :half] @ cos_r.T).astype(np.float64)
     lag = np.exp(-0.5 * (2 * np.pi * 60.0 / 8000.0 * np.arange(_LPC_ORDER + 1)) ** 2)  # 60 Hz lag window
     r = r * lag
     r[:, 0] = r[:, 0] * 1.0001 + 1e-12
@@ -230,13 +242,37 @@ def _lpc_f1(p: np.ndarray) -> np.ndarray:
         a[:, 1 : i + 1] = a[:, 1 : i + 1] + k[:, None] * a[:, i - 1 :: -1][:, :i]
         err = err * (1.0 - k * k)
     a32 = a.astype(np.float32)
-    env = -np.log((a32 @ cos_e) ** 2 + (a32 @ sin_e) ** 2 + 1e-12)  # (m, half): log of the model's envelope
-    hz = np.arange(half) * 8000.0 / _LPC_N
-    peak = np.zeros_like(env, dtype=bool)
-    peak[:, 1:-1] = (env[:, 1:-1] > env[:, :-2]) & (env[:, 1:-1] >= env[:, 2:])
-    in1 = peak & (hz >= 200.0) & (hz <= 1100.0)
-    k1 = np.where(in1.any(axis=1), np.argmax(in1, axis=1), np.argmax(np.where((hz >= 200.0) & (hz <= 1100.0), env, -np.inf), axis=1))
-    return hz[k1].astype(np.float32)
+    # The model's envelope is 1 / |A|^2, so its peaks are the minima of |A|^2 (no log), and
+    # only the 200–1100 Hz bins (and their neighbours) are evaluated.
+    _, hz, cos_e, sin_e = _lpc_grid()
+    g = (a32 @ cos_e) ** 2 + (a32 @ sin_e) ** 2 + 1e-12
+    peak = np.zeros_like(g, dtype=bool)
+    peak[:, 1:-1] = (g[:, 1:-1] < g[:, :-2]) & (g[:, 1:-1] <= g[:, 2:])
+    band = (hz >= 200.0) & (hz <= 1100.0)
+    in1 = peak & band
+    k1 = np.where(in1.any(axis=1), np.argmax(in1, axis=1), np.argmin(np.where(band, g, np.inf), axis=1))
+    return hz[k1]
+
+
+@lru_cache(maxsize=1)
+def _window() -> np.ndarray:
+    import librosa
+
+    return librosa.filters.get_window("hann", _WIN, fftbins=True).astype(np.float32)
+
+
+@lru_cache(maxsize=1)
+def _smoothing() -> tuple[slice, slice, np.ndarray]:
+    """The log-spectrum smoothing across frequency of F1/F2 as a matrix: a Gaussian of 5
+    bins (``scipy.ndimage.gaussian_filter1d``, edges repeated) from the 100–3000 Hz bins to
+    the 250–2800 Hz bins where the peaks are looked for; both bin ranges."""
+    from scipy import ndimage
+
+    freqs = _filters()[0]
+    src = _bins(freqs, 100, 3000)
+    dst = _bins(freqs, 250, 2800)
+    g = ndimage.gaussian_filter1d(np.eye(src.stop - src.start), 5.0, axis=0, mode="nearest")  # column j: bin j's impulse response
+    return src, dst, np.ascontiguousarray(g[dst.start - src.start : dst.stop - src.start].T, dtype=np.float32)
 
 
 def _segment_features(seg: np.ndarray) -> dict[str, np.ndarray]:
@@ -252,17 +288,25 @@ def _segment_features(seg: np.ndarray) -> dict[str, np.ndarray]:
     dict of str to np.ndarray, shape=(m // hop + 1,)
     """
     import librosa
+    import scipy.fft
     import soxr
-    from scipy import ndimage
+    from numpy.lib.stride_tricks import sliding_window_view
 
     freqs, mel_fb, norm = _filters()
-    spec = librosa.stft(seg, n_fft=_NFFT, hop_length=_HOP, win_length=_WIN, center=True, pad_mode="constant")
-    p = (spec.real**2 + spec.imag**2) / norm  # (n_freq, n_frames) float32
+    # The STFT as librosa's (frames centred on j * hop, zero padding, the 40 ms window in
+    # the middle of the 1024-point frame), a row per frame. A power spectrum does not depend
+    # on where in the frame the windowed samples sit, so each row is the FFT of the 640
+    # windowed samples around its centre, zero-padded.
+    nfr = 1 + len(seg) // _HOP
+    padded = np.concatenate((np.zeros(_WIN // 2, np.float32), seg, np.zeros(_WIN // 2, np.float32)))
+    frames = sliding_window_view(padded, _WIN)[: (nfr - 1) * _HOP + 1 : _HOP]
+    spec = scipy.fft.rfft(frames * _window(), n=_NFFT, axis=1)
+    p = (spec.real**2 + spec.imag**2) / norm  # (n_frames, n_freq) float32
     eps = np.float32(1e-12)
 
     # Every band sum (and the centroid's weighted sum) in one matrix product.
-    sums = _band_matrix() @ p
-    voice, low, hf, nasal, mid, wsum, fsum = sums + eps
+    sums = p @ _band_matrix().T
+    voice, low, hf, nasal, mid, wsum, fsum = (sums + eps).T
     voice_db = _db(voice)
     out: dict[str, np.ndarray] = {
         "loudness_db": voice_db,
@@ -273,43 +317,62 @@ def _segment_features(seg: np.ndarray) -> dict[str, np.ndarray]:
         "centroid_hz": (fsum / wsum).astype(np.float32),
     }
     wide_sl = _bins(freqs, 100, 8000)
-    logw = np.log(p[wide_sl] + eps)
-    out["flatness"] = (np.exp(logw.mean(axis=0)) / (wsum / (wide_sl.stop - wide_sl.start))).astype(np.float32)
+    logw = np.log(p[:, wide_sl] + eps)
+    out["flatness"] = (np.exp(logw.mean(axis=1)) / (wsum / (wide_sl.stop - wide_sl.start))).astype(np.float32)
 
     # Formant-like peaks of the log spectrum smoothed across frequency (the smoothing
     # removes most pitch harmonics): F1 in 250–1000 Hz, F2 in 900–2800 Hz; they sort
     # vowels into mouth classes. The jaw's opening grades vowels by an LPC model's F1.
-    lo_sl = _bins(freqs, 100, 3000)
-    env = ndimage.gaussian_filter1d(logw[lo_sl.start - wide_sl.start : lo_sl.stop - wide_sl.start], 5.0, axis=0, mode="nearest")
-    ef = freqs[lo_sl]
+    src, dst, smooth = _smoothing()
+    env = logw[:, src.start - wide_sl.start : src.stop - wide_sl.start] @ smooth
+    ef = freqs[dst]
     for name, lo, hi in (("f1_hz", 250, 1000), ("f2_hz", 900, 2800)):
         sl = _bins(ef, lo, hi)
-        out[name] = ef[sl][np.argmax(env[sl], axis=0)].astype(np.float32)
+        out[name] = ef[sl][np.argmax(env[:, sl], axis=1)].astype(np.float32)
     out["f1_lpc_hz"] = _lpc_f1(p)
 
     # Periodicity: the autocorrelation is the inverse FFT of the power spectrum (of the
     # 100–4000 Hz voice band, so hum and hiss do not count); its peak over the lags of 60–500 Hz,
     # divided by the window's own taper, is near 1 for a periodic voice.
     band, wac, lags = _acf_setup()
-    import scipy.fft
-
-    acf = scipy.fft.irfft(np.ascontiguousarray((p[: len(band)] * band[:, None]).T), n=_LPC_N, axis=1)  # (n_frames, lag at 8 kHz)
+    acf = scipy.fft.irfft(p[:, : len(band)] * band, n=_LPC_N, axis=1)  # (n_frames, lag at 8 kHz)
     out["periodicity"] = np.clip(np.max(acf[:, lags] / wac[None, :], axis=1) / (acf[:, 0] + eps), 0.0, 1.0).astype(np.float32)
 
-    mel = mel_fb @ p
-    out["onset"] = librosa.onset.onset_strength(S=librosa.power_to_db(mel, ref=1.0, top_db=None), sr=ANALYSIS_SR, center=False).astype(np.float32)
+    # Onset strength as librosa.onset.onset_strength has it (the mean rise of the 40-band
+    # log-mel spectrum since the frame before, 0 on the first frame).
+    mel = 10.0 * np.log10(np.maximum(p @ mel_fb.T, np.float32(1e-10)))
+    onset = np.zeros(len(p), np.float32)
+    onset[1:] = np.maximum(mel[1:] - mel[:-1], 0.0).mean(axis=1)
+    out["onset"] = onset
 
     # Pitch at 4 kHz is plenty for voices (60–500 Hz) and 4× cheaper than at 16 kHz.
     seg4 = soxr.resample(seg, ANALYSIS_SR, _YIN_SR, quality="LQ")
     f0 = librosa.yin(seg4, fmin=_FMIN, fmax=_FMAX, sr=_YIN_SR, frame_length=_YIN_FRAME, hop_length=_HOP * _YIN_SR // ANALYSIS_SR, center=True, pad_mode="constant")
-    n = p.shape[1]
+    n = p.shape[0]
     f0 = f0[:n] if len(f0) >= n else np.pad(f0, (0, n - len(f0)), mode="edge")
     out["f0_raw"] = f0.astype(np.float32)
     return out
 
 
+def one_blas_thread() -> contextlib.AbstractContextManager[object]:
+    """A context in which numpy's BLAS runs on one thread.
+
+    The analysis multiplies thin matrices (frames × a few hundred bins by a few dozen
+    columns): BLAS threads cost more to wake and synchronise than they save, and on a busy
+    machine they spin, so the analysis took twice the CPU time with them.
+    """
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _raw_features(blocks, *, block: int = _BLOCK) -> tuple[dict[str, np.ndarray], int, float]:
     """Raw features of a stream of 16 kHz blocks; also the sample count and clipped share."""
+    with one_blas_thread():
+        return _raw_features_1(blocks, block=block)
+
+
+def _raw_features_1(blocks, *, block: int) -> tuple[dict[str, np.ndarray], int, float]:
     parts: dict[str, list[np.ndarray]] = {k: [] for k in RAW_COLUMNS}
     buf = np.zeros(_CTX, np.float32)  # the file starts after zeros, as center=True would pad
     total = 0

@@ -116,5 +116,8 @@ def predict(f: Features, cls: np.ndarray, model: dict[str, np.ndarray] | None = 
     """
     if len(f) == 0:
         return np.zeros(0, np.float32)
+    from animatronic.audio.features import one_blas_thread
+
     m = load_model() if model is None else model
-    return np.clip(mlp(m, design(f, cls)), 0.0, 1.0).astype(np.float32)
+    with one_blas_thread():
+        return np.clip(mlp(m, design(f, cls)), 0.0, 1.0).astype(np.float32)
