@@ -62,6 +62,18 @@ def port_at():
         p.closePort()
 
 
+def wait_for(read, done, timeout: float = 10.0):
+    """``read()`` until ``done(value)`` (or the timeout): the last value. A servo that has to
+    move is waited for, not slept on: as fast as it moves, and as long as a loaded machine
+    needs."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = read()
+        if done(value) or time.monotonic() > deadline:
+            return value
+        time.sleep(0.02)
+
+
 def wait_until_reached(ph, port, dxl_id: int, goal: int, threshold: int = 20, timeout: float = 10.0) -> int:
     """The examples' loop: read Present Position until it is within the threshold."""
     deadline = time.monotonic() + timeout
@@ -184,8 +196,8 @@ def test_clear_multi_turn(port_at):
         ok(ph.write1ByteTxRx(port, 1, 11, 4))  # extended position control
         ok(ph.write1ByteTxRx(port, 1, ADDR_TORQUE_ENABLE, 1))
         ok(ph.write4ByteTxRx(port, 1, ADDR_GOAL_POSITION, 1_048_575))
-        time.sleep(3.0)  # more than one turn at 103 rev/min
-        present = ok(ph.read4ByteTxRx(port, 1, ADDR_PRESENT_POSITION))
+        # More than one turn (≈ 0.6 s at 103 rev/min; a quarter turn more for margin).
+        present = wait_for(lambda: ok(ph.read4ByteTxRx(port, 1, ADDR_PRESENT_POSITION)), lambda p: p > 4096 + 1024)
         ok(ph.write4ByteTxRx(port, 1, ADDR_GOAL_POSITION, present))  # stop where it is
         time.sleep(0.3)
         present = ok(ph.read4ByteTxRx(port, 1, ADDR_PRESENT_POSITION))
@@ -261,8 +273,9 @@ def test_protocol_1_ping_read_write_sync_write(port_at):
         gw = GroupSyncWrite(port, ph, 30, 2)  # Goal Position, 2 bytes, 10-bit on an AX
         assert gw.addParam(1, [DXL_LOBYTE(100), DXL_HIBYTE(100)]) and gw.addParam(2, [DXL_LOBYTE(1000), DXL_HIBYTE(1000)])
         assert gw.txPacket() == COMM_SUCCESS
-        time.sleep(2.0)
-        assert abs(ok(ph.read2ByteTxRx(port, 1, 36)) - 100) <= 10 and abs(ok(ph.read2ByteTxRx(port, 2, 36)) - 1000) <= 10
+        at = wait_for(lambda: (ok(ph.read2ByteTxRx(port, 1, 36)), ok(ph.read2ByteTxRx(port, 2, 36))),
+                      lambda p: abs(p[0] - 100) <= 10 and abs(p[1] - 1000) <= 10)
+        assert abs(at[0] - 100) <= 10 and abs(at[1] - 1000) <= 10, at
         assert ph.write2ByteTxRx(port, 1, 30, 1500) == (COMM_SUCCESS, 0x02)  # beyond the angle limit
 
 
@@ -308,8 +321,8 @@ def test_pypot_scans_reads_and_drives_ax_and_mx_servos():
             time.sleep(0.05)
             assert io.is_torque_enabled([1, 2, 3]) == (True, True, True)
             io.set_goal_position({1: 30.0, 2: -45.0, 3: 90.0})
-            time.sleep(2.0)
-            got = io.get_present_position([1, 2, 3])
+            got = wait_for(lambda: io.get_present_position([1, 2, 3]),
+                           lambda g: g == pytest.approx((30.0, -45.0, 90.0), abs=1.0))
             assert got == pytest.approx((30.0, -45.0, 90.0), abs=1.0)
             assert [vb.get(i, "goal_position") for i in (1, 2, 3)] == [614, 358, 3071]
             io.set_angle_limit({1: (-100.0, 100.0)})

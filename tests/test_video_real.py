@@ -208,7 +208,7 @@ def _truth_vy(show: Path, regions: Path, size: tuple[int, int], n: int, fps: flo
     return correlation_matrix(np.diff(dy, axis=0))
 
 
-def test_zooming_panning_camera_is_taken_out(head, tmp_path):
+def test_zooming_panning_camera_is_taken_out(head, clean, tmp_path):
     """A slow 6 % zoom about a drifting centre and a pan: a similarity on the background."""
     show, video, _ = head
     src = video()
@@ -223,10 +223,10 @@ def test_zooming_panning_camera_is_taken_out(head, tmp_path):
         return cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
 
     moved = _rewrite(src, tmp_path / "zoom.mkv", camera)
-    err = {}
-    for name, kw in (("clean", {}), ("similarity", {}), ("translation", {"camera": "translation"}),
-                     ("kept", {"remove_camera": False})):
-        a = _lib(src if name == "clean" else moved, regions_of(src), **kw)
+    # The still camera's table: the module's analysis of the clean video (its report).
+    err = {"clean": float(np.nanmax(np.abs(np.array(clean["correlation"]["vy"], float) - truth)))}
+    for name, kw in (("similarity", {}), ("translation", {"camera": "translation"}), ("kept", {"remove_camera": False})):
+        a = _lib(moved, regions_of(src), **kw)
         err[name] = float(np.nanmax(np.abs(a.tables["vy"] - truth)))
     print(err)
     assert err["similarity"] <= err["clean"] + 0.05, err
