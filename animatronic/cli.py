@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from types import FrameType
 from typing import Any, NoReturn
 
@@ -72,7 +74,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_USAGE
-    old = _stop_on_signals()
     from contextlib import nullcontext
 
     from animatronic.fileio import all_or_nothing
@@ -80,8 +81,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     # A command's outputs are written all or none (a CSV and its plot, a video and its
     # regions: a full disk at the second left the first). Not the editor: it saves as it goes.
     outputs = nullcontext() if args.command == "edit" else all_or_nothing()
+    # The command line itself (no argv) exits right after: a SIGTERM/SIGHUP then is ignored,
+    # not left to kill it by the default action after its work is done and written.
     try:
-        with outputs:
+        with _stop_on_signals(ignore_after=argv is None), outputs:
             return int(args.func(args) or 0)
     except UserError as exc:
         print(f"animatronic: error: {exc}", file=sys.stderr)
@@ -98,13 +101,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stdout = None
         finally:
             return 0
-    finally:
-        for s, h in old.items():
-            # The command line itself (no argv) is about to exit: a SIGTERM/SIGHUP now
-            # would kill it by the default action after its work is done and written
-            # (exit -1 beside a complete file). Ignored instead; callers in-process get
-            # their handlers back.
-            signal.signal(s, signal.SIG_IGN if argv is None and h == signal.SIG_DFL else h)
 
 
 def _tolerant_streams() -> None:
@@ -121,25 +117,110 @@ def _tolerant_streams() -> None:
                 pass
 
 
-def _stop_on_signals() -> dict[signal.Signals, _Handler]:
-    """SIGTERM and SIGHUP unwind the command like Ctrl-C (temporary files removed,
-    ports closed) instead of killing it on the spot. Commands that drive servos install
-    their own handlers on top (rest pose first). A signal that is ignored (``nohup``)
-    stays ignored. Only possible in the main thread (tests may call :func:`main` elsewhere).
+@contextmanager
+def _stop_on_signals(*, ignore_after: bool = False) -> Iterator[None]:
+    """Ctrl-C, SIGTERM and SIGHUP unwind the command (temporary files removed, ports
+    closed) instead of killing it on the spot. Commands that drive servos install their own
+    handlers on top (rest pose first). A signal that is ignored (``nohup``) stays ignored.
+    Only possible in the main thread (tests may call :func:`main` elsewhere).
+
+    A signal that lands in a ctypes callback is put off: raised there, the exception would
+    be printed as "Exception ignored on calling ctypes callback function" and dropped, and
+    the command would go on to exit 0. numba loading its cached kernels runs such callbacks
+    (llvmlite's object cache) in the first second of ``new`` and ``features``.
+
+    Parameters
+    ----------
+    ignore_after : bool
+        On the way out, ignore SIGTERM/SIGHUP (the process is about to exit) instead of
+        giving back their default action.
     """
     import threading
 
     if threading.current_thread() is not threading.main_thread():
-        return {}
+        yield
+        return
+    later = _Later()
 
-    def stop(signum: int, _frame: object) -> None:
-        raise Stopped(signum)
+    def stop(signum: int, frame: FrameType | None) -> None:
+        if _in_llvmlite(frame):
+            later.send(signum)
+        elif signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        else:
+            raise Stopped(signum)
 
     old: dict[signal.Signals, _Handler] = {}
-    for s in (signal.SIGTERM, signal.SIGHUP):
-        if signal.getsignal(s) is signal.SIG_DFL:
+    for s, default in ((signal.SIGINT, signal.default_int_handler), (signal.SIGTERM, signal.SIG_DFL), (signal.SIGHUP, signal.SIG_DFL)):
+        if signal.getsignal(s) is default:
             old[s] = signal.signal(s, stop)
-    return old
+    hook = sys.unraisablehook
+
+    def unraisable(what: Any) -> None:
+        # Any other callback that Python cannot raise out of (ctypes, cffi, __del__): the
+        # swallowed stop is sent again, to be raised in ordinary code.
+        if what.exc_type is not None and issubclass(what.exc_type, (Stopped, KeyboardInterrupt)):
+            later.send(getattr(what.exc_value, "signum", signal.SIGINT))
+        else:
+            hook(what)
+
+    sys.unraisablehook = unraisable
+    try:
+        yield
+    finally:
+        later.cancel()
+        sys.unraisablehook = hook
+        for s, h in old.items():
+            signal.signal(s, signal.SIG_IGN if ignore_after and h == signal.SIG_DFL else h)
+
+
+class _Later:
+    """Signals put off: each is sent to the process again shortly, by a timer thread, until
+    the main thread is out of the callback; none after :meth:`cancel` (the handlers are
+    being given back: a SIGTERM then would kill by the default action)."""
+
+    #: Seconds until a signal is sent again (a cached kernel loads in a few ms).
+    DELAY = 0.02
+
+    def __init__(self) -> None:
+        import threading
+
+        self._lock = threading.Lock()
+        self._armed = True
+
+    def send(self, signum: int) -> None:
+        import threading
+
+        timer = threading.Timer(self.DELAY, self._fire, (signum,))
+        timer.daemon = True
+        timer.start()
+
+    def _fire(self, signum: int) -> None:
+        import os
+
+        with self._lock:
+            if self._armed:
+                os.kill(os.getpid(), signum)
+
+    def cancel(self) -> None:
+        with self._lock:
+            self._armed = False
+
+
+def _in_llvmlite(frame: FrameType | None) -> bool:
+    """Whether ``frame`` runs inside llvmlite's bindings (where its ctypes callbacks are:
+    an exception raised there is dropped). Python cannot tell a callback's frame from an
+    ordinary call, so the whole binding layer counts; the thin wrappers return at once."""
+    binding = sys.modules.get("llvmlite.binding")
+    where = getattr(binding, "__file__", None)
+    if where is None:
+        return False
+    root = os.path.dirname(where) + os.sep
+    while frame is not None:
+        if frame.f_code.co_filename.startswith(root):
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _quiet_print(text: str) -> None:

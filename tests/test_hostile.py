@@ -97,15 +97,6 @@ def test_the_whole_corpus_in_fresh_processes(corpus):
     # write can time out (exit 1). A case counts as broken only if it fails twice, alone.
     again = [run_case(o.case, cwd=folder, env=env) for o in outcomes if not o.ok]
     failed = [(o.case.name, o.failures, o.stderr) for o in again if not o.ok]
-    # Known, open defect (README "Status"): a signal that lands while numba loads its compiled
-    # kernels is raised inside llvmlite's ctypes callback, where Python prints "Exception
-    # ignored ..." and drops it; `new`/`features` then finish and exit 0. Reported, not hidden.
-    known = [f for f in failed if f[0].startswith(("signal/new-", "signal/features-"))]
-    if known:
-        import warnings
-
-        warnings.warn(f"known defect, {len(known)} case(s): " + _report(known), stacklevel=1)
-    failed = [f for f in failed if f not in known]
     assert not failed, f"{len(failed)} of {len(outcomes)} broke the promise:\n" + _report(failed)
 
 
@@ -200,6 +191,75 @@ def test_sighup_during_a_save_leaves_no_temporary_file(tmp_path):
     assert proc.returncode == 128 + signal.SIGHUP, err
     assert "animatronic: stopped by SIGHUP" in err and "Traceback" not in err
     assert not out.exists() and not list(tmp_path.glob(".big.csv.*.tmp"))
+
+
+#: Raises a signal inside a ctypes callback: llvmlite's object-cache hook (what numba runs
+#: while it loads its cached kernels, the first second of `new` and `features`) and libc's
+#: qsort comparator; then waits in ordinary code. Prints what stopped it, and whether the
+#: callback ran to its end.
+_IN_A_CALLBACK = """
+import ctypes, signal, sys, time
+import llvmlite.binding as llvm
+from animatronic.cli import _stop_on_signals
+from animatronic.errors import Stopped
+
+llvm.initialize_native_target()
+llvm.initialize_native_asmprinter()
+
+def llvmlite_hook(sig, ran):
+    ee = llvm.create_mcjit_compiler(llvm.parse_assembly("define i32 @f() {\\n ret i32 1\\n}"),
+                                    llvm.Target.from_default_triple().create_target_machine())
+    def notify(module, buf):
+        signal.raise_signal(sig)
+        ran.append("llvmlite")
+    ee.set_object_cache(notify, lambda module: None)
+    ee.finalize_object()
+
+def qsort(sig, ran):
+    def compare(a, b):
+        signal.raise_signal(sig)
+        ran.append("qsort")
+        return a[0] - b[0]
+    cmp = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int))(compare)
+    ctypes.CDLL(None).qsort((ctypes.c_int * 2)(2, 1), 2, ctypes.sizeof(ctypes.c_int), cmp)
+
+for where in (llvmlite_hook, qsort):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        ran = []
+        try:
+            with _stop_on_signals():
+                where(sig, ran)
+                ran.append("returned")
+                end = time.monotonic() + 2
+                while time.monotonic() < end:
+                    time.sleep(0.001)
+            print(where.__name__, sig.name, "not stopped", *ran)
+        except KeyboardInterrupt:
+            print(where.__name__, sig.name, "KeyboardInterrupt", *ran)
+        except Stopped as exc:
+            print(where.__name__, sig.name, signal.Signals(exc.signum).name, *ran)
+"""
+
+
+def test_a_signal_inside_a_ctypes_callback_stops_the_command_after_it():
+    """A signal raised inside a ctypes callback is dropped by Python ("Exception ignored on
+    calling ctypes callback function"): numba loading its kernels made `new`/`features`
+    finish and exit 0 after a SIGHUP, or crash (SIGSEGV, once in 60 runs). The stop is put
+    off until the callback has returned and then raised."""
+    proc = subprocess.run([sys.executable, "-c", _IN_A_CALLBACK], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "Exception ignored" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines == [
+        # llvmlite's hook is left alone (it ran to its end: nothing half-loaded)...
+        "llvmlite_hook SIGINT KeyboardInterrupt llvmlite returned",
+        "llvmlite_hook SIGTERM SIGTERM llvmlite returned",
+        "llvmlite_hook SIGHUP SIGHUP llvmlite returned",
+        # ...any other callback is cut short where the signal landed, and stopped after.
+        "qsort SIGINT KeyboardInterrupt returned",
+        "qsort SIGTERM SIGTERM returned",
+        "qsort SIGHUP SIGHUP returned",
+    ], proc.stdout
 
 
 def test_a_killed_save_leaves_a_temporary_file_that_the_next_save_removes(tmp_path):
