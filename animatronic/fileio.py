@@ -23,7 +23,7 @@ from animatronic.errors import UserError
 
 __all__ = [
     "atomic_write", "atomic_write_bytes", "atomic_write_text", "check_output_path", "check_output_folder",
-    "check_input_file", "read_user_text", "file_sha256", "all_or_nothing", "finish_temporary",
+    "check_input_file", "read_user_text", "file_sha256", "all_or_nothing", "finish_temporary", "HangupSafe",
 ]
 
 #: Renames waiting for the end of :func:`all_or_nothing`: ``(open file or None, tmp, target)``.
@@ -470,3 +470,33 @@ def read_user_text(path: str | os.PathLike[str], *, what: str, encoding: str = "
         raise UserError(f"not a text file (expected a {what} in {encoding.upper()}): byte {exc.start}", file=p, line=line) from None
     # Universal newlines, as read_text gives.
     return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+class HangupSafe:
+    """A text stream whose writes never raise: after the terminal is gone (EIO) or the
+    pipe closed, the rest is dropped (a report; a full-screen program's screen) instead of
+    ending the show early or stalling the program. Anything else is the stream's own."""
+
+    def __init__(self, stream: Any) -> None:
+        self._s = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return int(self._s.write(text))
+        except (OSError, ValueError):
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._s.flush()
+        except (OSError, ValueError):
+            pass
+
+    def isatty(self) -> bool:
+        try:
+            return bool(self._s.isatty())
+        except (OSError, ValueError):
+            return False
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._s, name)

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import textwrap
+import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -100,3 +103,34 @@ def motion_show(write_show):
         return write_show(text, name)
 
     return make
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (an orphan whose parent, the
+    container's init, may never reap it)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[0] != b"Z"
+    except (OSError, IndexError):
+        return False
+
+
+@pytest.fixture
+def reap():
+    """Register the process (a session and process-group leader) that a test started on a
+    terminal: at the end of the test its whole group is killed. An editor whose tmux a test
+    had killed once outlived the suite by 1.5 h at 44 % CPU. One that is still running 5 s
+    after the test is a defect of its own, and warned about."""
+    pids: list[int] = []
+    yield pids.append
+    end = time.monotonic() + 5.0
+    while any(_running(p) for p in pids) and time.monotonic() < end:
+        time.sleep(0.1)
+    left = [p for p in pids if _running(p)]
+    for pid in pids:
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except OSError:  # gone, with its group
+            pass
+    if left:
+        warnings.warn(f"killed process(es) {left} left running by the test", stacklevel=1)

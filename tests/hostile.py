@@ -1022,7 +1022,7 @@ def _run_on_a_terminal(case: Case, *, cwd: Path | None, env: dict[str, str] | No
         read(0.2)
     finally:
         if proc.poll() is None:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)  # its session: whatever it started too
             proc.wait()
         os.close(master)
     # What the terminal showed, without its escape sequences (a traceback is drawn in colour).

@@ -103,9 +103,11 @@ def test_the_whole_corpus_in_fresh_processes(corpus):
 # -- a closed terminal ----------------------------------------------------------------------
 
 
-def _on_a_terminal(argv: list[str], stderr_path: Path | None, cwd: Path) -> tuple[subprocess.Popen, int]:
+def _on_a_terminal(argv: list[str], stderr_path: Path | None, cwd: Path, reap, *,
+                   sighup: object = signal.SIG_DFL) -> tuple[subprocess.Popen, int]:
     """Start ``animatronic argv`` with a pseudo-terminal as its controlling terminal
-    (stdin, stdout; stderr too, or to a file); returns the process and the master side."""
+    (stdin, stdout; stderr too, or to a file), SIGHUP as given (``SIG_IGN``: as under
+    nohup); returns the process and the master side. ``reap`` is the fixture."""
     master, slave = pty.openpty()
 
     def become_session_leader() -> None:
@@ -114,12 +116,14 @@ def _on_a_terminal(argv: list[str], stderr_path: Path | None, cwd: Path) -> tupl
 
         os.setsid()
         fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+        signal.signal(signal.SIGHUP, sighup)
 
     proc = subprocess.Popen(
         [sys.executable, "-m", "animatronic", *argv], stdin=slave, stdout=slave,
         stderr=slave if stderr_path is None else stderr_path.open("w"),
         cwd=cwd, preexec_fn=become_session_leader, close_fds=True,
     )
+    reap(proc.pid)
     os.close(slave)
     return proc, master
 
@@ -134,11 +138,11 @@ def _wait_for(path: Path, text: str, timeout: float = 30.0) -> None:
 
 
 @pytest.mark.realtime
-def test_closing_the_terminal_ends_play_at_rest_with_the_report(tmp_path):
+def test_closing_the_terminal_ends_play_at_rest_with_the_report(tmp_path, reap):
     show = tmp_path / "long.show"
     show.write_text(OK_SHOW.replace("rate = 100", "rate = 100\nduration = 30"), encoding="utf-8")
     log, err = tmp_path / "frames.csv", tmp_path / "err.txt"
-    proc, master = _on_a_terminal(["play", str(show), "--port", "sim", "--no-audio", "--log", str(log)], err, tmp_path)
+    proc, master = _on_a_terminal(["play", str(show), "--port", "sim", "--no-audio", "--log", str(log)], err, tmp_path, reap)
     try:
         _wait_for(err, "playing ")
         time.sleep(1.0)
@@ -313,13 +317,13 @@ JAW_OPEN = OK_SHOW.replace("rate = 100", "rate = 100\nduration = 30").replace(
 
 
 @pytest.mark.realtime
-def test_closing_the_terminal_ends_the_live_editor_with_the_servos_at_rest(tmp_path):
+def test_closing_the_terminal_ends_the_live_editor_with_the_servos_at_rest(tmp_path, reap):
     from animatronic.servo.sim import VirtualBus
 
     show = tmp_path / "t.show"
     show.write_text(JAW_OPEN, encoding="utf-8")
     with VirtualBus(range(1, 10), positions={i: 2048 for i in range(1, 10)}) as vb:
-        proc, master = _on_a_terminal(["edit", str(show), "--port", vb.port, "--no-audio"], None, tmp_path)
+        proc, master = _on_a_terminal(["edit", str(show), "--port", vb.port, "--no-audio"], None, tmp_path, reap)
         try:
             assert _read_until(master, b"jaw"), "the editor never drew"
             time.sleep(1.0)
@@ -339,13 +343,15 @@ def test_closing_the_terminal_ends_the_live_editor_with_the_servos_at_rest(tmp_p
 
 
 @pytest.mark.realtime
-def test_closing_the_terminal_ends_calibration_at_rest_and_leaves_the_show(tmp_path):
+@pytest.mark.parametrize("sighup", [signal.SIG_DFL, signal.SIG_IGN], ids=["sighup", "no-sighup"])
+def test_closing_the_terminal_ends_calibration_at_rest_and_leaves_the_show(tmp_path, reap, sighup):
     from animatronic.servo.sim import VirtualBus
 
     show = tmp_path / "t.show"
     show.write_text(OK_SHOW, encoding="utf-8")
     with VirtualBus(range(1, 10), positions={i: 2048 for i in range(1, 10)}) as vb:
-        proc, master = _on_a_terminal(["servos", "calibrate", str(show), "--port", vb.port, "--string", "e"], None, tmp_path)
+        proc, master = _on_a_terminal(["servos", "calibrate", str(show), "--port", vb.port, "--string", "e"], None, tmp_path, reap,
+                                      sighup=sighup)
         try:
             assert _read_until(master, b"taut"), "the calibration screen never drew"
             time.sleep(0.5)
@@ -365,10 +371,13 @@ def test_closing_the_terminal_ends_calibration_at_rest_and_leaves_the_show(tmp_p
 
 
 @pytest.mark.realtime
-def test_closing_the_terminal_keeps_the_editors_unsaved_edits(tmp_path):
+# SIG_IGN: no SIGHUP comes (nohup; a killed tmux). A hung-up terminal reads as end of file:
+# the editor used to spin on it at 44 % CPU for good, its edits in no recovery file.
+@pytest.mark.parametrize("sighup", [signal.SIG_DFL, signal.SIG_IGN], ids=["sighup", "no-sighup"])
+def test_closing_the_terminal_keeps_the_editors_unsaved_edits(tmp_path, reap, sighup):
     show = tmp_path / "t.show"
     show.write_text(OK_SHOW, encoding="utf-8")
-    proc, master = _on_a_terminal(["edit", str(show), "--no-audio"], None, tmp_path)
+    proc, master = _on_a_terminal(["edit", str(show), "--no-audio"], None, tmp_path, reap, sighup=sighup)
     try:
         assert _read_until(master, b"jaw"), "the editor never drew"
         time.sleep(1.0)

@@ -24,6 +24,7 @@ import pytest
 from animatronic.show import load_show
 from animatronic.tui.recovery import RecoveryKeeper, read_recovery, recovery_files, recovery_path
 from animatronic.tui.screens import QuitScreen, RecoveryScreen
+from conftest import _running
 from test_tui_app import SIZE, aio, keys_of, make_app, settle, show_path, state  # noqa: F401 - fixture
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -180,11 +181,12 @@ def test_keeper_writes_newest_only_and_never_over_found_files(tmp_path: Path, si
 class Tmux:
     """An editor in a detached tmux session of its own (private server socket)."""
 
-    def __init__(self, name: str, cwd: Path, size: tuple[int, int] = (120, 34)) -> None:
+    def __init__(self, name: str, cwd: Path, reap, size: tuple[int, int] = (120, 34)) -> None:
         self.sock = f"anim-test-{name}-{os.getpid()}"
         self.name = name
         self.cwd = cwd
         self.size = size
+        self.reap = reap  # the fixture: the pane's process group is killed after the test
 
     def tmux(self, *args: str) -> str:
         return subprocess.run(["tmux", "-L", self.sock, *args], check=True, capture_output=True, text=True).stdout
@@ -192,6 +194,7 @@ class Tmux:
     def start(self, command: str) -> None:
         w, h = self.size
         self.tmux("new-session", "-d", "-s", self.name, "-x", str(w), "-y", str(h), "-c", str(self.cwd), command)
+        self.reap(self.pane_pid())
 
     def screen(self) -> str:
         return self.tmux("capture-pane", "-p", "-t", self.name)
@@ -220,11 +223,11 @@ class Tmux:
 @pytest.mark.slow
 @pytest.mark.realtime
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="needs tmux (setup.sh installs it)")
-def test_kill_minus_9_then_reopen_offers_the_edits(show_path: Path) -> None:
+def test_kill_minus_9_then_reopen_offers_the_edits(show_path: Path, reap) -> None:
     exe = Path(sys.executable).with_name("animatronic")
     cmd = f"exec {exe} edit {show_path.name} --no-audio"
     rp = recovery_path(show_path)
-    t = Tmux("crash", show_path.parent)
+    t = Tmux("crash", show_path.parent, reap)
     try:
         t.start(cmd)
         t.wait_for("pilot test")
@@ -240,7 +243,7 @@ def test_kill_minus_9_then_reopen_offers_the_edits(show_path: Path) -> None:
         saved = rp.read_bytes()
         t.kill()
 
-        t = Tmux("reopen", show_path.parent)
+        t = Tmux("reopen", show_path.parent, reap)
         t.start(cmd)
         t.wait_for("were recovered")
         time.sleep(4.0)  # the file used to vanish ≈ 3 s after a restart
@@ -254,8 +257,13 @@ def test_kill_minus_9_then_reopen_offers_the_edits(show_path: Path) -> None:
         time.sleep(1.5)
         assert rp.read_bytes() == saved
 
-        t.kill()
-        t = Tmux("restore", show_path.parent)
+        editor = t.pane_pid()
+        t.kill()  # its terminal goes with the tmux server: the editor must end (one spun for 1.5 h)
+        end = time.monotonic() + 20
+        while _running(editor) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert not _running(editor), "the editor outlived its terminal"
+        t = Tmux("restore", show_path.parent, reap)
         t.start(cmd)
         t.wait_for("were recovered")
         t.keys("r")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 
 from animatronic.errors import ShowWarning, UserError, one_line
 from animatronic.limits import (
@@ -195,6 +196,44 @@ class TerminalGone:
             except OSError:
                 pass
         os.close(null)
+
+    #: Seconds between two looks at the terminal, and from a hang-up until a full-screen
+    #: program that has not ended is ended by force.
+    PERIOD = 0.5
+    GRACE = 15.0
+
+    @contextmanager
+    def watch(self, hang_up: Callable[[], None]) -> Iterator[None]:
+        """While the block runs, a thread checks twice a second that the terminal is still
+        there. A hung-up terminal reads as end of file and stops being a tty; without a
+        SIGHUP (ignored under ``nohup``, or tmux killed) Textual's input thread spins on it
+        (44 % CPU) and the program never ends. Then ``hang_up`` is called (in a thread of
+        its own: it may wait on the program's loop), as the SIGHUP handler would; if the
+        block has not ended :attr:`GRACE` s after the terminal went (a stuck loop, even
+        after a real SIGHUP), the process exits with status 129."""
+        import os
+        import signal
+        import threading
+
+        done = threading.Event()
+
+        def look() -> None:
+            while not done.wait(self.PERIOD):
+                if not all(_isatty(fd) for fd in self.fds):
+                    break
+            if done.is_set():
+                return
+            threading.Thread(target=hang_up, name="terminal-gone", daemon=True).start()
+            if not done.wait(self.GRACE):
+                os._exit(128 + signal.SIGHUP)
+
+        watcher = threading.Thread(target=look, name="terminal-watch", daemon=True)
+        if self.fds:
+            watcher.start()
+        try:
+            yield
+        finally:
+            done.set()
 
 
 def _isatty(fd: int) -> bool:

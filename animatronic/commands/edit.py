@@ -134,11 +134,22 @@ def _run_editor(app, show, rig, bus) -> int:
             return
         loop.call_soon_threadsafe(_hang_up, app)
 
+    def terminal_gone() -> None:
+        # The terminal went and no SIGHUP came (or it did and the editor is still here).
+        if not stopped:
+            stopped.append(signal.SIGHUP)
+        gone()
+        try:
+            app.call_from_thread(_hang_up, app)
+        except Exception:  # noqa: BLE001 - the app has ended meanwhile
+            pass
+
     # SIGINT too: in the editor ctrl+c is a key, so an INT comes from outside (kill, timeout).
     old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     if bus is None:
         try:
-            app.run()
+            with gone.watch(terminal_gone):
+                app.run()
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
@@ -146,7 +157,8 @@ def _run_editor(app, show, rig, bus) -> int:
     real_close = bus.close
     bus.close = lambda **_: None  # the editor closes its transport; the servos rest first
     try:
-        app.run()
+        with gone.watch(terminal_gone):
+            app.run()
     finally:
         for s, h in old.items():
             signal.signal(s, h)

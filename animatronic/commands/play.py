@@ -10,6 +10,7 @@ from pathlib import Path
 from animatronic.commands.common import (
     add_show_argument, baud, check_span, frame_rate, lead_ms, number, port, print_warnings, show_time, udp_port,
 )
+from animatronic.fileio import HangupSafe
 
 HELP = "play a show: audio out and servo frames in sync (Dynamixel, Maestro, or the virtual bus)"
 
@@ -47,31 +48,7 @@ WATCHDOG_MS = 1000.0
 #: SIGHUP is a closed terminal or a lost SSH session, the common end on a Pi.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
-
-class HangupSafe:
-    """A text stream whose writes never raise: after the terminal is gone (EIO) or the
-    pipe closed, the rest of the report is dropped instead of ending the show early."""
-
-    def __init__(self, stream) -> None:
-        self._s = stream
-
-    def write(self, text: str) -> int:
-        try:
-            return self._s.write(text)
-        except (OSError, ValueError):
-            return len(text)
-
-    def flush(self) -> None:
-        try:
-            self._s.flush()
-        except (OSError, ValueError):
-            pass
-
-    def isatty(self) -> bool:
-        try:
-            return self._s.isatty()
-        except (OSError, ValueError):
-            return False
+__all__ = ["STOP_SIGNALS", "HangupSafe", "WATCHDOG_MS", "register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:

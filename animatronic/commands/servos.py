@@ -536,9 +536,14 @@ def _calibrate(args: argparse.Namespace) -> int:
             gone()
         app.request_abort()
 
+    def terminal_gone() -> None:  # and no SIGHUP came (nohup, a killed tmux)
+        gone()
+        app.request_abort()
+
     old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     try:
-        result = app.run()
+        with gone.watch(terminal_gone):
+            result = app.run()
     finally:
         for s, h in old.items():
             signal.signal(s, h)

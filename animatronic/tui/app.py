@@ -19,8 +19,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from textual.app import App
-from textual.notifications import SeverityLevel
 from textual.binding import Binding
+from textual.driver import Driver
+from textual.notifications import SeverityLevel
 from textual.timer import Timer
 
 from animatronic.errors import UserError
@@ -33,6 +34,7 @@ from animatronic.tui.gestures import Gesture, gesture_library
 from animatronic.tui.main_screen import MainScreen
 from animatronic.tui.recovery import RecoveryKeeper, read_recovery, recovery_files, recovery_problem
 from animatronic.tui.screens import HelpScreen, QuitScreen, RecoveryScreen
+from animatronic.tui.terminal import sturdy_driver
 from animatronic.tui.timeline import Timeline
 from animatronic.tui.transport import ClockTransport, Transport
 
@@ -76,6 +78,10 @@ class EditorApp(App[None]):
         Binding("ctrl+q,q", "quit", "Quit", tooltip="Quit (asks about unsaved changes)"),
         Binding("question_mark,f1", "help", "Help", key_display="?", tooltip="Help: every key"),
     ]
+
+    def get_driver_class(self) -> type[Driver]:
+        # Survives the terminal hanging up (animatronic.tui.terminal).
+        return sturdy_driver(super().get_driver_class())
 
     def __init__(
         self,

@@ -27,6 +27,7 @@ from typing import Any, Literal
 from rich.text import Text
 from textual.app import App, ComposeResult
 from textual.binding import Binding
+from textual.driver import Driver
 from textual.message import Message
 from textual.notifications import SeverityLevel
 from textual.widgets import Footer, Header, Input, Static
@@ -38,6 +39,7 @@ from animatronic.servo.bus import BusError, PortGone
 from animatronic.servo.monitor import ServoStatus
 from animatronic.show.model import Channel
 from animatronic.tui.calibrate_view import Status, StringOutcome, SummaryScreen, gauge, load_bar, steps_text
+from animatronic.tui.terminal import sturdy_driver
 
 __all__ = ["CalibrateApp", "CalibrationResult", "StringOutcome"]
 
@@ -114,6 +116,10 @@ class CalibrateApp(App[CalibrationResult]):
         _b("escape", "leave", "leave as it was", key_display="esc"),
         _b("ctrl+c,ctrl+q", "abort", "abort", priority=True, key_display="^c"),
     ]
+
+    def get_driver_class(self) -> type[Driver]:
+        # Survives the terminal hanging up (animatronic.tui.terminal).
+        return sturdy_driver(super().get_driver_class())
 
     def __init__(
         self, rig: Rig, bus: Any, strings: Sequence[str], channels: dict[str, Channel], *, show_name: str = "the show",
