@@ -24,6 +24,7 @@ from animatronic.errors import UserError
 __all__ = [
     "atomic_write", "atomic_write_bytes", "atomic_write_text", "check_output_path", "check_output_folder",
     "check_input_file", "read_user_text", "file_sha256", "all_or_nothing", "finish_temporary", "HangupSafe",
+    "temporary_beside", "remove_stale_temporaries", "give_default_mode",
 ]
 
 #: Renames waiting for the end of :func:`all_or_nothing`: ``(open file or None, tmp, target)``.
@@ -319,10 +320,7 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb", *, staged: bool
             # Keep the user's permissions on the file we replace.
             os.chmod(tmp, target.stat().st_mode & 0o7777)
         else:
-            # mkstemp makes 0600; a new file gets what open() would give it.
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
+            give_default_mode(tmp)
         if stage is not None:
             stage.append((fh, Path(tmp), target))  # renamed (and closed) at the end of the block
             kept = True
@@ -375,6 +373,43 @@ def _tmp_prefix(target: Path, name_max: int = 255) -> str:
     return f".{os.fsdecode(keep)}~{hashlib.sha256(raw).hexdigest()[:8]}."
 
 
+def give_default_mode(path: str | os.PathLike[str]) -> None:
+    """mkstemp makes 0600; a new file gets what open() would give it (0666 less the umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
+@contextmanager
+def temporary_beside(target: Path) -> Iterator[Path]:
+    """A new, empty, locked temporary file beside ``target`` for a writer that opens files
+    by name (OpenCV): ``.NAME.XXXXXXXX.tmp.SUFFIX``, so that its suffix still says the
+    format. Locked while the block runs, like :func:`atomic_write`'s, and the leftovers of
+    a killed run are removed first (:func:`remove_stale_temporaries`). The caller renames
+    or removes it.
+
+    Raises
+    ------
+    UserError
+        The file cannot be created (a full disk, a read-only folder).
+    """
+    folder = target.parent if str(target.parent) else Path(".")
+    remove_stale_temporaries(target)
+    end = ".tmp" + target.suffix
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(target, 255 - len(os.fsencode(target.suffix))), suffix=end, dir=folder)
+    except OSError as exc:
+        raise UserError(f"cannot write: {_os_reason(exc)}", file=target) from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            pass  # a file system without locks
+        yield Path(tmp)
+    finally:
+        os.close(fd)
+
+
 def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:
     """Remove the ``.NAME.XXXXXXXX.tmp`` siblings of ``path`` that a killed save left.
 
@@ -388,9 +423,14 @@ def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:
         names = os.listdir(folder)
     except OSError:
         return removed
-    prefix = _tmp_prefix(target)
+    # A save's ``.NAME.XXXXXXXX.tmp``; a video's ``.NAME.XXXXXXXX.tmp.mp4`` (OpenCV picks the
+    # container by the suffix; see :func:`temporary_beside`).
+    kinds = [(_tmp_prefix(target), ".tmp")]
+    if target.suffix:
+        kinds.append((_tmp_prefix(target, 255 - len(os.fsencode(target.suffix))), ".tmp" + target.suffix))
     for name in names:
-        if not (name.startswith(prefix) and name.endswith(".tmp") and len(name) == len(prefix) + 8 + 4):
+        if not any(name.startswith(prefix) and name.endswith(end) and len(name) == len(prefix) + 8 + len(end)
+                   for prefix, end in kinds):
             continue
         p = folder / name
         try:

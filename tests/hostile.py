@@ -276,18 +276,67 @@ def write_fixtures(folder: Path) -> dict[str, Path]:
 
 
 def _small_disk(path: Path, size: str) -> bool:
-    """Mount a fresh tmpfs of ``size`` at ``path`` (unmounted at exit); False if we cannot."""
+    """Mount a fresh tmpfs of ``size`` at ``path`` (unmounted at exit); False if we cannot.
+    The disks of earlier runs that were killed (no exit handler ran) are unmounted first."""
     import atexit
 
     path.mkdir(exist_ok=True)
     if os.geteuid() != 0 or sys.platform != "linux":
         return False
+    unmount_stale_disks()
     if os.path.ismount(path):
         subprocess.run(["umount", "-l", str(path)], capture_output=True)
     if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True).returncode:
         return False
+    (path.parent / f".{path.name}.owner").write_text(_me(), encoding="ascii")
     atexit.register(subprocess.run, ["umount", "-l", str(path)], capture_output=True)
     return True
+
+
+#: A corpus disk of a run that left no owner file (before they were written) is stale
+#: after this long without a write: the corpus is done with its disks in minutes.
+_STALE_S = 3600
+
+
+def _me(pid: int | None = None) -> str:
+    """``pid start-time``: names a process for good (a pid alone is reused)."""
+    pid = os.getpid() if pid is None else pid
+    with open(f"/proc/{pid}/stat", "rb") as fh:
+        return f"{pid} {fh.read().rsplit(b')', 1)[1].split()[19].decode()}"
+
+
+def unmount_stale_disks() -> list[str]:
+    """Unmount the full and read-only disks (``.../hostile*/full``, ``/ro``) of corpus runs
+    that were killed: those whose owner file names a process that is gone, or, without
+    one, mounted more than :data:`_STALE_S` ago. Another run's live disks are left alone.
+    Returns the mount points unmounted."""
+    import time
+
+    try:
+        with open("/proc/mounts", encoding="utf-8") as fh:
+            mounts = [line.split()[1] for line in fh if line.split()[0] == "tmpfs"]
+    except OSError:
+        return []
+    gone = []
+    for where in mounts:
+        point = Path(where.replace("\\040", " "))
+        if point.name not in ("full", "ro") or not point.parent.name.startswith("hostile"):
+            continue
+        owner = point.parent / f".{point.name}.owner"
+        try:
+            pid, started = owner.read_text(encoding="ascii").split()
+            try:
+                stale = _me(int(pid)) != f"{pid} {started}"
+            except OSError:
+                stale = True  # no such process
+        except (OSError, ValueError):
+            try:
+                stale = time.time() - point.stat().st_mtime > _STALE_S
+            except OSError:
+                stale = True
+        if stale and not subprocess.run(["umount", "-l", str(point)], capture_output=True).returncode:
+            gone.append(str(point))
+    return gone
 
 
 def _fill(folder: Path) -> None:
@@ -767,8 +816,9 @@ def _signals(folder: Path, fx: dict[str, Path], out: Path) -> Iterator[Case]:
                        wait_for=None, subprocess_only=True, timeout=120)
     for name, argv in (("servos-monitor", ["servos", "monitor", "--port", "sim"]), ("servos-sim", ["servos", "sim"])):
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-            code = 130 if sig == signal.SIGINT else 128 + sig
-            yield Case(f"signal/{name}-{sig.name}", argv, expect={code, 0}, signal=(2.5, int(sig)), wait_for=None,
+            # Ctrl-C is how these end (0; 130 if it lands before they are up); TERM/HUP stop them.
+            expect = {0, 130} if sig == signal.SIGINT else {128 + sig}
+            yield Case(f"signal/{name}-{sig.name}", argv, expect=expect, signal=(2.5, int(sig)), wait_for=None,
                        subprocess_only=True, timeout=30)
 
 
@@ -1084,7 +1134,7 @@ def judge(case: Case, status: int | None, stderr: str) -> list[str]:
         failures.append("exit")
     if status != 0:
         for o in case.outputs:
-            if o.exists() or (o.parent.exists() and any(o.parent.glob(f".{o.name}.*.tmp"))):
+            if o.exists() or (o.parent.exists() and any(o.parent.glob(f".{o.name}.*.tmp*"))):
                 failures.append("partial")
                 break
     if case.rest:
@@ -1109,7 +1159,7 @@ def _remove(p: Path) -> None:
     elif p.exists() or p.is_symlink():
         p.unlink()
     if p.parent.exists():
-        for tmp in p.parent.glob(f".{p.name}.*.tmp"):
+        for tmp in p.parent.glob(f".{p.name}.*.tmp*"):
             tmp.unlink()
 
 

@@ -134,6 +134,26 @@ def test_stereo_is_mixed_to_mono(speech_a, tmp_path):
     assert corr(jaw_of(f), speech_a) >= 0.7
 
 
+@pytest.mark.parametrize("channels", [2, 3])
+def test_a_channel_inverted_does_not_mix_to_silence(speech_a, tmp_path, channels):
+    """One channel inverted (a microphone wired the other way round) cancels the mean: the
+    analysis found no speech and the jaw stayed shut. The difference of the channels (or the
+    loudest one) is analysed instead, with a warning that says so."""
+    y = speech_a.samples.astype(np.float32) / 32768.0
+    cols = [y, -y] if channels == 2 else [0.3 * y, 0.3 * y, -0.6 * y]
+    p = tmp_path / "inv.wav"
+    sf.write(p, np.column_stack(cols), speech_a.samplerate)
+    f = features_from_file(p)
+    assert corr(jaw_of(f), speech_a) >= 0.7
+    expected = "the difference of the two channels" if channels == 2 else "channel 3, the loudest,"
+    assert any(w.startswith("the audio's channels cancel out when mixed to mono") and expected in w for w in f.warnings), f.warnings
+    assert np.abs(read_audio(p)).max() > 0.1  # every reader mixes it the same way
+    # An ordinary stereo file is still mixed to the mean, without a word.
+    sf.write(p, np.column_stack([y, 0.5 * y]), speech_a.samplerate)
+    assert not any("cancel" in w for w in features_from_file(p).warnings)
+    assert np.allclose(read_audio(p), 0.75 * read_audio(write_speech(tmp_path / "m.wav", speech_a)), atol=1e-4)
+
+
 def test_clipped_speech_warns_and_still_follows(speech_a, tmp_path):
     p = write_speech(tmp_path / "s.wav", speech_a, gain=12.0)
     f = features_from_file(p)

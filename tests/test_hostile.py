@@ -280,6 +280,55 @@ def test_a_killed_save_leaves_a_temporary_file_that_the_next_save_removes(tmp_pa
     assert not list(tmp_path.glob(".x.show.*.tmp"))
 
 
+def test_a_killed_videos_temporary_file_is_removed_by_the_next_video(tmp_path):
+    """A video is written by OpenCV to ``.NAME.XXXXXXXX.tmp.mp4`` (the suffix picks the
+    container); a killed `simulate` left it for good, unlike a show's ``.tmp``."""
+    import numpy as np
+
+    from animatronic.analysis.video import video_writer
+
+    target = tmp_path / "v.avi"
+    code = ("import os, numpy as np\nfrom animatronic.analysis.video import video_writer\n"
+            f"with video_writer({str(target)!r}, fps=10, size=(64, 48)) as w:\n"
+            "    w.write(np.zeros((48, 64, 3), np.uint8))\n    os._exit(9)\n")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 9
+    stale = list(tmp_path.glob(".v.avi.*.tmp.avi"))
+    assert len(stale) == 1 and not target.exists()
+    with video_writer(target, fps=10, size=(64, 48)) as w:
+        assert not stale[0].exists()  # gone before the new one is written
+        w.write(np.zeros((48, 64, 3), np.uint8))
+    assert target.stat().st_size > 0 and [p.name for p in tmp_path.iterdir()] == ["v.avi"]
+    assert target.stat().st_mode & 0o777 == 0o666 & ~_umask()  # not mkstemp's 0600
+
+
+@pytest.mark.skipif(os.geteuid() != 0 or sys.platform != "linux", reason="mounts a tmpfs: root only")
+def test_the_disks_of_a_killed_corpus_run_are_unmounted_by_the_next(tmp_path):
+    from hostile import _me, unmount_stale_disks
+
+    dead = subprocess.run([sys.executable, "-c", "import os, sys; sys.path.insert(0, 'tests'); "
+                           "from hostile import _me; print(_me())"], capture_output=True, text=True, cwd=ROOT)
+    owners = {"killed": dead.stdout.strip(), "running": _me()}
+    points = {}
+    for run, owner in owners.items():
+        point = tmp_path / run / "hostile0" / "full"
+        point.mkdir(parents=True)
+        assert subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(point)]).returncode == 0
+        (point.parent / ".full.owner").write_text(owner, encoding="ascii")
+        points[run] = point
+    try:
+        assert str(points["killed"]) in unmount_stale_disks()
+        assert not os.path.ismount(points["killed"]) and os.path.ismount(points["running"])
+    finally:
+        for point in points.values():
+            subprocess.run(["umount", "-l", str(point)], capture_output=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def test_a_save_in_progress_elsewhere_is_left_alone(tmp_path):
     """The temporary file of a save that is still running is locked: not a leftover."""
     from animatronic.fileio import atomic_write, remove_stale_temporaries

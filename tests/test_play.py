@@ -243,4 +243,19 @@ def test_servos_sim_serves_a_bus_until_interrupted():
         _, err = proc.communicate(timeout=10)
     finally:
         proc.kill()
-    assert proc.returncode == 0 and "Traceback" not in err
+    assert proc.returncode == 0 and "Traceback" not in err  # Ctrl-C: how it is meant to end
+
+
+@pytest.mark.realtime
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_servos_sim_stopped_by_a_signal_says_so(sig):
+    proc = subprocess.Popen([sys.executable, "-m", "animatronic", "servos", "sim", "--ids", "1", "--once"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().startswith("virtual Dynamixel bus on /dev/pts/")
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=10)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + sig, err  # was 0 on SIGTERM, as if it had ended normally
+    assert err.strip() == f"animatronic: stopped by {sig.name}"

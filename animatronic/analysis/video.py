@@ -11,7 +11,6 @@ import os
 import queue
 import shutil
 import subprocess
-import tempfile
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -22,7 +21,7 @@ import cv2
 import numpy as np
 
 from animatronic.errors import UserError
-from animatronic.fileio import finish_temporary, through_links
+from animatronic.fileio import finish_temporary, give_default_mode, temporary_beside, through_links
 
 __all__ = [
     "VideoInfo",
@@ -407,24 +406,20 @@ def temp_beside(path: str | os.PathLike[str], *, staged: bool = True) -> Iterato
     On an exception the temporary file is removed and ``path`` is left as it was.
     """
     target = through_links(Path(path))
-    folder = target.parent if str(target.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp" + target.suffix, dir=folder)
-    except OSError as exc:
-        raise UserError(f"cannot write: {exc.strerror or exc}", file=target) from None
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        if target.exists():
-            os.chmod(tmp_path, target.stat().st_mode & 0o7777)
-        if staged:
-            finish_temporary(tmp_path, target)  # now, or with the command's other outputs
-        else:
-            os.replace(tmp_path, target)
-    except BaseException:
-        tmp_path.unlink(missing_ok=True)
-        raise
+    with temporary_beside(target) as tmp_path:  # a killed run's leftover goes first
+        try:
+            yield tmp_path
+            if target.exists():
+                os.chmod(tmp_path, target.stat().st_mode & 0o7777)
+            else:
+                give_default_mode(tmp_path)
+            if staged:
+                finish_temporary(tmp_path, target)  # now, or with the command's other outputs
+            else:
+                os.replace(tmp_path, target)
+        except BaseException:
+            tmp_path.unlink(missing_ok=True)
+            raise
 
 
 @contextmanager

@@ -63,7 +63,7 @@ __all__ = [
 #: Feature frames per second.
 FEATURE_RATE = 100
 #: Bumped whenever the analysis changes, so cached features are recomputed.
-FEATURE_VERSION = 5
+FEATURE_VERSION = 6  # 6: channels that cancel in the mean (one inverted) are not mixed to silence
 
 _HOP = ANALYSIS_SR // FEATURE_RATE  # 160 samples
 _WIN = 640  # 40 ms: long enough for the autocorrelation of 60 Hz voices
@@ -579,7 +579,9 @@ def features_from_array(y: np.ndarray, sr: int) -> Features:
     y = np.asarray(y)
     x = y.astype(np.float32) / np.float32(np.iinfo(y.dtype).max) if y.dtype.kind in "iu" else y.astype(np.float32)
     if x.ndim == 2:
-        x = x.mean(axis=1)
+        from animatronic.audio.load import Downmix
+
+        x = Downmix().mix(x)
     duration = len(x) / sr
     if sr != ANALYSIS_SR:
         x = soxr.resample(x, sr, ANALYSIS_SR, quality="HQ").astype(np.float32)
@@ -590,14 +592,13 @@ def features_from_array(y: np.ndarray, sr: int) -> Features:
 def features_from_file(path: str | os.PathLike[str], *, progress: Progress | None = None) -> Features:
     """Features of an audio file, streamed in blocks (bounded memory). No cache: see
     :func:`animatronic.audio.cache.cached_features`."""
-    from animatronic.audio.load import check_audio
-
-    from animatronic.audio.load import NonFinite
+    from animatronic.audio.load import Downmix, NonFinite, check_audio
 
     info = check_audio(path)
-    repairs = NonFinite()
-    raw, total, clipped = _raw_features(stream_audio(path, progress=progress, repairs=repairs))
+    repairs, downmix = NonFinite(), Downmix()
+    raw, total, clipped = _raw_features(stream_audio(path, progress=progress, repairs=repairs, downmix=downmix))
     f = derive(raw, duration=info.duration, clipped=clipped, samplerate=info.samplerate)
-    if (w := repairs.warning()) is not None:
-        f.warnings.insert(0, w)
+    for w in (downmix.warning(), repairs.warning()):
+        if w is not None:
+            f.warnings.insert(0, w)
     return f

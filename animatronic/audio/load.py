@@ -17,7 +17,7 @@ import numpy as np
 from animatronic.audio.info import AudioInfo, audio_info
 from animatronic.errors import UserError
 
-__all__ = ["ANALYSIS_SR", "MIN_SR", "MAX_SR", "NonFinite", "check_audio", "stream_audio", "read_audio", "audio_hash"]
+__all__ = ["ANALYSIS_SR", "MIN_SR", "MAX_SR", "NonFinite", "Downmix", "check_audio", "stream_audio", "read_audio", "audio_hash"]
 
 #: Sample rate of every analysis (Hz).
 ANALYSIS_SR = 16_000
@@ -67,6 +67,62 @@ class NonFinite:
                 f"the first at {at} (sample {self.first}); they were replaced by silence")
 
 
+@dataclass
+class Downmix:
+    """Channels mixed to mono: their mean, unless they cancel out in it (one channel
+    inverted: a microphone wired the other way round, a polarity flip in the editor; the
+    mean is then near silence and the analysis finds no speech). Then a stereo file's
+    difference of the two channels is used, and of more channels the loudest one.
+
+    Decided once, at the first block with sound in it, so that the whole file is mixed
+    the same way.
+
+    Attributes
+    ----------
+    fallback : str or None
+        ``"difference"`` or ``"channel N"`` (1-based) when the mean was not used.
+    cancel_db : float
+        How far below its channels the mean was, in dB (when not used).
+    """
+
+    #: The mean this far (or more) below the channels' level counts as cancelled.
+    CANCELLED_DB = 20.0
+    #: Below this level (RMS, full scale 1) a block is silence and decides nothing.
+    FLOOR = 1e-4
+
+    fallback: str | None = None
+    cancel_db: float = 0.0
+    _decided: bool = False
+    _channel: int = 0
+
+    def mix(self, x: np.ndarray) -> np.ndarray:
+        """Block ``x`` (shape (m, channels), float32) as mono, shape (m,)."""
+        if x.shape[1] == 1:
+            return x[:, 0]
+        mean = x.mean(axis=1, dtype=np.float32)
+        if not self._decided:
+            levels = np.sqrt(np.mean(np.square(x, dtype=np.float64), axis=0))
+            if levels.max() > self.FLOOR:
+                self._decided = True
+                ratio = float(np.sqrt(np.mean(np.square(mean, dtype=np.float64)))) / float(levels.mean())
+                if ratio < 10 ** (-self.CANCELLED_DB / 20):
+                    self.cancel_db = -20 * np.log10(max(ratio, 1e-10))
+                    self._channel = int(np.argmax(levels))
+                    self.fallback = "difference" if x.shape[1] == 2 else f"channel {self._channel + 1}"
+        if self.fallback is None:
+            return mean
+        if x.shape[1] == 2:
+            return ((x[:, 0] - x[:, 1]) * np.float32(0.5)).astype(np.float32)
+        return np.ascontiguousarray(x[:, self._channel])
+
+    def warning(self) -> str | None:
+        if self.fallback is None:
+            return None
+        what = "the difference of the two channels" if self.fallback == "difference" else f"{self.fallback}, the loudest,"
+        return (f"the audio's channels cancel out when mixed to mono (the mix is {self.cancel_db:.0f} dB below them: "
+                f"one channel is inverted?); {what} is analysed instead")
+
+
 def check_audio(path: str | os.PathLike[str]) -> AudioInfo:
     """Open an audio file's header and check that it can be analysed.
 
@@ -112,10 +168,11 @@ def stream_audio(
     block_s: float = 20.0,
     progress: Progress | None = None,
     repairs: NonFinite | None = None,
+    downmix: Downmix | None = None,
 ) -> Iterator[np.ndarray]:
     """Yield the file as mono float32 blocks at ``sr``.
 
-    Channels are averaged; the resampler (soxr) runs as a stream, so block edges are
+    Channels are averaged (see :class:`Downmix`: ``downmix`` says how); the resampler (soxr) runs as a stream, so block edges are
     seamless. Blocks are about ``block_s`` seconds long (the last is shorter). NaN and
     infinite samples (a float file can hold them) are replaced by silence and counted in
     ``repairs``; a file with no finite sample at all is refused.
@@ -140,6 +197,7 @@ def stream_audio(
     done = 0
     fixed = repairs if repairs is not None else NonFinite()
     fixed.samplerate = info.samplerate
+    mixer = downmix if downmix is not None else Downmix()
     try:
         with sf.SoundFile(str(info.path)) as fh:
             while True:
@@ -147,7 +205,7 @@ def stream_audio(
                 last = len(x) < native
                 if last and fixed.count and fixed.count >= done + len(x):
                     raise UserError("every sample of the audio file is NaN or infinite", file=info.path)
-                mono = x.mean(axis=1, dtype=np.float32) if x.shape[1] > 1 else x[:, 0]
+                mono = mixer.mix(x)
                 done += len(x)
                 out = mono if rs is None else rs.resample_chunk(mono, last=last)
                 if len(out):

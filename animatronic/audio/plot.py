@@ -92,7 +92,9 @@ def plot_tracks(
 
             sr = sf.info(str(audio)).samplerate
             seg, _ = sf.read(str(audio), start=int(a * sr), stop=int(b * sr), dtype="float32", always_2d=True)
-            seg = seg.mean(axis=1)
+            from animatronic.audio.load import Downmix
+
+            seg = Downmix().mix(seg)
             ax.plot(a + np.arange(len(seg)) / sr, seg, lw=0.3, color="#444")
         else:
             ax.fill_between(wt[sel], lo[sel], hi[sel], color="#444", lw=0)

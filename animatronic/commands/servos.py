@@ -269,8 +269,9 @@ def _sim(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UserError(f"--baud: {exc}") from None
     stop = threading.Event()
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
+    # Ctrl-C is how it is meant to end (exit 0, as `servos monitor`); SIGTERM and SIGHUP
+    # stop it like every other command (the CLI's handler: 143 / 129 and one line).
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
     console = Console(highlight=False)
     if args.protocol == 1 and model.protocol == 2:
         protocols = {i: 1 for i in ids}

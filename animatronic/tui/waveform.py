@@ -100,9 +100,12 @@ def read_envelope(path: str | os.PathLike[str], *, block_seconds: float = 10.0) 
     block = max(BIN, int(block_seconds * sr) // BIN * BIN)
     los: list[np.ndarray] = []
     his: list[np.ndarray] = []
+    from animatronic.audio.load import Downmix
+
+    downmix = Downmix()  # as the analysis mixes: an inverted channel does not flatten it
     try:
         for chunk in sf.blocks(str(p), blocksize=block, dtype="float32", always_2d=True):
-            mono = chunk.mean(axis=1) if chunk.shape[1] > 1 else chunk[:, 0]
+            mono = downmix.mix(chunk)
             pad = (-len(mono)) % BIN
             if pad:
                 mono = np.concatenate([mono, np.full(pad, mono[-1], np.float32)])
