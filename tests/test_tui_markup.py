@@ -9,6 +9,7 @@ test reads what the screen really draws.
 from __future__ import annotations
 
 import textwrap
+import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -70,6 +71,19 @@ def screen_text(app) -> str:
     return "\n".join(strip.text for strip in app.screen._compositor.render_strips())
 
 
+async def drawn(pilot, want, timeout: float = 15.0) -> str:
+    """The screen's text once ``want(text)`` holds (or ``want`` is in it): waits for the
+    drawing, not for a fixed time (0.2 s pauses missed toasts at load 17)."""
+    test = want if callable(want) else (lambda text: want in text)
+    deadline = time.monotonic() + timeout
+    text = screen_text(pilot.app)
+    while not test(text):
+        assert time.monotonic() < deadline, f"not drawn in {timeout} s: {want!r}\n{text}"
+        await pilot.pause(0.05)
+        text = screen_text(pilot.app)
+    return text
+
+
 @asynccontextmanager
 async def editor(path: Path, **run) -> AsyncIterator[tuple]:
     """The editor on ``path`` (no audio), running and settled: ``(app, pilot)``."""
@@ -105,22 +119,18 @@ async def test_titles_names_and_warnings_are_drawn_as_written(markup_show: Path)
         assert "[bold]T[/] [/]" in text  # the header
         assert "Track: [/]" in text  # the inspector
         await pilot.press("down")
-        await pilot.pause()
-        assert "Track: [bold red]x" in screen_text(app)
+        await drawn(pilot, "Track: [bold red]x")
         await pilot.press("w")  # the warnings list: a key of '[/]' past the end
-        await pilot.pause(0.3)
-        assert "[/]" in "\n".join(ln for ln in screen_text(app).splitlines() if "past" in ln or "end" in ln)
+        await drawn(pilot, lambda text: "[/]" in "\n".join(ln for ln in text.splitlines() if "past" in ln or "end" in ln))
 
 
 @aio
 async def test_toasts_with_names_are_drawn_as_written(markup_show: Path) -> None:
     async with editor(markup_show, notifications=True) as (app, pilot):
         await pilot.press("full_stop", "ctrl+c")  # copied … from '[/]'
-        await pilot.pause(0.2)
+        await drawn(pilot, "from '[/]'")
         await pilot.press("X")  # removed track '[/]'
-        await pilot.pause(0.2)
-        text = screen_text(app)
-        assert "from '[/]'" in text and "removed track '[/]'" in text
+        await drawn(pilot, "removed track '[/]'")
         assert app.is_running
 
 
@@ -157,8 +167,7 @@ async def test_the_command_palette_lists_a_gesture_named_like_markup(markup_show
         await pilot.press("ctrl+p")
         await pilot.pause(0.3)
         await pilot.press(*"gesture")
-        await pilot.pause(0.5)
-        assert "Insert gesture: [/]" in screen_text(app)
+        await drawn(pilot, "Insert gesture: [/]")
         assert app.is_running
 
 
