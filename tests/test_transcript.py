@@ -89,7 +89,73 @@ def test_transcript_mouth_on_real_and_espeak_speech(tmp_path):
     f = features_from_array(s.samples, s.samplerate)
     cls = mouth_classes(f, "transcript", audio=audio, transcript=tx)
     c = ms.score(run_generator("jaw", f, {"phonemes": "transcript"}, classes=cls), ms.espeak_segments(s))
-    assert c.best()[0] >= 0.7 and c.closure_rate >= 0.85
+    # Measured 0.86, lag 0 (0.72 before the aligner heard a noise floor under espeak-ng's
+    # digital silence: no word could be placed, the mouth was the features').
+    r, lag = c.best()
+    assert r >= 0.8 and abs(lag) <= 1 and c.closure_rate >= 0.9, (r, lag, c.closure_rate)
+
+
+# Single-word prompts (the spy-* lines of core-sounds-en.txt say just the name) between
+# sentences, with long silences: sparse speech, where a chunked alignment loses its place.
+LONG = [
+    ("conf-getpin", None, 1.0), ("spy-agent", "agent", 4.0), ("privacy-prompt", None, 0.5), ("spy-console", "console", 3.0),
+    ("spy-jingle", "jingle", 5.0), ("dir-nomatch", None, 0.4), ("followme/options", None, 6.0), ("spy-zap", "zap", 2.5),
+    ("conf-lockednow", None, 0.6), ("spy-local", "local", 3.5), ("agent-pass", None, 0.5), ("confbridge-pin-bad", None, 1.0),
+]
+
+
+def long_file(tmp_path, replace: dict[str, str] | None = None):
+    """The LONG prompts joined at 16 kHz with their silences after them (≈ 50 s); their
+    transcript (``replace``: other words for some prompts); each prompt's (start, end) s."""
+    import soundfile as sf
+
+    tx = st.transcripts(full=False)
+    parts, text, spans = [], [], []
+    t = 0.0
+    for name, said, gap in LONG:
+        y, sr = sf.read(str(st.ASTERISK_DIR / f"{name}.wav"), dtype="float32")
+        y = st.to_16k(y, sr)
+        spans.append((t, t + len(y) / 16000))
+        parts += [y, np.zeros(int(gap * 16000), np.float32)]
+        t = spans[-1][1] + gap
+        text.append((replace or {}).get(name) or said or tx[name])
+    audio = tmp_path / "long.wav"
+    sf.write(str(audio), np.concatenate(parts), 16000, subtype="PCM_16")
+    return audio, "\n".join(text), spans
+
+
+def test_a_long_file_with_sparse_speech_is_aligned_chunk_by_chunk(tmp_path):
+    audio, text, spans = long_file(tmp_path)
+    from animatronic.audio import align
+
+    assert len(align._pauses(align._with_floor(align._pcm(audio, None)[0]))[1]) - 1 >= 4  # chunks
+    al = align_transcript(audio, text)
+    assert not al.failed and [w.word for w in al.words] == transcript_words(text)
+    assert sum(w.aligned for w in al.words) >= len(al.words) - 1  # measured: all 71
+    k = 0
+    for (a, b), line in zip(spans, text.splitlines()):
+        ws = al.words[k : k + len(transcript_words(line))]
+        k += len(ws)
+        # Every word inside its own prompt (measured: within 0.1 s of its edges).
+        assert a - 0.15 <= ws[0].start and ws[-1].end <= b + 0.15, (line, a, b, ws[0].start, ws[-1].end)
+
+
+def test_a_line_the_audio_does_not_say_is_reported_and_the_rest_stays_in_place(tmp_path):
+    wrong = "The tiger sleeps under the canvas while the sea is flat and grey."
+    audio, text, spans = long_file(tmp_path, {"dir-nomatch": wrong})
+    al = align_transcript(audio, text)
+    k = 0
+    for (a, b), (name, _, _), line in zip(spans, LONG, text.splitlines()):
+        ws = al.words[k : k + len(transcript_words(line))]
+        k += len(ws)
+        if name == "dir-nomatch":
+            # Its content words not aligned (measured: 5 of 13; short ones like "the" and
+            # "is" find a place in any speech), reported at about the right time.
+            assert sum(not w.aligned for w in ws) >= 4 and not any(w.aligned for w in ws if w.word in ("tiger", "canvas", "grey"))
+            spans_bad = al.unaligned_spans()
+            assert any(s0 < b + 1.0 and s1 > a - 1.0 for s0, s1, _ in spans_bad), spans_bad
+        elif a > spans[6][0]:  # from the prompt after the next one on: back in place
+            assert a - 0.15 <= ws[0].start and ws[-1].end <= b + 0.15, (line, a, b, ws[0].start, ws[-1].end)
 
 
 def test_new_and_regen_with_a_transcript(tmp_path, capsys):
@@ -143,3 +209,15 @@ def test_mouth_band_shows_the_aligned_words(tmp_path):
     band = mouth_band(show)
     assert [w for _, w in band.words] == transcript_words(GETPIN_TEXT)
     assert band.words[0][0] < 0.1 and all(a < b for (a, _), (b, _) in zip(band.words, band.words[1:]))
+
+
+def test_a_chunk_without_alignment_is_named_with_its_times(tmp_path):
+    from animatronic.audio.align import AlignedWord, Alignment, transcript_classes
+    from animatronic.commands.new import transcript_notes
+
+    al = Alignment(words=[AlignedWord("hello", 0.1, 0.5)], starts=np.array([0.1, 0.3]), ends=np.array([0.3, 0.5]), phones=["HH", "AA"], failed=[(1.0, 7.5)])
+    notes = transcript_notes(al, tmp_path / "t.txt")
+    assert len(notes) == 1 and "1.00–7.50 s" in notes[0] and "features" in notes[0]
+    fallback = np.full(1000, 4, np.int8)
+    cls = transcript_classes(al, fallback, rate=100.0)
+    assert np.all(cls[100:750] == 4) and (cls[20], cls[40], cls[80]) == (2, 5, 0)  # the features there; hh, aa and rest before

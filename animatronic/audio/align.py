@@ -61,6 +61,7 @@ class Alignment:
     ends: np.ndarray
     phones: list[str]
     guessed: list[str] = field(default_factory=list)
+    failed: list[tuple[float, float]] = field(default_factory=list)
 
     def unaligned_spans(self) -> list[tuple[float, float, str]]:
         """Runs of consecutive unaligned words: ``(start s, end s, "the words")``."""
@@ -205,33 +206,232 @@ def _pcm(path: str | os.PathLike[str], progress) -> tuple[bytes, float]:
     return pcm.tobytes(), len(pcm) / ANALYSIS_SR
 
 
-def _run(dec, pcm: bytes, text: str) -> list | None:
-    """Two passes: words (forced alignment), then their phones; None if the words do not fit.
-    Returns ``[(word, start frame, frames, score, [(phone, start frame, frames)])]``."""
-    dec.set_align_text(text)
+#: The noise floor the aligner hears, under the speech level (dB). Synthetic speech and
+#: edited recordings have digital silence (exact zeros: a fifth of espeak-ng's samples), on
+#: which pocketsphinx's log-spectral features degenerate: its silence model then explains
+#: whole sentences better than the words do, and the alignment stops short or fails
+#: (3 of 6 espeak-ng clips found no path at all). Any real room has a floor; this adds one.
+_FLOOR_DB = 55.0
+
+
+def _with_floor(pcm: bytes) -> bytes:
+    """The audio with a deterministic noise floor _FLOOR_DB under its speech level (the
+    95th percentile of its 10 ms RMS), at least 1 LSB."""
+    x = np.frombuffer(pcm, np.int16)
+    n = len(x) // 160
+    if n == 0:
+        return pcm
+    rms = np.sqrt(np.mean(x[: n * 160].astype(np.float32).reshape(n, 160) ** 2, axis=1))
+    sigma = max(1.0, float(np.percentile(rms, 95)) * 10.0 ** (-_FLOOR_DB / 20.0))
+    noise = np.random.default_rng(0).standard_normal(len(x)).astype(np.float32) * sigma
+    return np.clip(x + noise, -32768, 32767).astype(np.int16).tobytes()
+
+
+#: The audio is aligned in chunks cut in the middle of pauses of at least _CUT_PAUSE frames,
+#: about every _CHUNK_S seconds (a chunk with no such pause runs on to the next one). On
+#: bench/voices.py's 7.4-minute file 6 s chunks put all but 2 of 138 prompts in place
+#: (10 s: 41 fell behind after a prompt whose transcript does not match) and cost less.
+_CHUNK_S = 6.0
+_CUT_PAUSE = 30  # 10 ms frames: 300 ms
+#: A chunk's grammar holds the next _WINDOW × (the words its speech predicts) + 8 words
+#: (twice as many again when it uses them all).
+_WINDOW = 2.0
+#: Grammar weights (pocketsphinx raises them to its language weight, 6.5): silence between
+#: words, a chunk ending after a word other than its window's last, a transcript word
+#: skipped at the start of a chunk (re-synchronising after words the audio lacks).
+_SIL_PROB = 0.005
+_EXIT_PROB = 0.1
+_SKIP_PROB = 0.05
+_GARBAGE_PROB = 0.001
+_GARBAGE = "[SPEECH]"
+#: At most this many transcript words a chunk's grammar may skip at its start.
+_MAX_SKIP = 40
+_SKIP_WORD = "++skip{}++"
+#: A chunk holds at least this share of the words its speech predicts at the file's rate
+#: (less 2): the search would rather end early and call the rest silence than place them.
+_LEAST = 0.5
+#: A chunk's last word is heard if at least this share of its frames is over the pause gate.
+_HEARD = 0.3
+
+
+def _pauses(pcm: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """Silent 10 ms frames of 16 kHz int16 audio (35 dB under the speech level, or 6 dB over
+    the floor), shape=(n,), and the chunk cuts: frame indices at the middle of pauses of at
+    least _CUT_PAUSE frames, about every _CHUNK_S seconds; first 0, last n."""
+    x = np.frombuffer(pcm, np.int16).astype(np.float32) / 32768.0
+    fr = 160
+    n = len(x) // fr
+    e = 10.0 * np.log10(np.mean(x[: n * fr].reshape(n, fr) ** 2, axis=1) + 1e-10) if n else np.zeros(0)
+    ref, floor = (float(np.percentile(e, 95)), float(np.percentile(e, 10))) if n else (0.0, 0.0)
+    sil = e < max(ref - 35.0, min(floor + 6.0, ref - 6.0))
+    d = np.diff(np.concatenate(([0], sil.astype(np.int8), [0])))
+    cuts = [0]
+    for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+        mid = int((a + b) // 2)
+        if b - a >= _CUT_PAUSE and a > 0 and b < n and mid - cuts[-1] >= _CHUNK_S * 100 and n - mid >= _CHUNK_S * 50:
+            cuts.append(mid)
+    cuts.append(max(n, 1))
+    return sil, np.array(cuts)
+
+
+#: Pauses longer than _CUT_PAUSE frames are shortened to that for the decoder (half of it
+#: at either edge): there is nothing in them to align, decoding silence costs as much as
+#: speech, and over seconds of it a fricative or the silence model drifts (a single word
+#: between long silences was stretched over the silence before it).
+def _kept_frames(pause: np.ndarray) -> np.ndarray:
+    """Indices of the frames the decoder hears: all but the middles of long pauses."""
+    keep = np.ones(len(pause), bool)
+    d = np.diff(np.concatenate(([0], pause.astype(np.int8), [0])))
+    for s0, s1 in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+        if s1 - s0 > _CUT_PAUSE:
+            keep[s0 + _CUT_PAUSE // 2 : s1 - _CUT_PAUSE // 2] = False
+    return np.flatnonzero(keep)
+
+
+def _is_word(name: str) -> bool:
+    """Whether a decoded entry stands for a transcript word (the garbage word does: one the
+    audio did not say), not silence or noise."""
+    return name == _GARBAGE or not name.startswith(("<", "["))
+
+
+def _heard(pause: np.ndarray) -> bool:
+    """Whether a word over these frames (True: pause) was heard: mostly over the pause gate
+    and no pause of _CUT_PAUSE frames inside it."""
+    if len(pause) == 0 or np.mean(~pause) < _HEARD:
+        return False
+    d = np.diff(np.concatenate(([0], pause.astype(np.int8), [0])))
+    return not np.any(np.flatnonzero(d == -1) - np.flatnonzero(d == 1) >= _CUT_PAUSE)
+
+
+def _decode_chunk(dec, pcm: bytes, window: list[str], *, skip: int, name: str, least: int = 0) -> list | None:
+    """One chunk: a grammar search over the next transcript words (``window``), then the
+    phone pass on its word segmentation. The grammar: the words in order with silence
+    between them, ending after any word (the rest wait for the next chunk) or with none
+    (a chunk of breath and noise), and beginning, after a silence, up to ``skip`` words
+    in (after a chunk that failed: its words' audio was not where the transcript said). Returns ``(skipped, entries)`` with
+    entries like :func:`_run`'s, frames on the chunk's clock; None if no path was found."""
+    h = len(window)
+    final = h + 1
+    trans: list[tuple] = [(j, j + 1, 1.0, w) for j, w in enumerate(window[:-1])]
+    trans.append((h - 1, final, 1.0, window[-1]))
+    trans += [(j, final, _EXIT_PROB, w) for j, w in enumerate(window[:-1]) if j + 1 >= least]
+    if least == 0:
+        trans.append((0, final, _EXIT_PROB, "<sil>"))
+    trans += [(0, j, _SKIP_PROB**j, _SKIP_WORD.format(j)) for j in range(1, min(skip, h - 1) + 1)]
+    if _GARBAGE_PROB > 0:
+        trans += [(j, j + 1, _GARBAGE_PROB, _GARBAGE) for j in range(h - 1)] + [(h - 1, final, _GARBAGE_PROB, _GARBAGE)]
+    fsg = dec.create_fsg(name, 0, final, trans)
+    fsg.add_silence("<sil>", -1, _SIL_PROB)
+    dec.add_fsg(name, fsg)
+    dec.activate_search(name)
     dec.start_utt()
     dec.process_raw(pcm, full_utt=True)
     dec.end_utt()
-    if dec.hyp() is None:  # also computes the word segmentation that set_alignment needs
+    if dec.hyp() is None:
         return None
+    segs = [(sg.word, sg.start_frame, sg.end_frame) for sg in dec.seg() or ()]
+    skipped = next((int(w[6:-2]) for w, _, _ in segs if w.startswith("++skip")), 0)
     try:
         dec.set_alignment()
-    except RuntimeError:
-        return None
-    dec.start_utt()
-    dec.process_raw(pcm, full_utt=True)
-    dec.end_utt()
-    try:
+        dec.start_utt()
+        dec.process_raw(pcm, full_utt=True)
+        dec.end_utt()
         al = dec.get_alignment()
+        entries = [(w.name, w.start, w.duration, w.score, [(p.name, p.start, p.duration) for p in w]) for w in al]
     except RuntimeError:
-        return None
-    # Copy out while the alignment lives (its entries point into it).
-    return [(w.name, w.start, w.duration, w.score, [(p.name, p.start, p.duration) for p in w]) for w in al]
+        # No phone alignment: the words' own times, their dictionary phones spread evenly.
+        entries = []
+        for w, a, b in segs:
+            pron = (dec.lookup_word(w) or "SIL").split() if not w.startswith(("<", "++")) else ["SIL"]
+            n = b - a + 1
+            edges = a + (np.arange(len(pron) + 1) * n) // len(pron)
+            entries.append((w, a, n, 0, [(ph, int(e0), int(e1 - e0)) for ph, e0, e1 in zip(pron, edges[:-1], edges[1:])]))
+    return [skipped, [e for e in entries if not e[0].startswith("++skip")]]
 
 
-#: Three HMM states a phone: a word the aligner gave no more time than that (its minimum,
-#: 10 ms a state) was squeezed in where the audio has no room for it, not heard.
-_MIN_FRAMES_PER_PHONE = 3
+def _run(dec, pcm: bytes, words: list[str], *, wide=None, progress=None) -> tuple[list, list[tuple[int, int]]]:
+    """Align ``words`` to the audio chunk by chunk (see :func:`align_transcript`).
+
+    Returns
+    -------
+    entries : list
+        ``(word, start frame, frames, score, [(phone, start frame, frames)], transcript
+        index)`` on the file's clock, in order; ``<sil>`` between words (index -1). The
+        transcript words without an entry were not found.
+    failed : list of (start frame, end frame)
+        Chunks where no alignment was found (their mouth comes from the features).
+    """
+    sil, cuts = _pauses(pcm)
+    speech = np.concatenate(([0], np.cumsum(~sil)))
+    rate = len(words) / max(int(speech[-1]), 1)  # words per frame of speech
+    entries: list = []
+    failed: list[tuple[int, int]] = []
+    w0 = 0
+    a = 0
+    after_failure = False
+    for k in range(len(cuts) - 1):
+        b = int(cuts[k + 1])
+        last = k == len(cuts) - 2
+        if progress is not None:
+            progress(a / 100.0, len(sil) / 100.0)
+        if w0 >= len(words) or b <= a:
+            continue
+        est = rate * float(speech[b] - speech[a])
+        h = len(words) - w0 if last else min(len(words) - w0, int(_WINDOW * est) + 8)
+        keep = _kept_frames(sil[a:b])
+        chunk = np.frombuffer(pcm, np.int16)[a * 160 : b * 160].reshape(-1, 160)[keep].tobytes()
+        skip = min(_MAX_SKIP, h - 1) if after_failure else 0
+        least = 0 if last else min(h, max(0, int(_LEAST * est) - 2))
+        while True:
+            window = words[w0 : w0 + h]
+            got = _decode_chunk(dec, chunk, window, skip=skip, name=f"chunk{k}", least=least)
+            if got is None and wide is not None:
+                got = _decode_chunk(wide(), chunk, window, skip=skip, name=f"chunk{k}", least=least)
+            if got is None:
+                break
+            used = got[0] + sum(1 for e in got[1] if _is_word(e[0]))
+            # Every word of the window used: the chunk may hold more; widen and try again.
+            if used < h or w0 + h >= len(words):
+                break
+            h = min(len(words) - w0, 2 * h)
+        if got is None:
+            failed.append((a, b))
+            a = b
+            after_failure = True
+            continue
+        skipped, ents = got
+
+        def span(s0: int, n: int, keep=keep, a=a) -> tuple[int, int]:
+            """(start, frames) on the file's clock of the decoder's frames s0 .. s0 + n."""
+            i0 = int(keep[min(s0, len(keep) - 1)])
+            i1 = int(keep[min(s0 + max(n, 1), len(keep)) - 1]) + 1
+            return a + i0, max(i1 - i0, n and 1)
+
+        ents = [(name, *span(s0, n), sc, ph) for name, s0, n, sc, ph in ents]
+        # Back off: words at the end of the chunk that lie in its closing pause were squeezed
+        # in there, not heard; they go back to the next chunk, which starts where the last
+        # word that was heard ends (so speech the search left uncovered is looked at again).
+        kept = [i for i, e in enumerate(ents) if _is_word(e[0])]
+        resync = False
+        if not last:
+            heard = [_heard(sil[ents[i][1] : ents[i][1] + max(ents[i][2], 1)]) for i in kept]
+            if False in heard:
+                # A word heard after one that was not: the transcript and the audio part
+                # here (a word squeezed into a pause or stretched over one), so the next
+                # chunk may skip words to find them again. Keep the words before it.
+                resync = any(heard[heard.index(False) :])
+                kept = kept[: heard.index(False)]
+            ents = ents[: kept[-1] + 1] if kept else []
+        w = w0 + (skipped if ents else 0)
+        for name, s0, n, sc, ph in ents:
+            word = _is_word(name)
+            entries.append((name, s0, n, sc, [(p, *span(ps, pn)) for p, ps, pn in ph], w if word else -1))
+            w += word
+        w0 = w
+        after_failure = resync
+        if kept:
+            a = ents[-1][1] + ents[-1][2]
+    return entries, failed
 
 
 def align_transcript(path: str | os.PathLike[str], text: str, *, progress=None) -> Alignment:
@@ -244,7 +444,7 @@ def align_transcript(path: str | os.PathLike[str], text: str, *, progress=None) 
     text : str
         The transcript (see :func:`transcript_words`).
     progress : callable, optional
-        ``progress(seconds_done, seconds_total)`` while the audio is read.
+        ``progress(seconds_done, seconds_total)`` while the audio is aligned.
 
     Returns
     -------
@@ -259,54 +459,90 @@ def align_transcript(path: str | os.PathLike[str], text: str, *, progress=None) 
     words = transcript_words(text)
     if not words:
         raise UserError("transcript has no words")
-    pcm, duration = _pcm(path, progress)
-    dec = _decoder()
-    guessed = []
-    for w in dict.fromkeys(words):
-        if dec.lookup_word(w) is None:
-            guessed.append(w)
-            dec.add_word(w, " ".join(letter_phones(w)), True)
-    result = _run(dec, pcm, " ".join(words))
-    if result is None:
-        # Wider beams cost time but find a path where the narrow ones lost it.
-        wide = _decoder(beam=1e-100, wbeam=1e-80, pbeam=1e-100)
-        for w in guessed:
-            wide.add_word(w, " ".join(letter_phones(w)), True)
-        result = _run(wide, pcm, " ".join(words))
-    if result is None:
-        return Alignment(
-            words=[AlignedWord(w, 0.0, duration, aligned=False) for w in words],
-            starts=np.zeros(0), ends=np.zeros(0), phones=[], guessed=guessed,
-        )
-    return _collect(result, words, guessed)
+    pcm, duration = _pcm(path, None)
+    pcm = _with_floor(pcm)
+    first = _decoder()
+    guessed = [w for w in dict.fromkeys(words) if first.lookup_word(w) is None]
+
+    def ready(dec):
+        extra = [(w, " ".join(letter_phones(w))) for w in guessed] + [(_SKIP_WORD.format(j), "SIL") for j in range(1, _MAX_SKIP + 1)]
+        for i, (w, pron) in enumerate(extra):
+            dec.add_word(w, pron, i == len(extra) - 1)  # the search is rebuilt once, after the last
+        return dec
+
+    wide: list = []
+
+    def wider():
+        # Wider beams cost time but find a path where the narrow ones lost it: made when a
+        # chunk first needs them.
+        if not wide:
+            wide.append(ready(_decoder(beam=1e-100, wbeam=1e-80, pbeam=1e-100)))
+        return wide[0]
+
+    entries, failed = _run(ready(first), pcm, words, wide=wider, progress=progress)
+    return _collect(entries, failed, words, guessed, duration)
 
 
-def _collect(result: list, words: list[str], guessed: list[str]) -> Alignment:
+#: Three HMM states a phone: a word the aligner gave no more time than that (its minimum,
+#: 10 ms a state) was squeezed in where the audio has no room for it, not heard.
+_MIN_FRAMES_PER_PHONE = 3
+
+
+#: Seconds from pocketsphinx's ``frame · 10 ms`` to where that frame's time begins on the
+#: features' grid: its frame j is the 25.6 ms window from sample 160 j (centre 12.8 ms after
+#: j · 10 ms) and stands for the 10 ms around its centre. Without it the mouth is a frame
+#: early (espeak-ng's own phoneme times: best lag −10 ms, 0 with it).
+_FRAME_OFFSET_S = 0.0078
+
+
+def _collect(entries: list, failed: list[tuple[int, int]], words: list[str], guessed: list[str], duration: float) -> Alignment:
+    """The :class:`Alignment` of :func:`_run`'s entries: every transcript word, the ones not
+    found (or squeezed) unaligned, spanning the gap between their found neighbours (or the
+    chunk that failed)."""
     frame = 0.01
-    entries = []  # (word, start frame, frames, score, [(phone, start frame, frames)])
-    for wname, start, n, score, wphones in result:
-        name = re.sub(r"\(\d+\)$", "", wname)
-        phones = [(re.sub(r"\d", "", pn.upper()), ps, pd) for pn, ps, pd in wphones]
-        entries.append((name, start, n, score, phones))
-    out_words: list[AlignedWord] = []
+    off = _FRAME_OFFSET_S
+    found: dict[int, tuple[float, float, bool]] = {}
     starts, ends, names = [], [], []
-    k = 0
-    for name, s0, n, _, phones in entries:
-        if name in ("<sil>", "<s>", "</s>", "[NOISE]"):
-            starts.append(s0 * frame)
-            ends.append((s0 + n) * frame)
+    for wname, s0, n, _, wphones, idx in entries:
+        phones = [(re.sub(r"\d", "", pn.upper()), ps, pd) for pn, ps, pd in wphones]
+        if idx < 0:
+            starts.append(s0 * frame + off)
+            ends.append((s0 + n) * frame + off)
             names.append("SIL")
             continue
-        ok = n > _MIN_FRAMES_PER_PHONE * max(len(phones), 1)
-        word = words[k] if k < len(words) else name
-        out_words.append(AlignedWord(word, s0 * frame, (s0 + n) * frame, aligned=ok))
-        k += 1
+        ok = wname != _GARBAGE and n > _MIN_FRAMES_PER_PHONE * max(len(phones), 1)
+        found[idx] = (s0 * frame + off, (s0 + n) * frame + off, ok)
         if ok:
             for ph, ps, pn in phones:
-                starts.append(ps * frame)
-                ends.append((ps + pn) * frame)
+                starts.append(ps * frame + off)
+                ends.append((ps + pn) * frame + off)
                 names.append(ph)
-    return Alignment(words=out_words, starts=np.array(starts), ends=np.array(ends), phones=names, guessed=guessed)
+    # Words not found lie between the found ones around them.
+    prev_end = [0.0] * len(words)
+    next_start = [duration] * len(words)
+    t = 0.0
+    for i in range(len(words)):
+        prev_end[i] = t
+        if i in found:
+            t = found[i][1]
+    t = duration
+    for i in reversed(range(len(words))):
+        next_start[i] = t
+        if i in found:
+            t = found[i][0]
+    out_words = []
+    for i, w in enumerate(words):
+        if i in found:
+            a, b, ok = found[i]
+            out_words.append(AlignedWord(w, a, b, aligned=ok))
+        else:
+            a, b = prev_end[i], next_start[i]
+            out_words.append(AlignedWord(w, a, max(a, b), aligned=False))
+    order = np.argsort(np.array(starts), kind="stable") if starts else np.zeros(0, int)
+    return Alignment(
+        words=out_words, starts=np.array(starts)[order], ends=np.array(ends)[order],
+        phones=[names[i] for i in order], guessed=guessed, failed=[(a * frame + off, b * frame + off) for a, b in failed],
+    )
 
 
 def transcript_classes(alignment: Alignment, fallback: np.ndarray, *, rate: float) -> np.ndarray:
@@ -329,7 +565,7 @@ def transcript_classes(alignment: Alignment, fallback: np.ndarray, *, rate: floa
     n = len(fallback)
     codes = np.array([c if (c := phone_class(p)) is not None else 0 for p in alignment.phones], np.int8)
     cls = intervals_to_frames(alignment.starts, alignment.ends, codes, n=n, rate=rate)
-    spans = alignment.unaligned_spans()
+    spans = alignment.unaligned_spans() + [(a, b, "") for a, b in alignment.failed]
     if not len(alignment.phones):
         return fallback.copy()
     if spans:

@@ -20,7 +20,7 @@ from animatronic.errors import UserError
 __all__ = ["cache_dir", "cached_features", "cached_phones", "cached_alignment", "clear_memo"]
 
 PHONES_VERSION = 1
-ALIGN_VERSION = 1
+ALIGN_VERSION = 2
 
 # In-process memo: the editor and `play` re-render often; this keeps it instant.
 _memo: dict[str, object] = {}
@@ -136,11 +136,12 @@ def cached_alignment(
         return _memo[key]
     entry = _entry("align", key)
     data = _load(entry) if use_cache else None
-    if data is not None and {"starts", "ends", "phones", "words", "word_times", "aligned", "guessed"} <= set(data):
+    if data is not None and {"starts", "ends", "phones", "words", "word_times", "aligned", "guessed", "failed"} <= set(data):
         times = data["word_times"].reshape(-1, 2)
         out = Alignment(
             words=[AlignedWord(str(w), float(a), float(b), bool(ok)) for w, (a, b), ok in zip(data["words"], times, data["aligned"])],
             starts=data["starts"], ends=data["ends"], phones=[str(p) for p in data["phones"]], guessed=[str(g) for g in data["guessed"]],
+            failed=[(float(a), float(b)) for a, b in data["failed"].reshape(-1, 2)],
         )
     else:
         out = align_transcript(audio, text, progress=progress)
@@ -149,6 +150,7 @@ def cached_alignment(
             "words": np.array([w.word for w in out.words], dtype=str),
             "word_times": np.array([(w.start, w.end) for w in out.words], float).reshape(-1, 2),
             "aligned": np.array([w.aligned for w in out.words], bool), "guessed": np.array(out.guessed, dtype=str),
+            "failed": np.array(out.failed, float).reshape(-1, 2),
         })
     _memo[key] = out
     return out

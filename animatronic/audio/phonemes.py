@@ -31,16 +31,21 @@ __all__ = [
     "pocketsphinx_available",
 ]
 
-#: CMU/ARPAbet phones (stress digits removed) → mouth class. Most consonants are
-#: "narrow" (teeth nearly together, like Rhubarb's B shape).
+#: CMU/ARPAbet phones (stress digits removed) → mouth class, by jaw opening (the scale of
+#: the tests' truth, tests/audio_truth.py and tests/speech_truth.py): most consonants,
+#: l and w among them, are "narrow" (teeth nearly together, like Rhubarb's B shape); the
+#: mid back vowels of "law", "go" and "boy" open like the other mid vowels; "round" is
+#: the close rounded vowels of "book" and "food". (With l as mid, w and aw/ow/oy as round,
+#: the transcript mouth scored r 0.888 on real speech and 0.853 on espeak-ng; 0.932 and
+#: 0.870 with this table.)
 ARPABET_CLASS: dict[str, int] = {
-    "AA": OPEN, "AE": MID, "AH": MID, "AO": ROUND, "AW": OPEN, "AY": OPEN, "EH": MID, "ER": MID,
-    "EY": MID, "IH": NARROW, "IY": NARROW, "OW": ROUND, "OY": ROUND, "UH": ROUND, "UW": ROUND,
+    "AA": OPEN, "AE": MID, "AH": MID, "AO": MID, "AW": OPEN, "AY": OPEN, "EH": MID, "ER": MID,
+    "EY": MID, "IH": NARROW, "IY": NARROW, "OW": MID, "OY": MID, "UH": ROUND, "UW": ROUND,
     "B": CLOSED, "M": CLOSED, "P": CLOSED,
     "F": FRICATIVE, "V": FRICATIVE, "S": FRICATIVE, "Z": FRICATIVE, "SH": FRICATIVE, "ZH": FRICATIVE,
     "TH": FRICATIVE, "DH": FRICATIVE, "CH": FRICATIVE, "JH": FRICATIVE, "HH": FRICATIVE,
     "T": NARROW, "D": NARROW, "K": NARROW, "G": NARROW, "N": NARROW, "NG": NARROW, "Y": NARROW, "R": NARROW,
-    "L": MID, "W": ROUND,
+    "L": NARROW, "W": NARROW,
     "SIL": REST, "SP": REST, "SPN": REST, "NSN": REST,
 }
 

@@ -209,6 +209,9 @@ def transcript_notes(al, transcript: Path) -> list[str]:
         shown = "; ".join(f"{a:.2f}–{b:.2f} s \"{_clip(text)}\"" for a, b, text in spans[:5])
         more = f" and {len(spans) - 5} more spans" if len(spans) > 5 else ""
         notes.append(f"{transcript}: {n} words could not be aligned: {shown}{more}; the mouth there follows the audio features")
+    if al.failed:
+        shown = "; ".join(f"{a:.2f}–{b:.2f} s" for a, b in al.failed[:5]) + (f" and {len(al.failed) - 5} more" if len(al.failed) > 5 else "")
+        notes.append(f"{transcript}: no alignment found at {shown}; the mouth there follows the audio features")
     if al.guessed:
         shown = ", ".join(al.guessed[:8]) + (f" and {len(al.guessed) - 8} more" if len(al.guessed) > 8 else "")
         notes.append(f"{transcript}: not in the dictionary, spelled by letter rules: {shown}")
