@@ -321,8 +321,9 @@ def test_pypot_scans_reads_and_drives_ax_and_mx_servos():
             time.sleep(0.05)
             assert io.is_torque_enabled([1, 2, 3]) == (True, True, True)
             io.set_goal_position({1: 30.0, 2: -45.0, 3: 90.0})
-            # Slept on, not polled: every read is a chance for pypot's own 0.1 s timeout to
-            # run out on a loaded machine (polling failed once at load 19).
+            # Slept on, not polled: the goal is a sync write (no reply) and pypot flushes before
+            # its next packet; a read right behind it threw the goal away before the bus had
+            # read it (polled, the servos stayed at 0 for 10 s once, at load 17).
             time.sleep(2.0)
             got = io.get_present_position([1, 2, 3])
             assert got == pytest.approx((30.0, -45.0, 90.0), abs=1.0)
