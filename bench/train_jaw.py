@@ -10,18 +10,21 @@ Training data (never the tests' espeak texts, never the held-out prompts of issu
 * espeak-ng: five texts of its own (:data:`TRAIN_TEXTS`) × eight voice variants at
   130–200 words a minute; truth from libespeak-ng's phoneme events;
 * real: the development prompts (tests/speech_truth.py), truth from forced alignment;
-* music: those voices 6 dB over bench/voices.py's synthetic music (other keys and tempi
-  than the tests'), and the music alone (truth: mouth shut).
+* music: every one of those clips 6 dB over bench/voices.py's synthetic music, and again
+  3–12 dB over other music (other keys and tempi than the tests' 120 bpm untransposed), and
+  the music alone (truth: mouth shut).
 
 The target is the reference opening of tests/mouth_score.py (the truth's phone openings,
 smoothed over 50 ms). The model: :mod:`animatronic.audio.openness` (one hidden layer of
-tanh units, mini-batch Adam on mean squared error, fixed seed, so a re-run gives the
-same weights on the same machine).
+tanh units, mini-batch Adam on mean squared error with a cosine step decay, fixed seed; a
+re-run gives nearly the same weights — BLAS rounding moves the figures by about ±0.003).
 
 Cross-source figures (r at best lag of the whole jaw, closures, open vowels shut):
-espeak-only weights on real speech, real-only weights on the espeak test texts, and a
-4-fold split of the real clips (weights fitted on espeak + three quarters, scored on the
-fourth).
+espeak-only weights on real speech, real-only weights on the espeak test texts, and the
+held-out figure (:func:`held_out`): a 4-fold split of the real clips, weights fitted on
+everything but a quarter of the real prompts (and their music mixes), scored on that
+quarter, clean and 6 dB over the tests' music. That is the honest real-speech figure:
+bench/voices.py prints it as the headline.
 """
 
 from __future__ import annotations
@@ -56,8 +59,9 @@ TRAIN_VOICES = (
     ("en-gb-scotland", 150), ("en-us+m3", 190), ("en+f2", 140), ("en-us+f4", 175),
     ("en-029", 160), ("en-gb-x-rp+f5", 200), ("en-us-nyc", 130), ("en-us+m7", 165),
 )
-HIDDEN = 16
+HIDDEN = 48
 EPOCHS = 20
+DECAY = True
 SEED = 0
 
 
@@ -115,32 +119,60 @@ def _tune(k: int) -> dict[str, float]:
     return {"bpm": (96.0, 108.0, 132.0, 144.0)[k % 4], "transpose": (-5.0, -3.0, 2.0, 4.0, 7.0)[k % 5]}
 
 
-def with_music(es_train: list, rl: list) -> list:
-    """Music examples: every espeak-ng training clip and every fourth real clip 6 dB over
-    synthetic music (bench/voices.py's chords, bass and drums in other keys and tempi than the tests'),
-    with the voice's truth; and music alone (truth: shut), so the jaw learns not to follow
-    the drums."""
+def with_music(es_train: list, rl: list) -> tuple[list, list[str]]:
+    """Music examples and their groups (see :func:`groups`): every espeak-ng training
+    clip and every real clip 6 dB over synthetic music (bench/voices.py's chords, bass
+    and drums in other keys and tempi than the tests'), and again 3–12 dB over other
+    music, with the voice's truth; and music alone (truth: shut), so the jaw learns not
+    to follow the drums."""
     import soundfile as sf  # noqa: F401  (bench/voices needs it)
     from voices import Item, music, over_music
 
     from animatronic.audio.features import features_from_array
 
-    out = []
-    sources = [(e, 16000) for e in es_train] + [(e, 16000) for e in rl[::4]]
-    for k, (e, sr) in enumerate(sources):
+    out, grp = [], []
+    rng = np.random.default_rng(SEED)
+    sources = [(e, g) for e, g in zip(es_train + rl, groups(es_train, rl))]
+    for k, (e, g) in enumerate(sources):
         segs, y = e[3], e[4]
-        if y is None:
-            continue
-        item = over_music(Item("", y, sr, segs, ""), seed=100 + k, **_tune(k))
-        out.append(example(features_from_array(item.samples, sr), segs))
+        item = Item("", y, 16000, segs, "")
+        for snr, seed, tune in ((6.0, 100 + k, _tune(k)), (float(rng.uniform(3.0, 12.0)), 300 + k, _tune(k + 2))):
+            mixed = over_music(item, snr_db=snr, seed=seed, **tune)
+            out.append(example(features_from_array(mixed.samples, 16000), segs))
+            grp.append(g)
     for k in range(8):
         m = 0.1 * music(6 * 16000, 16000, seed=200 + k, **_tune(k + 1))
         out.append(example(features_from_array(m, 16000), [ms.Seg(0.0, 6.0, 0.0, "pause")]))
+        grp.append("music")
+    return out, grp
+
+
+def groups(es_train: list, rl: list) -> list[str]:
+    """The group of every example: ``espeak`` or the real clip's index (a clip and its
+    music mixes are one group, held out together)."""
+    return ["espeak"] * len(es_train) + [f"real{i}" for i in range(len(rl))]
+
+
+def over_tests_music(rl: list) -> list:
+    """The real clips 6 dB over the tests' music (bench/voices.py's over_music: 120 bpm,
+    untransposed, seed 0; never trained on), at their own sample rate as the bench has them."""
+    import speech_truth as st
+    from voices import Item, over_music
+
+    from animatronic.audio.features import features_from_array
+
+    clips, _ = st.dev_set()
+    out = []
+    for c, e in zip(clips, rl):
+        mixed = over_music(Item("", c.samples, c.samplerate, e[3], ""))
+        out.append(example(features_from_array(mixed.samples, c.samplerate), e[3]))
     return out
 
 
-def fit(examples: list, *, hidden: int = HIDDEN, epochs: int = EPOCHS, seed: int = SEED, lr: float = 3e-3, l2: float = 1e-4, batch: int = 512) -> dict[str, np.ndarray]:
-    """Weights of the network fitted to the examples (mean squared error, Adam)."""
+def fit(examples: list, *, hidden: int = HIDDEN, epochs: int = EPOCHS, seed: int = SEED, lr: float = 3e-3, l2: float = 1e-4, batch: int = 512, decay: bool = DECAY) -> dict[str, np.ndarray]:
+    """Weights of the network fitted to the examples (mean squared error, Adam; with
+    ``decay`` the step size falls along a half cosine to 5 % by the last epoch, so the
+    weights settle instead of ending wherever the last batches left them)."""
     x = np.concatenate([e[0] for e in examples])
     y = np.concatenate([e[1] for e in examples]).astype(np.float32)
     rng = np.random.default_rng(seed)
@@ -156,6 +188,7 @@ def fit(examples: list, *, hidden: int = HIDDEN, epochs: int = EPOCHS, seed: int
     m1 = [np.zeros_like(p) for p in params]
     m2 = [np.zeros_like(p) for p in params]
     t = 0
+    steps = epochs * ((len(z) + batch - 1) // batch)
     for _ in range(epochs):
         perm = rng.permutation(len(z))
         for i in range(0, len(z), batch):
@@ -166,10 +199,11 @@ def fit(examples: list, *, hidden: int = HIDDEN, epochs: int = EPOCHS, seed: int
             gh = np.outer(g, params[2]) * (1.0 - h**2)
             grads = [zb.T @ gh + l2 * params[0], gh.sum(axis=0), h.T @ g + l2 * params[2], np.array([g.sum()], np.float32)]
             t += 1
+            step = lr * (0.05 + 0.95 * 0.5 * (1.0 + np.cos(np.pi * t / steps))) if decay else lr
             for k in range(4):
                 m1[k] = 0.9 * m1[k] + 0.1 * grads[k]
                 m2[k] = 0.999 * m2[k] + 0.001 * grads[k] ** 2
-                params[k] = (params[k] - lr * (m1[k] / (1 - 0.9**t)) / (np.sqrt(m2[k] / (1 - 0.999**t)) + 1e-8)).astype(np.float32)
+                params[k] = (params[k] - step * (m1[k] / (1 - 0.9**t)) / (np.sqrt(m2[k] / (1 - 0.999**t)) + 1e-8)).astype(np.float32)
     return {"mu": mu.astype(np.float32), "sd": sd.astype(np.float32), "W1": params[0], "b1": params[1], "W2": params[2], "b2": params[3]}
 
 
@@ -188,16 +222,33 @@ def line(label: str, c: ms.Counts) -> str:
     return f"{label:<44} r {r:.3f} lag {10 * lag:+4d} ms  m/b/p {100 * c.closure_rate:5.1f}%  vowels shut {100 * c.vowel_closed_rate:4.1f}%"
 
 
-def cross_source(es_train: list, es_test: list, rl: list, *, folds: int = 4) -> list[str]:
+def held_out(es_train: list, rl: list, mus: list, mus_groups: list[str], rl_music: list | None = None, *, folds: int = 4) -> tuple[ms.Counts, ms.Counts | None]:
+    """Real-speech figures on prompts the weights never saw: for each of ``folds`` quarters
+    of the real clips (every ``folds``-th clip), weights fitted on everything else (espeak-ng,
+    the other real clips, the music mixes of both, music alone), scored on that quarter —
+    clean, and over the tests' music (``rl_music``, if given). Pooled over the quarters."""
+    clean, music = ms.Counts(), ms.Counts()
+    base = es_train + rl
+    gb = groups(es_train, rl)
+    for k in range(folds):
+        held = {f"real{i}" for i in range(len(rl)) if i % folds == k}
+        train = [e for e, g in zip(base + mus, gb + mus_groups) if g not in held]
+        m = fit(train)
+        clean.add(figures([e for i, e in enumerate(rl) if i % folds == k], m))
+        if rl_music is not None:
+            music.add(figures([e for i, e in enumerate(rl_music) if i % folds == k], m))
+    return clean, music if rl_music is not None else None
+
+
+def cross_source(es_train: list, es_test: list, rl: list, mus: list, mus_groups: list[str], rl_music: list) -> list[str]:
     """The cross-source figures (see the module docstring), one line each."""
     out = []
     out.append(line("espeak-only weights → real dev set", figures(rl, fit(es_train))))
     out.append(line("real-only weights → espeak test texts", figures(es_test, fit(rl))))
-    c = ms.Counts()
-    for k in range(folds):
-        m = fit(es_train + [e for i, e in enumerate(rl) if i % folds != k])
-        c.add(figures([e for i, e in enumerate(rl) if i % folds == k], m))
-    out.append(line(f"espeak + {folds - 1}/{folds} real → other 1/{folds} real", c))
+    clean, music = held_out(es_train, rl, mus, mus_groups, rl_music)
+    out.append(line("held out: real prompts never trained on", clean) + f"  pauses shut {100 * clean.pause_closed_rate:4.1f}%")
+    assert music is not None
+    out.append(line("held out: the same 6 dB over the tests' music", music) + f"  pauses shut {100 * music.pause_closed_rate:4.1f}%")
     return out
 
 
@@ -207,17 +258,23 @@ def main() -> int:
     ap.add_argument("--no-cross", action="store_true", help="skip the cross-source figures (they fit six more networks)")
     ap.add_argument("--out", type=Path, default=None, help="where to write the weights (default: the package's)")
     args = ap.parse_args()
+    from animatronic.audio.features import one_blas_thread
     from animatronic.audio.openness import MODEL_PATH
 
+    with one_blas_thread():
+        return _main(args, MODEL_PATH)
+
+
+def _main(args: argparse.Namespace, model_path: Path) -> int:
     t0 = time.perf_counter()
     es_train, es_test, rl = espeak_train(), espeak_test(), real()
-    mus = with_music(es_train, rl)
+    mus, mus_groups = with_music(es_train, rl)
     print(f"examples: espeak-ng {len(es_train)} clips ({sum(len(e[1]) for e in es_train) / 100:.0f} s), "
           f"real {len(rl)} clips ({sum(len(e[1]) for e in rl) / 100:.0f} s), with music {len(mus)} clips "
           f"({sum(len(e[1]) for e in mus) / 100:.0f} s); features in {time.perf_counter() - t0:.0f} s")
     if not args.check:
         m = fit(es_train + rl + mus)
-        out = args.out or MODEL_PATH
+        out = args.out or model_path
         tmp = out.with_suffix(".part.npz")
         np.savez_compressed(tmp, **m)
         tmp.replace(out)
@@ -225,7 +282,7 @@ def main() -> int:
         print(line("shipped weights → espeak test texts", figures(es_test, m)))
         print(line("shipped weights → real dev set (in sample)", figures(rl, m)), flush=True)
     if not args.no_cross:
-        for s in cross_source(es_train, es_test, rl):
+        for s in cross_source(es_train, es_test, rl, mus, mus_groups, over_tests_music(rl)):
             print(s, flush=True)
     return 0
 

@@ -20,6 +20,13 @@ follower: voice-band RMS, normalised to the clip's 95th percentile, attack 10 ms
 m/b/p closures reached, open-vowel frames closed, pause frames closed, and speed: seconds
 of audio per second of work on all clips of the set joined into one file (the marginal
 rate; fixed per-file costs excluded), after a warm-up, by the wall clock and by CPU time.
+
+The default mode's learned opening was fitted on the real development prompts, so its
+figures on them are in sample. The headline for real speech is therefore the held-out
+row (``real (held out)``): bench/train_jaw.py's 4-fold split, weights fitted without a
+quarter of the prompts (nor their music mixes) and scored on that quarter, pooled — clean,
+and with ``--music`` over the tests' music too. ``--no-cv`` skips it (it fits four networks,
+a few minutes).
 """
 
 from __future__ import annotations
@@ -246,7 +253,8 @@ def main() -> int:
     ap.add_argument("--music", action="store_true", help="also every clip mixed 6 dB over synthetic music")
     ap.add_argument("--quiet", action="store_true", help="pooled figures only")
     ap.add_argument("--no-speed", action="store_true")
-    ap.add_argument("--limit", type=int, help="only the first N real clips")
+    ap.add_argument("--limit", type=int, help="only the first N real clips (no held-out figure)")
+    ap.add_argument("--no-cv", action="store_true", help="skip the held-out (cross-validated) figure of the default mode on real speech")
     args = ap.parse_args()
 
     modes = [m for m in args.modes if m != "transcript" or transcript_available()]
@@ -271,12 +279,40 @@ def main() -> int:
         for name, items in sets:
             summary[name] = run_set(name, items, modes, folder, quiet=args.quiet, timing=not args.no_speed and "music" not in name)
 
+    if "default" in modes and "real" in args.sets and not args.limit and not args.no_cv:
+        summary = {**held_out(music=args.music), **summary}
+
     print("\n== summary (pooled) ==")
-    print(f"{'set':<22} {'mode':<13} {'r':>6} {'lag':>5}  {'m/b/p':>6}  {'vowel shut':>10}  {'pause shut':>10}  speed")
+    print(f"{'set':<22} {'mode':<20} {'r':>6} {'lag':>5}  {'m/b/p':>6}  {'vowel shut':>10}  {'pause shut':>10}  speed")
     for name, res in summary.items():
         for mode, (c, r, lag, sp) in res.items():
-            print(f"{name:<22} {mode:<13} {r:6.3f} {10 * lag:+5d}  {fmt_pct(c.closure_rate)}  {fmt_pct(c.vowel_closed_rate):>10}  {fmt_pct(c.pause_closed_rate):>10}  {sp}")
+            label = mode + (" (in sample)" if mode == "default" and name.startswith("real") and "held out" not in name else "")
+            print(f"{name:<22} {label:<20} {r:6.3f} {10 * lag:+5d}  {fmt_pct(c.closure_rate)}  {fmt_pct(c.vowel_closed_rate):>10}  {fmt_pct(c.pause_closed_rate):>10}  {sp}")
     return 0
+
+
+def held_out(*, music: bool) -> dict:
+    """The default mode on real prompts its weights never saw (bench/train_jaw.py's
+    4-fold split), clean and (``music``) 6 dB over the tests' music."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    import train_jaw as tj
+
+    from animatronic.audio.features import one_blas_thread
+
+    print("\n== real · mode default · held out (4 folds: weights fitted without the quarter scored) ==", flush=True)
+    t0 = time.perf_counter()
+    with one_blas_thread():
+        es_train, rl = tj.espeak_train(), tj.real()
+        mus, groups = tj.with_music(es_train, rl)
+        clean, mixed = tj.held_out(es_train, rl, mus, groups, tj.over_tests_music(rl) if music else None)
+    out = {}
+    for name, c in (("real (held out)", clean), ("real +music (held out)", mixed)):
+        if c is not None:
+            r, lag = c.best()
+            print(row(f"{name}, {len(rl)} clips", c, r, lag))
+            out[name] = {"default": (c, r, lag, "")}
+    print(f"({time.perf_counter() - t0:.0f} s)")
+    return out
 
 
 if __name__ == "__main__":

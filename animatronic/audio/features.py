@@ -34,6 +34,8 @@ stress         0..1 on nuclei: loudness and pitch above their neighbourhood
 pause          1 in pauses of at least 150 ms
 phrase_end     1 on the last speech frame before a pause of at least 250 ms
 question       1 on phrase ends whose pitch rises (a question's intonation)
+mel0_db ...    energy of 16 mel bands 100–3800 Hz (dB): the spectral shape of the voice
+mel15_db       band, which the learned jaw opening reads (``animatronic.audio.openness``)
 ============== =====================================================================
 """
 
@@ -63,7 +65,7 @@ __all__ = [
 #: Feature frames per second.
 FEATURE_RATE = 100
 #: Bumped whenever the analysis changes, so cached features are recomputed.
-FEATURE_VERSION = 5
+FEATURE_VERSION = 6
 
 _HOP = ANALYSIS_SR // FEATURE_RATE  # 160 samples
 _WIN = 640  # 40 ms: long enough for the autocorrelation of 60 Hz voices
@@ -74,14 +76,17 @@ _YIN_SR = 4_000
 _YIN_FRAME = 160  # 40 ms
 _FMIN, _FMAX = 60.0, 500.0
 
+#: Mel bands of the spectral-shape columns ``mel0_db`` ... (100–3800 Hz: telephone audio has them too).
+N_MEL = 16
+MEL_COLUMNS: tuple[str, ...] = tuple(f"mel{k}_db" for k in range(N_MEL))
 RAW_COLUMNS: tuple[str, ...] = (
     "loudness_db", "f0_raw", "periodicity", "onset", "centroid_hz", "flatness", "low_db",
-    "hf_ratio_db", "nasal_ratio_db", "mid_ratio_db", "f1_hz", "f2_hz", "f1_lpc_hz",
+    "hf_ratio_db", "nasal_ratio_db", "mid_ratio_db", "f1_hz", "f2_hz", "f1_lpc_hz", *MEL_COLUMNS,
 )
 COLUMNS: tuple[str, ...] = (
     "loudness_db", "envelope", "speech", "voiced", "periodicity", "f0_hz", "onset", "centroid_hz", "flatness",
     "low_db", "hf_ratio_db", "nasal_ratio_db", "mid_ratio_db", "f1_hz", "f2_hz", "openness",
-    "nucleus", "stress", "pause", "phrase_end", "question",
+    "nucleus", "stress", "pause", "phrase_end", "question", *MEL_COLUMNS,
 )
 
 
@@ -136,6 +141,15 @@ def _filters() -> tuple[np.ndarray, np.ndarray, np.float32]:
     win = librosa.filters.get_window("hann", _WIN, fftbins=True)
     norm = np.float32(np.sum(win) ** 2 / 4.0)  # a full-scale sine has 0 dB in its band
     return freqs.astype(np.float32), mel, norm
+
+
+@lru_cache(maxsize=1)
+def _mel_voice() -> np.ndarray:
+    """The :data:`N_MEL` mel filters of 100–3800 Hz, shape=(n_freq, N_MEL)."""
+    import librosa
+
+    fb = librosa.filters.mel(sr=ANALYSIS_SR, n_fft=_NFFT, n_mels=N_MEL, fmin=100.0, fmax=3800.0, norm=None)
+    return np.ascontiguousarray(fb.T, dtype=np.float32)
 
 
 @lru_cache(maxsize=1)
@@ -337,6 +351,11 @@ def _segment_features(seg: np.ndarray) -> dict[str, np.ndarray]:
     band, wac, lags = _acf_setup()
     acf = scipy.fft.irfft(p[:, : len(band)] * band, n=_LPC_N, axis=1)  # (n_frames, lag at 8 kHz)
     out["periodicity"] = np.clip(np.max(acf[:, lags] / wac[None, :], axis=1) / (acf[:, 0] + eps), 0.0, 1.0).astype(np.float32)
+
+    # The spectral shape of the voice band: energy of mel bands 100–3800 Hz (dB).
+    bands = _db(p @ _mel_voice() + eps)
+    for k, name in enumerate(MEL_COLUMNS):
+        out[name] = np.ascontiguousarray(bands[:, k])
 
     # Onset strength as librosa.onset.onset_strength has it (the mean rise of the 40-band
     # log-mel spectrum since the frame before, 0 on the first frame).
@@ -561,6 +580,7 @@ def derive(raw: dict[str, np.ndarray], *, duration: float, clipped: float = 0.0,
         "pause": pause.astype(np.float32),
         "phrase_end": phrase_end,
         "question": question,
+        **{k: raw[k] for k in MEL_COLUMNS},
     }
     cols = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in cols.items()}
     return Features(columns=cols, rate=float(FEATURE_RATE), duration=duration, speech_db=ref, hf_vowel_db=hf_vowel, warnings=warnings)

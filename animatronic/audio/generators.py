@@ -180,11 +180,16 @@ def _jaw(f: Features, p: Mapping[str, Any], cls: np.ndarray, model: Mapping[str,
     learned = p["model_blend"] if features_mode else 0.0
     if learned > 0:
         # The learned opening (animatronic.audio.openness), scaled like the class table
-        # (its "open" entry is a fully open jaw); rest stays rest.
-        from animatronic.audio.openness import predict
+        # (its "open" entry is a fully open jaw).
+        from animatronic.audio.openness import heard, predict
 
         est = predict(f, cls, dict(model) if model is not None else None) * table[CLASSES.index("open")]
-        est = np.where(cls == CLASSES.index("rest"), table[0], est)
+        # Rest stays rest where nothing is heard; next to speech, where the level is near the
+        # speech's (a music bed under the voice hides its quieter vowels from the speech
+        # gate), the model decides.
+        hd = heard(f)
+        rest = cls == CLASSES.index("rest")
+        est = np.where(rest & ~hd, table[0], est)
         # Unvoiced noise (s, sh, f or hiss) never opens the jaw wide, whatever the model says.
         fric = cls == CLASSES.index("fricative")
         est = np.where(fric, np.minimum(est, 2.0 * table[CLASSES.index("fricative")]), est)
@@ -192,13 +197,14 @@ def _jaw(f: Features, p: Mapping[str, Any], cls: np.ndarray, model: Mapping[str,
         closed &= est < LEARNED_CLOSE_BELOW + (1.0 - learned)
         # And where the model itself has the mouth nearly shut (a local minimum within
         # ±40 ms below LEARNED_SHUT, at least 0.15 under the most open frame within ±100 ms),
-        # inside speech and not in a fricative's noise: the closures the dip rule missed.
+        # where something is heard (not in breath noise inside speech, not in a fricative's
+        # noise): the closures the dip rule missed.
         from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
         dip = (
             (est <= minimum_filter1d(est, 9, mode="nearest")) & (est < LEARNED_SHUT * learned)
             & (maximum_filter1d(est, 21, mode="nearest") - est >= LEARNED_SHUT * 0.75)  # a dip, not a plateau
-            & (f["speech"] > 0) & (cls != CLASSES.index("rest")) & ~fric
+            & hd & (~rest | (f["speech"] <= 0)) & ~fric
         )
         closed |= maximum_filter1d(dip.astype(np.uint8), 2) > 0
     spans = runs(closed)
