@@ -19,7 +19,8 @@ follower: voice-band RMS, normalised to the clip's 95th percentile, attack 10 ms
 60 ms). Figures (tests/mouth_score.py): r at the best lag, the lag (ms, > 0 late),
 m/b/p closures reached, open-vowel frames closed, pause frames closed, and speed: seconds
 of audio per second of work on all clips of the set joined into one file (the marginal
-rate; fixed per-file costs excluded), after a warm-up, by the wall clock and by CPU time.
+rate; fixed per-file costs excluded), after a warm-up, by the wall clock and by CPU time
+(medians of three runs; one for the slow pocketsphinx-based modes), with the load average.
 
 The default mode's learned opening was fitted on the real development prompts, so its
 figures on them are in sample. The headline for real speech is therefore the held-out
@@ -181,10 +182,11 @@ def transcript_available() -> bool:
     return "transcript" in MOUTH_SOURCES
 
 
-def speed(mode: str, items: list[Item], folder: Path) -> tuple[float, float]:
+def speed(mode: str, items: list[Item], folder: Path, *, repeat: int = 3) -> tuple[float, float]:
     """Seconds of audio per second of work, on all items joined into one 16 kHz file:
     by the wall clock and by this process's CPU time (what a quiet machine would show;
-    the machines here are shared by several sessions)."""
+    the machines here are shared by several sessions); medians of ``repeat`` runs, each
+    with an empty cache."""
     import soxr
 
     from animatronic.audio.cache import clear_memo
@@ -196,11 +198,15 @@ def speed(mode: str, items: list[Item], folder: Path) -> tuple[float, float]:
         text.append(it.text)
     joined = Item("joined-" + mode, np.concatenate(parts), 16000, [], " ".join(text))
     p = write_wav(folder, joined)
-    os.environ["ANIMATRONIC_CACHE"] = tempfile.mkdtemp(dir=folder)
-    clear_memo()
-    t0, c0 = time.perf_counter(), time.process_time()
-    jaw_for(mode, joined, p)
-    return joined.duration / (time.perf_counter() - t0), joined.duration / (time.process_time() - c0)
+    walls, cpus = [], []
+    for _ in range(repeat):
+        os.environ["ANIMATRONIC_CACHE"] = tempfile.mkdtemp(dir=folder)
+        clear_memo()
+        t0, c0 = time.perf_counter(), time.process_time()
+        jaw_for(mode, joined, p)
+        walls.append(joined.duration / (time.perf_counter() - t0))
+        cpus.append(joined.duration / (time.process_time() - c0))
+    return float(np.median(walls)), float(np.median(cpus))
 
 
 def fmt_pct(x: float) -> str:
@@ -238,8 +244,9 @@ def run_set(title: str, items: list[Item], modes: list[str], folder: Path, *, qu
         sp = ""
         if timing and mode != "baseline":
             jaw_for(mode, items[0], write_wav(folder, items[0]))  # warm-up
-            wall, cpu = speed(mode, items, folder)
-            sp = f"{wall:5.0f}x wall, {cpu:5.0f}x cpu"
+            la = os.getloadavg()[0]
+            wall, cpu = speed(mode, items, folder, repeat=1 if mode in ("transcript", "pocketsphinx") else 3)
+            sp = f"{wall:5.0f}x wall, {cpu:5.0f}x cpu (load {la:.1f})"
         r, lag = pooled.best()
         print(row(f"POOLED ({len(items)} clips, {sum(i.duration for i in items):.0f} s)", pooled, r, lag, sp))
         results[mode] = (pooled, r, lag, sp)

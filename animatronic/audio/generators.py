@@ -207,6 +207,9 @@ def _jaw(f: Features, p: Mapping[str, Any], cls: np.ndarray, model: Mapping[str,
             & hd & (~rest | (f["speech"] <= 0)) & ~fric
         )
         closed |= maximum_filter1d(dip.astype(np.uint8), 2) > 0
+        # A frame the model shuts completely where it decides is a closure too, so that it
+        # lasts min_closed_ms like the others (not a one-frame flicker).
+        closed |= (est <= table[CLOSED]) & hd & ~fric
     spans = runs(closed)
     hold = int(round(p["min_closed_ms"] * rate / 1000.0))
     if len(spans) and hold > 0:
