@@ -190,9 +190,11 @@ def _jaw(f: Features, p: Mapping[str, Any], cls: np.ndarray, model: Mapping[str,
         hd = heard(f)
         rest = cls == CLASSES.index("rest")
         est = np.where(rest & ~hd, table[0], est)
-        # Unvoiced noise (s, sh, f or hiss) never opens the jaw wide, whatever the model says.
+        # Unvoiced noise (s, sh, f or hiss) never opens the jaw wide, nor shuts it (the lips
+        # part for it), whatever the model says.
         fric = cls == CLASSES.index("fricative")
-        est = np.where(fric, np.minimum(est, 2.0 * table[CLASSES.index("fricative")]), est)
+        t_fric = table[CLASSES.index("fricative")]
+        est = np.where(fric, np.clip(est, 0.5 * t_fric, 2.0 * t_fric), est)
         target = (1.0 - learned) * target + learned * est
         closed &= est < LEARNED_CLOSE_BELOW + (1.0 - learned)
         # And where the model itself has the mouth nearly shut (a local minimum within
