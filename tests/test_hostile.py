@@ -97,24 +97,17 @@ def test_the_whole_corpus_in_fresh_processes(corpus):
     # write can time out (exit 1). A case counts as broken only if it fails twice, alone.
     again = [run_case(o.case, cwd=folder, env=env) for o in outcomes if not o.ok]
     failed = [(o.case.name, o.failures, o.stderr) for o in again if not o.ok]
-    # Known, open defect (README "Status"): a signal that lands while numba loads its compiled
-    # kernels is raised inside llvmlite's ctypes callback, where Python prints "Exception
-    # ignored ..." and drops it; `new`/`features` then finish and exit 0. Reported, not hidden.
-    known = [f for f in failed if f[0].startswith(("signal/new-", "signal/features-"))]
-    if known:
-        import warnings
-
-        warnings.warn(f"known defect, {len(known)} case(s): " + _report(known), stacklevel=1)
-    failed = [f for f in failed if f not in known]
     assert not failed, f"{len(failed)} of {len(outcomes)} broke the promise:\n" + _report(failed)
 
 
 # -- a closed terminal ----------------------------------------------------------------------
 
 
-def _on_a_terminal(argv: list[str], stderr_path: Path | None, cwd: Path) -> tuple[subprocess.Popen, int]:
+def _on_a_terminal(argv: list[str], stderr_path: Path | None, cwd: Path, reap, *,
+                   sighup: object = signal.SIG_DFL) -> tuple[subprocess.Popen, int]:
     """Start ``animatronic argv`` with a pseudo-terminal as its controlling terminal
-    (stdin, stdout; stderr too, or to a file); returns the process and the master side."""
+    (stdin, stdout; stderr too, or to a file), SIGHUP as given (``SIG_IGN``: as under
+    nohup); returns the process and the master side. ``reap`` is the fixture."""
     master, slave = pty.openpty()
 
     def become_session_leader() -> None:
@@ -123,12 +116,14 @@ def _on_a_terminal(argv: list[str], stderr_path: Path | None, cwd: Path) -> tupl
 
         os.setsid()
         fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+        signal.signal(signal.SIGHUP, sighup)
 
     proc = subprocess.Popen(
         [sys.executable, "-m", "animatronic", *argv], stdin=slave, stdout=slave,
         stderr=slave if stderr_path is None else stderr_path.open("w"),
         cwd=cwd, preexec_fn=become_session_leader, close_fds=True,
     )
+    reap(proc.pid)
     os.close(slave)
     return proc, master
 
@@ -143,11 +138,11 @@ def _wait_for(path: Path, text: str, timeout: float = 30.0) -> None:
 
 
 @pytest.mark.realtime
-def test_closing_the_terminal_ends_play_at_rest_with_the_report(tmp_path):
+def test_closing_the_terminal_ends_play_at_rest_with_the_report(tmp_path, reap):
     show = tmp_path / "long.show"
     show.write_text(OK_SHOW.replace("rate = 100", "rate = 100\nduration = 30"), encoding="utf-8")
     log, err = tmp_path / "frames.csv", tmp_path / "err.txt"
-    proc, master = _on_a_terminal(["play", str(show), "--port", "sim", "--no-audio", "--log", str(log)], err, tmp_path)
+    proc, master = _on_a_terminal(["play", str(show), "--port", "sim", "--no-audio", "--log", str(log)], err, tmp_path, reap)
     try:
         _wait_for(err, "playing ")
         time.sleep(1.0)
@@ -202,6 +197,75 @@ def test_sighup_during_a_save_leaves_no_temporary_file(tmp_path):
     assert not out.exists() and not list(tmp_path.glob(".big.csv.*.tmp"))
 
 
+#: Raises a signal inside a ctypes callback: llvmlite's object-cache hook (what numba runs
+#: while it loads its cached kernels, the first second of `new` and `features`) and libc's
+#: qsort comparator; then waits in ordinary code. Prints what stopped it, and whether the
+#: callback ran to its end.
+_IN_A_CALLBACK = """
+import ctypes, signal, sys, time
+import llvmlite.binding as llvm
+from animatronic.cli import _stop_on_signals
+from animatronic.errors import Stopped
+
+llvm.initialize_native_target()
+llvm.initialize_native_asmprinter()
+
+def llvmlite_hook(sig, ran):
+    ee = llvm.create_mcjit_compiler(llvm.parse_assembly("define i32 @f() {\\n ret i32 1\\n}"),
+                                    llvm.Target.from_default_triple().create_target_machine())
+    def notify(module, buf):
+        signal.raise_signal(sig)
+        ran.append("llvmlite")
+    ee.set_object_cache(notify, lambda module: None)
+    ee.finalize_object()
+
+def qsort(sig, ran):
+    def compare(a, b):
+        signal.raise_signal(sig)
+        ran.append("qsort")
+        return a[0] - b[0]
+    cmp = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int))(compare)
+    ctypes.CDLL(None).qsort((ctypes.c_int * 2)(2, 1), 2, ctypes.sizeof(ctypes.c_int), cmp)
+
+for where in (llvmlite_hook, qsort):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        ran = []
+        try:
+            with _stop_on_signals():
+                where(sig, ran)
+                ran.append("returned")
+                end = time.monotonic() + 2
+                while time.monotonic() < end:
+                    time.sleep(0.001)
+            print(where.__name__, sig.name, "not stopped", *ran)
+        except KeyboardInterrupt:
+            print(where.__name__, sig.name, "KeyboardInterrupt", *ran)
+        except Stopped as exc:
+            print(where.__name__, sig.name, signal.Signals(exc.signum).name, *ran)
+"""
+
+
+def test_a_signal_inside_a_ctypes_callback_stops_the_command_after_it():
+    """A signal raised inside a ctypes callback is dropped by Python ("Exception ignored on
+    calling ctypes callback function"): numba loading its kernels made `new`/`features`
+    finish and exit 0 after a SIGHUP, or crash (SIGSEGV, once in 60 runs). The stop is put
+    off until the callback has returned and then raised."""
+    proc = subprocess.run([sys.executable, "-c", _IN_A_CALLBACK], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "Exception ignored" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines == [
+        # llvmlite's hook is left alone (it ran to its end: nothing half-loaded)...
+        "llvmlite_hook SIGINT KeyboardInterrupt llvmlite returned",
+        "llvmlite_hook SIGTERM SIGTERM llvmlite returned",
+        "llvmlite_hook SIGHUP SIGHUP llvmlite returned",
+        # ...any other callback is cut short where the signal landed, and stopped after.
+        "qsort SIGINT KeyboardInterrupt returned",
+        "qsort SIGTERM SIGTERM returned",
+        "qsort SIGHUP SIGHUP returned",
+    ], proc.stdout
+
+
 def test_a_killed_save_leaves_a_temporary_file_that_the_next_save_removes(tmp_path):
     from animatronic.fileio import atomic_write_text
 
@@ -214,6 +278,55 @@ def test_a_killed_save_leaves_a_temporary_file_that_the_next_save_removes(tmp_pa
     atomic_write_text(target, "whole\n")
     assert target.read_text() == "whole\n"
     assert not list(tmp_path.glob(".x.show.*.tmp"))
+
+
+def test_a_killed_videos_temporary_file_is_removed_by_the_next_video(tmp_path):
+    """A video is written by OpenCV to ``.NAME.XXXXXXXX.tmp.mp4`` (the suffix picks the
+    container); a killed `simulate` left it for good, unlike a show's ``.tmp``."""
+    import numpy as np
+
+    from animatronic.analysis.video import video_writer
+
+    target = tmp_path / "v.avi"
+    code = ("import os, numpy as np\nfrom animatronic.analysis.video import video_writer\n"
+            f"with video_writer({str(target)!r}, fps=10, size=(64, 48)) as w:\n"
+            "    w.write(np.zeros((48, 64, 3), np.uint8))\n    os._exit(9)\n")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 9
+    stale = list(tmp_path.glob(".v.avi.*.tmp.avi"))
+    assert len(stale) == 1 and not target.exists()
+    with video_writer(target, fps=10, size=(64, 48)) as w:
+        assert not stale[0].exists()  # gone before the new one is written
+        w.write(np.zeros((48, 64, 3), np.uint8))
+    assert target.stat().st_size > 0 and [p.name for p in tmp_path.iterdir()] == ["v.avi"]
+    assert target.stat().st_mode & 0o777 == 0o666 & ~_umask()  # not mkstemp's 0600
+
+
+@pytest.mark.skipif(os.geteuid() != 0 or sys.platform != "linux", reason="mounts a tmpfs: root only")
+def test_the_disks_of_a_killed_corpus_run_are_unmounted_by_the_next(tmp_path):
+    from hostile import _me, unmount_stale_disks
+
+    dead = subprocess.run([sys.executable, "-c", "import os, sys; sys.path.insert(0, 'tests'); "
+                           "from hostile import _me; print(_me())"], capture_output=True, text=True, cwd=ROOT)
+    owners = {"killed": dead.stdout.strip(), "running": _me()}
+    points = {}
+    for run, owner in owners.items():
+        point = tmp_path / run / "hostile0" / "full"
+        point.mkdir(parents=True)
+        assert subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(point)]).returncode == 0
+        (point.parent / ".full.owner").write_text(owner, encoding="ascii")
+        points[run] = point
+    try:
+        assert str(points["killed"]) in unmount_stale_disks()
+        assert not os.path.ismount(points["killed"]) and os.path.ismount(points["running"])
+    finally:
+        for point in points.values():
+            subprocess.run(["umount", "-l", str(point)], capture_output=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def test_a_save_in_progress_elsewhere_is_left_alone(tmp_path):
@@ -253,13 +366,13 @@ JAW_OPEN = OK_SHOW.replace("rate = 100", "rate = 100\nduration = 30").replace(
 
 
 @pytest.mark.realtime
-def test_closing_the_terminal_ends_the_live_editor_with_the_servos_at_rest(tmp_path):
+def test_closing_the_terminal_ends_the_live_editor_with_the_servos_at_rest(tmp_path, reap):
     from animatronic.servo.sim import VirtualBus
 
     show = tmp_path / "t.show"
     show.write_text(JAW_OPEN, encoding="utf-8")
     with VirtualBus(range(1, 10), positions={i: 2048 for i in range(1, 10)}) as vb:
-        proc, master = _on_a_terminal(["edit", str(show), "--port", vb.port, "--no-audio"], None, tmp_path)
+        proc, master = _on_a_terminal(["edit", str(show), "--port", vb.port, "--no-audio"], None, tmp_path, reap)
         try:
             assert _read_until(master, b"jaw"), "the editor never drew"
             time.sleep(1.0)
@@ -279,13 +392,15 @@ def test_closing_the_terminal_ends_the_live_editor_with_the_servos_at_rest(tmp_p
 
 
 @pytest.mark.realtime
-def test_closing_the_terminal_ends_calibration_at_rest_and_leaves_the_show(tmp_path):
+@pytest.mark.parametrize("sighup", [signal.SIG_DFL, signal.SIG_IGN], ids=["sighup", "no-sighup"])
+def test_closing_the_terminal_ends_calibration_at_rest_and_leaves_the_show(tmp_path, reap, sighup):
     from animatronic.servo.sim import VirtualBus
 
     show = tmp_path / "t.show"
     show.write_text(OK_SHOW, encoding="utf-8")
     with VirtualBus(range(1, 10), positions={i: 2048 for i in range(1, 10)}) as vb:
-        proc, master = _on_a_terminal(["servos", "calibrate", str(show), "--port", vb.port, "--string", "e"], None, tmp_path)
+        proc, master = _on_a_terminal(["servos", "calibrate", str(show), "--port", vb.port, "--string", "e"], None, tmp_path, reap,
+                                      sighup=sighup)
         try:
             assert _read_until(master, b"taut"), "the calibration screen never drew"
             time.sleep(0.5)
@@ -305,10 +420,13 @@ def test_closing_the_terminal_ends_calibration_at_rest_and_leaves_the_show(tmp_p
 
 
 @pytest.mark.realtime
-def test_closing_the_terminal_keeps_the_editors_unsaved_edits(tmp_path):
+# SIG_IGN: no SIGHUP comes (nohup; a killed tmux). A hung-up terminal reads as end of file:
+# the editor used to spin on it at 44 % CPU for good, its edits in no recovery file.
+@pytest.mark.parametrize("sighup", [signal.SIG_DFL, signal.SIG_IGN], ids=["sighup", "no-sighup"])
+def test_closing_the_terminal_keeps_the_editors_unsaved_edits(tmp_path, reap, sighup):
     show = tmp_path / "t.show"
     show.write_text(OK_SHOW, encoding="utf-8")
-    proc, master = _on_a_terminal(["edit", str(show), "--no-audio"], None, tmp_path)
+    proc, master = _on_a_terminal(["edit", str(show), "--no-audio"], None, tmp_path, reap, sighup=sighup)
     try:
         assert _read_until(master, b"jaw"), "the editor never drew"
         time.sleep(1.0)

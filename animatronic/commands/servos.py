@@ -269,8 +269,9 @@ def _sim(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UserError(f"--baud: {exc}") from None
     stop = threading.Event()
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
+    # Ctrl-C is how it is meant to end (exit 0, as `servos monitor`); SIGTERM and SIGHUP
+    # stop it like every other command (the CLI's handler: 143 / 129 and one line).
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
     console = Console(highlight=False)
     if args.protocol == 1 and model.protocol == 2:
         protocols = {i: 1 for i in ids}
@@ -536,9 +537,14 @@ def _calibrate(args: argparse.Namespace) -> int:
             gone()
         app.request_abort()
 
+    def terminal_gone() -> None:  # and no SIGHUP came (nohup, a killed tmux)
+        gone()
+        app.request_abort()
+
     old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     try:
-        result = app.run()
+        with gone.watch(terminal_gone):
+            result = app.run()
     finally:
         for s, h in old.items():
             signal.signal(s, h)
