@@ -267,6 +267,25 @@ def test_cache_makes_a_rerun_instant(speech_a, tmp_path, monkeypatch):
     assert calls == [1, 1]
 
 
+def test_cache_entry_missing_a_column_is_recomputed(speech_a, tmp_path):
+    """An entry written by code that used the same FEATURE_VERSION with other columns (a
+    branch) is analysed again, not returned without the column."""
+    import animatronic.audio.cache as cache
+
+    p = write_speech(tmp_path / "s.wav", speech_a)
+    cached_features(p)
+    entries = list(cache.cache_dir().rglob("*.npz"))
+    assert entries
+    for entry in entries:
+        with np.load(entry) as z:
+            arrays = {k: z[k] for k in z.files if k != "mel0_db"}
+        with open(entry, "wb") as fh:
+            np.savez(fh, **arrays)
+    clear_memo()
+    again = cached_features(p)
+    assert set(again.columns) == set(COLUMNS)
+
+
 def test_damaged_cache_entry_is_recomputed(speech_a, tmp_path):
     import animatronic.audio.cache as cache
 
