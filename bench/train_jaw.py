@@ -24,7 +24,8 @@ espeak-only weights on real speech, real-only weights on the espeak test texts, 
 held-out figure (:func:`held_out`): a 4-fold split of the real clips, weights fitted on
 everything but a quarter of the real prompts (and their music mixes), scored on that
 quarter, clean and 6 dB over the tests' music. That is the honest real-speech figure:
-bench/voices.py prints it as the headline.
+bench/voices.py prints it as the headline. ``--check`` also holds out whole prompt families
+(conf-, dir-, ..., alsa; four folds), a stricter split: no sibling prompt in the training set.
 """
 
 from __future__ import annotations
@@ -222,21 +223,44 @@ def line(label: str, c: ms.Counts) -> str:
     return f"{label:<44} r {r:.3f} lag {10 * lag:+4d} ms  m/b/p {100 * c.closure_rate:5.1f}%  vowels shut {100 * c.vowel_closed_rate:4.1f}%"
 
 
-def held_out(es_train: list, rl: list, mus: list, mus_groups: list[str], rl_music: list | None = None, *, folds: int = 4) -> tuple[ms.Counts, ms.Counts | None]:
+def family_folds(folds: int = 4) -> list[int]:
+    """The fold of every real clip when whole prompt families (``conf``, ``confbridge``,
+    ``dir``, ..., ``alsa``) are held out together: families to folds, longest first, each
+    to the fold with the least audio so far."""
+    import re
+
+    import speech_truth as st
+
+    clips, _ = st.dev_set()
+    fam = [re.split(r"[-/_]", c.name)[0] for c in clips]
+    dur: dict[str, float] = {}
+    for c, fm in zip(clips, fam):
+        dur[fm] = dur.get(fm, 0.0) + c.duration
+    load, fold_of = [0.0] * folds, {}
+    for fm in sorted(dur, key=lambda x: -dur[x]):
+        j = int(np.argmin(load))
+        fold_of[fm] = j
+        load[j] += dur[fm]
+    return [fold_of[fm] for fm in fam]
+
+
+def held_out(es_train: list, rl: list, mus: list, mus_groups: list[str], rl_music: list | None = None, *, folds: int = 4, fold_of: list[int] | None = None) -> tuple[ms.Counts, ms.Counts | None]:
     """Real-speech figures on prompts the weights never saw: for each of ``folds`` quarters
-    of the real clips (every ``folds``-th clip), weights fitted on everything else (espeak-ng,
-    the other real clips, the music mixes of both, music alone), scored on that quarter —
-    clean, and over the tests' music (``rl_music``, if given). Pooled over the quarters."""
+    of the real clips (every ``folds``-th clip, or ``fold_of``), weights fitted on everything
+    else (espeak-ng, the other real clips, the music mixes of both, music alone), scored on
+    that quarter — clean, and over the tests' music (``rl_music``, if given). Pooled over
+    the quarters."""
     clean, music = ms.Counts(), ms.Counts()
     base = es_train + rl
     gb = groups(es_train, rl)
+    fold = fold_of if fold_of is not None else [i % folds for i in range(len(rl))]
     for k in range(folds):
-        held = {f"real{i}" for i in range(len(rl)) if i % folds == k}
+        held = {f"real{i}" for i in range(len(rl)) if fold[i] == k}
         train = [e for e, g in zip(base + mus, gb + mus_groups) if g not in held]
         m = fit(train)
-        clean.add(figures([e for i, e in enumerate(rl) if i % folds == k], m))
+        clean.add(figures([e for i, e in enumerate(rl) if fold[i] == k], m))
         if rl_music is not None:
-            music.add(figures([e for i, e in enumerate(rl_music) if i % folds == k], m))
+            music.add(figures([e for i, e in enumerate(rl_music) if fold[i] == k], m))
     return clean, music if rl_music is not None else None
 
 
@@ -249,6 +273,10 @@ def cross_source(es_train: list, es_test: list, rl: list, mus: list, mus_groups:
     out.append(line("held out: real prompts never trained on", clean) + f"  pauses shut {100 * clean.pause_closed_rate:4.1f}%")
     assert music is not None
     out.append(line("held out: the same 6 dB over the tests' music", music) + f"  pauses shut {100 * music.pause_closed_rate:4.1f}%")
+    clean, music = held_out(es_train, rl, mus, mus_groups, rl_music, fold_of=family_folds())
+    assert music is not None
+    out.append(line("held out: whole prompt families never trained on", clean) + f"  pauses shut {100 * clean.pause_closed_rate:4.1f}%")
+    out.append(line("held out families, 6 dB over the tests' music", music) + f"  pauses shut {100 * music.pause_closed_rate:4.1f}%")
     return out
 
 
