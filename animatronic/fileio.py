@@ -23,8 +23,8 @@ from animatronic.errors import UserError
 
 __all__ = [
     "atomic_write", "atomic_write_bytes", "atomic_write_text", "check_output_path", "check_output_folder",
-    "check_input_file", "read_user_text", "file_sha256", "all_or_nothing", "finish_temporary", "HangupSafe",
-    "temporary_beside", "remove_stale_temporaries", "give_default_mode",
+    "check_input_file", "read_user_text", "file_sha256", "all_or_nothing", "HangupSafe",
+    "temporary_beside", "remove_stale_temporaries",
 ]
 
 #: Renames waiting for the end of :func:`all_or_nothing`: ``(open file or None, tmp, target)``.
@@ -84,16 +84,6 @@ def _discard(staged: list[tuple[IO[Any] | None, Path, Path]]) -> None:
             except OSError:
                 pass
         tmp.unlink(missing_ok=True)
-
-
-def finish_temporary(tmp: Path, target: Path) -> None:
-    """Rename a finished temporary file over ``target``: now, or at the end of the
-    enclosing :func:`all_or_nothing` block."""
-    staged = _STAGED.get()
-    if staged is None:
-        os.replace(tmp, target)
-    else:
-        staged.append((None, tmp, target))
 
 
 def _fsync_folder(folder: Path) -> None:
@@ -320,7 +310,7 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb", *, staged: bool
             # Keep the user's permissions on the file we replace.
             os.chmod(tmp, target.stat().st_mode & 0o7777)
         else:
-            give_default_mode(tmp)
+            _give_default_mode(tmp)
         if stage is not None:
             stage.append((fh, Path(tmp), target))  # renamed (and closed) at the end of the block
             kept = True
@@ -373,7 +363,7 @@ def _tmp_prefix(target: Path, name_max: int = 255) -> str:
     return f".{os.fsdecode(keep)}~{hashlib.sha256(raw).hexdigest()[:8]}."
 
 
-def give_default_mode(path: str | os.PathLike[str]) -> None:
+def _give_default_mode(path: str | os.PathLike[str]) -> None:
     """mkstemp makes 0600; a new file gets what open() would give it (0666 less the umask)."""
     umask = os.umask(0)
     os.umask(umask)
@@ -381,33 +371,49 @@ def give_default_mode(path: str | os.PathLike[str]) -> None:
 
 
 @contextmanager
-def temporary_beside(target: Path) -> Iterator[Path]:
-    """A new, empty, locked temporary file beside ``target`` for a writer that opens files
-    by name (OpenCV): ``.NAME.XXXXXXXX.tmp.SUFFIX``, so that its suffix still says the
-    format. Locked while the block runs, like :func:`atomic_write`'s, and the leftovers of
-    a killed run are removed first (:func:`remove_stale_temporaries`). The caller renames
-    or removes it.
+def temporary_beside(path: str | os.PathLike[str], *, staged: bool = True) -> Iterator[Path]:
+    """A temporary file beside ``path`` for a writer that opens files by name (OpenCV,
+    ffmpeg): ``.NAME.XXXXXXXX.tmp.SUFFIX``, so that its suffix still names the format. When
+    the block ends well it replaces ``path`` — now, or at the end of the enclosing
+    :func:`all_or_nothing` block (unless ``staged`` is False); on an exception it is removed
+    and ``path`` is left as it was. Locked until renamed, like :func:`atomic_write`'s, and
+    the leftovers of a killed run are removed first (:func:`remove_stale_temporaries`).
 
     Raises
     ------
     UserError
         The file cannot be created (a full disk, a read-only folder).
     """
+    target = through_links(Path(path))
     folder = target.parent if str(target.parent) else Path(".")
     remove_stale_temporaries(target)
     end = ".tmp" + target.suffix
     try:
-        fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(target, 255 - len(os.fsencode(target.suffix))), suffix=end, dir=folder)
+        fd, name = tempfile.mkstemp(prefix=_tmp_prefix(target, 255 - len(os.fsencode(target.suffix))), suffix=end, dir=folder)
     except OSError as exc:
         raise UserError(f"cannot write: {_os_reason(exc)}", file=target) from None
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            pass  # a file system without locks
-        yield Path(tmp)
-    finally:
-        os.close(fd)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        pass  # a file system without locks
+    lock = os.fdopen(fd, "rb")  # holds the lock until the rename
+    tmp = Path(name)
+    try:
+        yield tmp
+        if target.exists():
+            os.chmod(tmp, target.stat().st_mode & 0o7777)
+        else:
+            _give_default_mode(tmp)
+        stage = _STAGED.get() if staged else None
+        if stage is not None:
+            stage.append((lock, tmp, target))  # renamed (and unlocked) at the end of the block
+            return
+        os.replace(tmp, target)
+        lock.close()
+    except BaseException:
+        lock.close()
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def remove_stale_temporaries(path: str | os.PathLike[str]) -> list[Path]:

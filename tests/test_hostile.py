@@ -299,6 +299,17 @@ def test_a_killed_videos_temporary_file_is_removed_by_the_next_video(tmp_path):
         w.write(np.zeros((48, 64, 3), np.uint8))
     assert target.stat().st_size > 0 and [p.name for p in tmp_path.iterdir()] == ["v.avi"]
     assert target.stat().st_mode & 0o777 == 0o666 & ~_umask()  # not mkstemp's 0600
+    # Written, waiting for the command's other outputs: still locked, no leftover to others.
+    from animatronic.fileio import all_or_nothing
+
+    with all_or_nothing():
+        with video_writer(target, fps=10, size=(64, 48)) as w:
+            w.write(np.full((48, 64, 3), 255, np.uint8))
+        sweep = subprocess.run([sys.executable, "-c", "from animatronic.fileio import remove_stale_temporaries as r; "
+                                f"print(len(r({str(target)!r})))"], capture_output=True, text=True)
+        assert sweep.stdout.strip() == "0", sweep.stderr
+        assert len(list(tmp_path.glob(".v.avi.*.tmp.avi"))) == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["v.avi"]
 
 
 @pytest.mark.skipif(os.geteuid() != 0 or sys.platform != "linux", reason="mounts a tmpfs: root only")

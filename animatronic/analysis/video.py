@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from animatronic.errors import UserError
-from animatronic.fileio import finish_temporary, give_default_mode, temporary_beside, through_links
+from animatronic.fileio import temporary_beside
 
 __all__ = [
     "VideoInfo",
@@ -401,25 +401,13 @@ class _Writer:
 
 @contextmanager
 def temp_beside(path: str | os.PathLike[str], *, staged: bool = True) -> Iterator[Path]:
-    """A temporary path beside ``path`` with the same suffix; it replaces ``path`` on success.
+    """A temporary path beside ``path`` with the same suffix; it replaces ``path`` on success
+    (see :func:`animatronic.fileio.temporary_beside`).
 
     On an exception the temporary file is removed and ``path`` is left as it was.
     """
-    target = through_links(Path(path))
-    with temporary_beside(target) as tmp_path:  # a killed run's leftover goes first
-        try:
-            yield tmp_path
-            if target.exists():
-                os.chmod(tmp_path, target.stat().st_mode & 0o7777)
-            else:
-                give_default_mode(tmp_path)
-            if staged:
-                finish_temporary(tmp_path, target)  # now, or with the command's other outputs
-            else:
-                os.replace(tmp_path, target)
-        except BaseException:
-            tmp_path.unlink(missing_ok=True)
-            raise
+    with temporary_beside(path, staged=staged) as tmp:
+        yield tmp
 
 
 @contextmanager
