@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from animatronic.audio.features import FEATURE_VERSION, Features, features_from_file
+from animatronic.audio.features import COLUMNS, FEATURE_VERSION, Features, features_from_file
 from animatronic.audio.load import Progress, audio_hash
 from animatronic.errors import UserError
 
@@ -89,7 +89,9 @@ def cached_features(path: str | os.PathLike[str], *, progress: Progress | None =
         return _features_memo[key]
     entry = _entry("features", key)
     data = _load(entry) if use_cache else None
-    if data is not None and "meta" in data:
+    # An entry without every column (another version that used the same number, a branch
+    # of the code) is recomputed, never half-used.
+    if data is not None and "meta" in data and set(data) == {*COLUMNS, "meta"}:
         meta = json.loads(str(data.pop("meta")))
         f = Features(
             columns={k: v for k, v in data.items()}, rate=meta["rate"], duration=meta["duration"],
