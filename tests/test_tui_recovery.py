@@ -220,6 +220,14 @@ class Tmux:
         subprocess.run(["tmux", "-L", self.sock, "kill-server"], capture_output=True)
 
 
+def _ends(pid: int, why: str) -> None:
+    """Wait for ``pid`` to end: the terminal watch's grace is 15 s; loaded machines get more."""
+    end = time.monotonic() + 40
+    while _running(pid) and time.monotonic() < end:
+        time.sleep(0.1)
+    assert not _running(pid), why
+
+
 @pytest.mark.slow
 @pytest.mark.realtime
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="needs tmux (setup.sh installs it)")
@@ -245,6 +253,7 @@ def test_kill_minus_9_then_reopen_offers_the_edits(show_path: Path, reap) -> Non
 
         t = Tmux("reopen", show_path.parent, reap)
         t.start(cmd)
+        editor = t.pane_pid()
         t.wait_for("were recovered")
         time.sleep(4.0)  # the file used to vanish ≈ 3 s after a restart
         screen = t.screen()
@@ -257,12 +266,11 @@ def test_kill_minus_9_then_reopen_offers_the_edits(show_path: Path, reap) -> Non
         time.sleep(1.5)
         assert rp.read_bytes() == saved
 
-        editor = t.pane_pid()
-        t.kill()  # its terminal goes with the tmux server: the editor must end (one spun for 1.5 h)
-        end = time.monotonic() + 20
-        while _running(editor) and time.monotonic() < end:
-            time.sleep(0.1)
-        assert not _running(editor), "the editor outlived its terminal"
+        # q quits (nothing to save); its terminal goes with the tmux server meanwhile: the
+        # editor must end either way (one spun for 1.5 h; one whose q raced the kill hung in
+        # the interpreter's shutdown, waiting on Textual's threads).
+        t.kill()
+        _ends(editor, "the editor outlived its terminal (q as the terminal went)")
         t = Tmux("restore", show_path.parent, reap)
         t.start(cmd)
         t.wait_for("were recovered")
@@ -274,5 +282,9 @@ def test_kill_minus_9_then_reopen_offers_the_edits(show_path: Path, reap) -> Non
             time.sleep(0.1)
         assert not rp.exists()
         assert len(load_show(show_path)[0].tracks[0].keys) == 4
+        editor = t.pane_pid()
+        t.kill()  # the editor running, idle: the terminal watch ends it
+        _ends(editor, "the editor outlived its terminal")
     finally:
         t.kill()
+

@@ -209,23 +209,27 @@ class TerminalGone:
         SIGHUP (ignored under ``nohup``, or tmux killed) Textual's input thread spins on it
         (44 % CPU) and the program never ends. Then ``hang_up`` is called (in a thread of
         its own: it may wait on the program's loop), as the SIGHUP handler would; if the
-        block has not ended :attr:`GRACE` s after the terminal went (a stuck loop, even
-        after a real SIGHUP), the process exits with status 129."""
+        process has not ended :attr:`GRACE` s after the terminal went (a stuck loop, even
+        after a real SIGHUP), it exits with status 129.
+
+        The watch outlives the block (a daemon thread, gone with the process): a terminal
+        that goes while the program is ending (``q`` pressed as tmux was killed) can leave
+        Textual's input and output threads alive, and the interpreter's shutdown waits on
+        them for good."""
         import os
         import signal
         import threading
+        import time
 
         done = threading.Event()
 
         def look() -> None:
-            while not done.wait(self.PERIOD):
-                if not all(_isatty(fd) for fd in self.fds):
-                    break
-            if done.is_set():
-                return
-            threading.Thread(target=hang_up, name="terminal-gone", daemon=True).start()
-            if not done.wait(self.GRACE):
-                os._exit(128 + signal.SIGHUP)
+            while all(_isatty(fd) for fd in self.fds):
+                time.sleep(self.PERIOD)
+            if not done.is_set():
+                threading.Thread(target=hang_up, name="terminal-gone", daemon=True).start()
+            time.sleep(self.GRACE)
+            os._exit(128 + signal.SIGHUP)
 
         watcher = threading.Thread(target=look, name="terminal-watch", daemon=True)
         if self.fds:
