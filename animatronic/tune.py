@@ -196,6 +196,29 @@ def _response(sig: dict[str, np.ndarray], region: str, component: str, string: s
     return slope, r
 
 
+def _set_new_lead(st: StringTune, lag: float, recorded: dict[str, Any] | None, bus_now: float, fps: float) -> None:
+    """``st``'s new lead for a measured ``lag`` (or the reason it keeps its lead).
+
+    The new lead is the lead the video was made with (the report's ``leads_ms``, else the
+    show's now) plus the lag, less the bus lead now: tuning twice from one report adds the
+    lag once.
+    """
+    lead = st.lead_ms
+    if recorded is not None:
+        was = float(recorded.get("bus", bus_now)) + float(recorded.get(st.string, lead))
+    else:
+        was = bus_now + lead
+    new = round(was + lag - bus_now)
+    if abs(new) > MAX_LEAD_MS:
+        st.reason = f"the lead would be {float(new):+g} ms, beyond ±{MAX_LEAD_MS:g} ms"
+    elif abs(new - lead) <= 500.0 / fps:
+        # Within half a frame of the lead it has: the measurement cannot tell better
+        # (and a region moved by strings without a region of their own leans a little).
+        st.new_lead_ms = lead
+    else:
+        st.new_lead_ms = float(new)
+
+
 def plan_tune(show: Show, rig: Rig, report: Path, data: dict[str, Any], *, px_per_mm: float | None = None,
               like: dict[str, str] | None = None) -> TunePlan:
     """What ``tune`` would change, string by string.
@@ -267,19 +290,7 @@ def plan_tune(show: Show, rig: Rig, report: Path, data: dict[str, Any], *, px_pe
         elif abs(r) < MIN_R:
             st.reason = f"|r| {abs(r):.2f} < {MIN_R}: other motion mixes in"
         else:
-            if recorded is not None:
-                was = float(recorded.get("bus", bus_now)) + float(recorded.get(sid, lead))
-            else:
-                was = bus_now + lead
-            new = round(was + lag - bus_now)
-            if abs(new) > MAX_LEAD_MS:
-                st.reason = f"the lead would be {float(new):+g} ms, beyond ±{MAX_LEAD_MS:g} ms"
-            elif abs(new - lead) <= 500.0 / fps:
-                # Within half a frame of the lead it has: the measurement cannot tell better
-                # (and a region moved by strings without a region of their own leans a little).
-                st.new_lead_ms = lead
-            else:
-                st.new_lead_ms = float(new)
+            _set_new_lead(st, lag, recorded, bus_now, fps)
         if signals is not None and lag is not None:
             fit = _response(signals, region, st.component, sid, lag)
             if fit is not None:
@@ -306,17 +317,7 @@ def plan_tune(show: Show, rig: Rig, report: Path, data: dict[str, Any], *, px_pe
         if base is None or base.new_lead_ms is None or base.lag_ms is None:
             st.reason = f"like {src}, which is not tuned"
         else:
-            if recorded is not None:
-                was = float(recorded.get("bus", bus_now)) + float(recorded.get(dst, lead))
-            else:
-                was = bus_now + lead
-            new = round(was + base.lag_ms - bus_now)
-            if abs(new) > MAX_LEAD_MS:
-                st.reason = f"the lead would be {float(new):+g} ms, beyond ±{MAX_LEAD_MS:g} ms"
-            elif abs(new - lead) <= 500.0 / fps:
-                st.new_lead_ms = lead
-            else:
-                st.new_lead_ms = float(new)
+            _set_new_lead(st, base.lag_ms, recorded, bus_now, fps)
         out = [x for x in out if x.string != dst] + [st]
     order = {sid: i for i, sid in enumerate(rig.strings)}
     out.sort(key=lambda x: order[x.string])

@@ -43,11 +43,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from animatronic.analysis.analyse import analyse  # noqa: E402
-from animatronic.analysis.flow import DEFAULT_PRESET, make_dis  # noqa: E402
+from animatronic.analysis.flow import DEFAULT_PRESET  # noqa: E402
 from animatronic.analysis.regions import load_regions  # noqa: E402
 from animatronic.analysis.video import open_video  # noqa: E402
 from animatronic.pipeline import render_show  # noqa: E402
 from animatronic.show import load_show  # noqa: E402
+from video_variants import bare_loop  # noqa: E402  (bench/ is the script's folder)
 
 FPS = 30.0
 
@@ -83,26 +84,6 @@ def make_video(folder: Path, size: tuple[int, int], frames: int) -> tuple[Path, 
         cli("simulate", str(show), "-o", str(video), "--size", f"{size[0]}x{size[1]}", "--fps", f"{FPS:g}",
             "--delay-ms", "100", "-q")
     return show, video, regions
-
-
-def bare_loop(video: Path) -> tuple[float, int]:
-    """Decode, grey, DIS: the least any optical-flow analysis must do."""
-    dis = make_dis(DEFAULT_PRESET)
-    t0 = time.perf_counter()
-    cap = cv2.VideoCapture(str(video))
-    ok, frame = cap.read()
-    prev = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-    n = 1
-    while True:
-        ok, frame = cap.read()
-        if not ok:
-            break
-        cur = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        dis.calc(prev, cur, None)
-        prev = cur
-        n += 1
-    cap.release()
-    return time.perf_counter() - t0, n
 
 
 def library(video: Path, regions: Path, show: Path) -> tuple[float, int, float]:
@@ -159,7 +140,6 @@ def main() -> int:
     folder.mkdir(parents=True, exist_ok=True)
     print(f"load before: {load()}")
     if args.variants:
-        sys.path.insert(0, str(ROOT / "bench"))
         from video_variants import run_variants
 
         s, rig = load_show(ROOT / "shows" / "life_of_pi.show")
@@ -186,7 +166,7 @@ def main() -> int:
         show, video, regions = videos[size]
         bare, lib, whole, lags = [], [], [], []
         for _ in range(args.repeat):
-            tb, nb = bare_loop(video)
+            _, tb, nb = bare_loop(video, DEFAULT_PRESET, backend=cv2.CAP_ANY)
             ta, na, lag = library(video, regions, show)
             bare.append(nb / tb)
             lib.append(na / ta)

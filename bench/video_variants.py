@@ -21,7 +21,8 @@ import numpy as np
 
 from animatronic.analysis.analyse import analyse
 from animatronic.analysis.correlate import correlation_matrix
-from animatronic.analysis.regions import Regions
+from animatronic.analysis.flow import CROP_PRESET, PRESETS, make_dis
+from animatronic.analysis.regions import Box, Regions
 from animatronic.analysis.video import open_video, video_writer
 from animatronic.render import Frames
 from animatronic.simulate import HEAD_STRINGS, HeadView, pose_at, simulate_video
@@ -53,14 +54,17 @@ def truth_table(frames: Frames, regions: Regions, size: tuple[int, int], n: int,
     return correlation_matrix(np.diff(mean_dy, axis=0))
 
 
-def bare_dis(video: Path, regions: Regions) -> tuple[np.ndarray, float, int]:
-    """The bare loop: decode, grey, DIS ULTRAFAST on the whole frame, median per box.
+def bare_loop(video: Path, preset: str = "ultrafast", *, backend: int = cv2.CAP_FFMPEG,
+              boxes: list[Box] | None = None) -> tuple[np.ndarray | None, float, int]:
+    """The bare loop: decode, grey, DIS on the whole frame, and (with ``boxes``) the median
+    vy per box, nothing else: the least any optical-flow analysis must do, the reference for
+    throughput and (with OpenCV's ULTRAFAST) for accuracy.
 
-    Returns the vy table, seconds, frames.
+    Returns the vy table (None without boxes), seconds, frames.
     """
-    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)
+    dis = make_dis(preset)
     t0 = time.perf_counter()
-    cap = cv2.VideoCapture(str(video), cv2.CAP_FFMPEG)
+    cap = cv2.VideoCapture(str(video), backend)
     ok, frame = cap.read()
     prev = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
     rows = []
@@ -71,34 +75,13 @@ def bare_dis(video: Path, regions: Regions) -> tuple[np.ndarray, float, int]:
             break
         cur = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
         flow = dis.calc(prev, cur, None)
-        rows.append([float(np.median(flow[r.box.y:r.box.y + r.box.h, r.box.x:r.box.x + r.box.w, 1]))
-                     for r in regions.regions])
+        if boxes is not None:
+            rows.append([float(np.median(flow[b.y:b.y + b.h, b.x:b.x + b.w, 1])) for b in boxes])
         prev = cur
         n += 1
     cap.release()
-    return correlation_matrix(np.array(rows)), time.perf_counter() - t0, n
-
-
-def bare_time(video: Path, preset: str = "ultrafast") -> tuple[float, int]:
-    """Decode, grey, DIS (ULTRAFAST, or analyse's preset), nothing else: the throughput reference."""
-    from animatronic.analysis.flow import make_dis
-
-    dis = make_dis(preset)
-    t0 = time.perf_counter()
-    cap = cv2.VideoCapture(str(video), cv2.CAP_FFMPEG)
-    ok, frame = cap.read()
-    prev = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-    n = 1
-    while True:
-        ok, frame = cap.read()
-        if not ok:
-            break
-        cur = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        dis.calc(prev, cur, None)
-        prev = cur
-        n += 1
-    cap.release()
-    return time.perf_counter() - t0, n
+    table = correlation_matrix(np.array(rows)) if boxes is not None else None
+    return table, time.perf_counter() - t0, n
 
 
 def _python_variant(src: Path, out: Path, fn: Callable[[int, float, np.ndarray], np.ndarray]) -> None:
@@ -194,8 +177,28 @@ VARIANTS = [
 ]
 
 
+def _stamp(seconds: float, size: tuple[int, int]) -> str:
+    """What the kept videos were made from: the simulator's source, length and size."""
+    import hashlib
+
+    import animatronic.simulate as sim
+
+    h = hashlib.sha256(Path(sim.__file__).read_bytes())
+    h.update(f"{seconds:g} {size}".encode())
+    return h.hexdigest()[:16]
+
+
 def make_bases(frames: Frames, folder: Path, seconds: float, size: tuple[int, int]) -> dict[str, Path]:
-    """Lossless 60 fps and 30 fps landscape heads and a 30 fps 9:16 portrait one."""
+    """Lossless 60 fps and 30 fps landscape heads and a 30 fps 9:16 portrait one.
+
+    A folder kept from an earlier run (``--keep``) is reused only if it was made by the same
+    simulator and variants at the same length and size: else its videos are made again (a
+    simulator changed since gave the tables of the old drawing against the new truth).
+    """
+    stamp = folder / "made-by.txt"
+    if not stamp.exists() or stamp.read_text().strip() != _stamp(seconds, size):
+        for old in list(folder.glob("*.mkv")) + list(folder.glob("*.mp4")) + list(folder.glob("*.webm")):
+            old.unlink()
     b60, b30, por = folder / "base60.mkv", folder / "base30.mkv", folder / "portrait.mkv"
     if not b60.exists():
         simulate_video(frames, b60, duration=seconds, fps=60.0, size=size, delay_ms=DELAY_MS)
@@ -204,6 +207,7 @@ def make_bases(frames: Frames, folder: Path, seconds: float, size: tuple[int, in
     if not por.exists():
         psize = (int(round(size[1] * 9 / 16 / 2)) * 2, size[1])
         simulate_video(frames, por, duration=seconds, fps=30.0, size=psize, delay_ms=DELAY_MS)
+    stamp.write_text(_stamp(seconds, size) + "\n")
     return {"60": b60, "30": b30, "portrait": por}
 
 
@@ -232,25 +236,28 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
         tt = ptruth if v.portrait else truth
         info = open_video(video)
         fitted, _ = regions.fit_to(info.width, info.height)
-        bt, _, _ = bare_dis(video, fitted)
+        bt, _, _ = bare_loop(video, boxes=[r.box for r in fitted.regions])
         errs, lags, ratios, same, notes = [], [], [], [], []
         presets = []
         for name, kw in configs.items():
-            tb, nb = bare_time(video)
+            _, tb, nb = bare_loop(video)
             t0 = time.perf_counter()
             a = analyse(info, fitted, frames=frames, show_duration=duration, **kw)
             ta = time.perf_counter() - t0
-            ts, ns = bare_time(video, a.preset)
-            same.append((a.signals.frames / ta) / (ns / ts))
+            if a.preset in PRESETS and a.preset != CROP_PRESET:  # a whole-frame loop with analyse's preset
+                _, ts, ns = bare_loop(video, a.preset)
+                same.append(ts / ta)  # the same frames read: a ratio of times (repeats are dropped later)
+            else:
+                same.append(float("nan"))
             presets.append(a.preset)
             errs.append(float(np.nanmax(np.abs(a.tables["vy"] - tt))))
             m = next(x.estimate for x in a.lags if x.region == "M")
             lags.append(m.lag_ms if m else float("nan"))
-            ratios.append((a.signals.frames / ta) / (nb / tb))
+            ratios.append(tb / ta)
             notes += [n for n in a.notes if n not in notes]
         be = float(np.nanmax(np.abs(bt - tt)))
         print(f"{v.name:<22}" + "".join(f"{e:>14.3f}" for e in errs) + f"{be:>10.3f}"
               + "".join(f"{x:>13.1f}" for x in lags) + "".join(f"{r:>13.2f}" for r in ratios)
-              + "".join(f"{r:>12.2f}" for r in same) + "  " + "/".join(dict.fromkeys(presets)), flush=True)
+              + "".join(f"{r:>12.2f}" if r == r else f"{'—':>12}" for r in same) + "  " + "/".join(dict.fromkeys(presets)), flush=True)
         for n in notes:
             print(f"{'':<22}note: {n[:150]}")

@@ -183,7 +183,9 @@ def test_flicker_and_auto_exposure_leave_the_tables(head, clean, tmp_path):
     assert _change(a, clean) <= 0.05
     assert any("brightness changed" in n for n in a.notes), a.notes
     raw = _lib(lit, regions_of(src), normalise=False)
-    assert _change(raw, clean) > 0.1  # the flow alone reads flicker as motion
+    # The flow alone reads flicker as motion, beyond the target (0.074 here with the crops
+    # preset's refinement, 0.1 and more with whole-frame 'fine').
+    assert _change(raw, clean) > 0.05
 
 
 def _truth_vy(show: Path, regions: Path, size: tuple[int, int], n: int, fps: float = 30.0, gain: float = 1.0) -> np.ndarray:
@@ -299,3 +301,44 @@ def test_tracked_regions_follow_their_feature(head, tmp_path):
     assert any("regions tracked" in n for n in a.notes)
     rep = analyse(big, regions_of(big), None, tmp_path / "o", "--track-regions", "--track-every", "10")
     assert set(rep["region_travel_px"]) == {"F", "LE", "RE", "N", "M", "C"}
+
+
+def test_a_60_fps_video_that_repeats_every_frame_is_measured_at_its_own_rate(head, clean, tmp_path):
+    """A 30 fps camera in a 60 fps file (phones in low light): every frame shown twice.
+
+    Without dropping the repeats the motion sits on every other pair, half a 60 fps frame
+    late on average (lag ≈ 108 ms before); dropped, the lag is the clean video's.
+    """
+    show, video, _ = head
+    src = video()
+    dup = tmp_path / "dup60.mkv"
+    ffmpeg("-i", str(src), "-vf", "fps=60", "-frames:v", "361", "-c:v", "ffv1", str(dup))
+    assert open_video(dup).fps == pytest.approx(60.0)
+    rep = analyse(dup, regions_of(src), show, tmp_path / "o")
+    assert any("repeat the one before" in n and "(30 fps)" in n for n in rep["notes"]), rep["notes"]
+    assert abs(rep["lag_ms"]["M"] - DELAY_MS) < 1000 / 60 / 2, rep["lag"]
+    assert table_change(rep, clean) <= 0.05
+    # A real 60 fps video (no repeats) keeps all its frames.
+    real = analyse(video("60"), regions_of(video("60")), show, tmp_path / "real")
+    assert not any("repeat the one before" in n for n in real.get("notes", []))
+    assert real["frames"] == 361
+
+
+def test_an_interlaced_video_is_measured_on_its_first_field(head, tmp_path):
+    """30i from a 60 fps head: each frame weaves two instants 1/60 s apart, which moved the
+    lag by a quarter of a frame (94.5 ms for 100). The container says "top first"; the
+    analysis reads the top field of each frame, the picture of one instant."""
+    if shutil.which("ffprobe") is None:
+        pytest.skip("needs ffprobe (Debian package ffmpeg) to read the field order")
+    show, video, _ = head
+    src = video("60")
+    inter = tmp_path / "30i.mkv"
+    ffmpeg("-i", str(src), "-vf", "tinterlace=mode=interleave_top,setfield=tff", "-c:v", "ffv1",
+           "-field_order", "tt", str(inter))
+    rep = analyse(inter, regions_of(src), show, tmp_path / "o")
+    assert any("interlaced video (top field first" in n for n in rep["notes"]), rep["notes"]
+    assert abs(rep["lag_ms"]["M"] - DELAY_MS) < 1000 / 30 / 4, rep["lag"]
+    woven = analyse(inter, regions_of(src), show, tmp_path / "w", "--no-deinterlace")
+    assert not any("interlaced" in n for n in woven.get("notes", []))
+    # Woven, the lag moves by about a quarter of a frame: the test can fail.
+    assert abs(woven["lag_ms"]["M"] - DELAY_MS) > abs(rep["lag_ms"]["M"] - DELAY_MS)

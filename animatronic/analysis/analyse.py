@@ -110,6 +110,30 @@ def _check_show(frames: Frames, duration: float, regions: Regions, info: VideoIn
         )
 
 
+#: A region whose motion between frames is below this (px, standard deviation) is what
+#: lossy video keeps only in part.
+SMALL_MOTION_PX = 0.3
+
+
+def _small_motion_note(info: VideoInfo, sig: MotionSignals) -> list[str]:
+    """Why the table of a lossy video can be off: its small motions (said with figures)."""
+    if not info.modern_codec or len(sig) < 2:
+        return []
+    per_frame = np.hypot(sig.vx, sig.vy).std(axis=0) / sig.fps
+    small = [f"{n} {v:.2f}" for n, v in zip(sig.names, per_frame) if v < SMALL_MOTION_PX]
+    if not small:
+        return []
+    try:
+        bpp = info.path.stat().st_size * 8 / max(info.duration * info.width * info.height * info.fps, 1.0)
+        rate = f" at {bpp:.3f} bits per pixel"
+    except OSError:
+        rate = ""
+    return [f"regions moving less than {SMALL_MOTION_PX} px between frames (std, px): {', '.join(small)}: "
+            f"{info.codec or 'this'} video{rate} keeps only part of such motions from frame to frame (the "
+            "encoder smears them over neighbouring frames), so their correlations with fast-moving regions can be "
+            "off by 0.1-0.2 (the README's limits); record lossless or at a higher bitrate for tables within 0.05"]
+
+
 def analyse(
     info: VideoInfo,
     regions: Regions,
@@ -129,6 +153,7 @@ def analyse(
     remove_camera: bool = True,
     camera: str = "similarity",
     normalise: bool = True,
+    deinterlace: bool = True,
     track: bool = False,
     track_every: int = 15,
     on_frame: Callable[[int], None] | None = None,
@@ -159,7 +184,7 @@ def analyse(
         Largest lag searched either way.
     track : bool
         Boxes follow their patch (``follow="track"`` of :func:`measure_motion`).
-    scale, remove_camera, camera, normalise, track_every, on_frame
+    scale, remove_camera, camera, normalise, deinterlace, track_every, on_frame
         See :func:`animatronic.analysis.flow.measure_motion`.
     """
     first, last = frame_span(info, start, end)
@@ -171,11 +196,10 @@ def analyse(
     if preset == "auto":
         preset = auto_preset(info.modern_codec)
         if info.modern_codec and method == "dis":
-            chosen = (f"lossy {info.codec or 'compressed'} video: DIS preset '{preset}' (closer than 'fine' on "
-                      "such video); compression loses part of a face's small motions, so tables can be "
-                      "off by 0.1 or more (see the README's limits)")
+            chosen = (f"lossy {info.codec or 'compressed'} video: DIS preset '{preset}' on the whole frame "
+                      "(region crops read the encoder's artefacts as motion)")
     sig = measure_motion(info, regions, method=method, preset=preset, first=first, last=last, scale=scale,
-                         remove_camera=remove_camera, camera=camera, normalise=normalise,
+                         remove_camera=remove_camera, camera=camera, normalise=normalise, deinterlace=deinterlace,
                          follow="track" if track else None, track_every=track_every, on_frame=on_frame)
     t0, t1 = float(sig.frame_times[0]), float(sig.frame_times[-1])
     if frames is not None:  # the header may have undercounted: check what was read
@@ -195,7 +219,7 @@ def analyse(
 
     out = Analysis(video=info, regions=regions, signals=sig, tables=tables, windows=wins, method=method,
                    preset=preset, camera_removed=remove_camera)
-    out.notes.extend(([chosen] if chosen else []) + sig.notes)
+    out.notes.extend(([chosen] if chosen else []) + sig.notes + _small_motion_note(info, sig))
     if frames is not None:
         used = list(dict.fromkeys(r.string for r in regions.regions if r.string))
         out.pulls = commanded_pulls(frames, used, sig.frame_times + show_offset)

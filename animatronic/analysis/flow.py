@@ -1,9 +1,11 @@
 """Dense optical flow, reduced to one motion vector per region per frame pair.
 
 For every pair of consecutive frames, OpenCV computes a dense flow field (DIS by default,
-Farneback on request). Each region's motion is the *median* flow inside its box (robust to
-the few pixels that the flow gets wrong, and to a box that overlaps still background).
-The camera's motion is the median flow over the background — the ``[background]`` box of
+Farneback on request): on lossless and MPEG-4 video only on a crop around each region box
+(the ``crops`` preset: finer settings in less time than the whole frame), on H.264, HEVC,
+VP9 and AV1 video on the whole frame. Each region's motion is a *robust mean* of the flow
+inside its box (the mean of the middle 90 %: the mean is what the box's motion is, and the
+trim drops the few vectors the flow gets badly wrong). The camera's motion is the median flow over the background — the ``[background]`` box of
 the regions file, or else the frame outside all regions, sampled on a sparse grid — and is
 subtracted from every region, so that a shaking camera does not make every region look
 alike.
@@ -19,11 +21,12 @@ import cv2
 import numpy as np
 
 from animatronic.analysis.regions import Box, Regions
-from animatronic.analysis.video import VideoInfo, frame_times_or_nominal, iter_timed_frames
+from animatronic.analysis.video import VideoInfo, field_order, frame_times_or_nominal, iter_timed_frames
 from animatronic.errors import UserError
 
-__all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "median_xy", "MotionSignals", "make_flow", "RegionReducer", "measure_motion",
-           "CAMERA_MODELS", "match_brightness", "auto_preset", "LOSSY_PRESET", "BoxMover", "FOLLOW"]
+__all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "median_xy", "robust_mean_xy", "MotionSignals", "make_flow",
+           "RegionReducer", "measure_motion", "CAMERA_MODELS", "match_brightness", "auto_preset", "LOSSY_PRESET",
+           "CROP_PRESET", "CROP_MARGIN", "crop_windows", "BoxMover", "FOLLOW"]
 
 METHODS: tuple[str, ...] = ("dis", "farneback")
 Method = Literal["dis", "farneback"]
@@ -40,8 +43,24 @@ PRESETS: dict[str, tuple[int, dict[str, int]]] = {
     "ultrafast": (cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST, {}),
     "fast": (cv2.DISOPTICAL_FLOW_PRESET_FAST, {}),
     "medium": (cv2.DISOPTICAL_FLOW_PRESET_MEDIUM, {}),
+    # "fine" with two variational refinement passes per scale, run on region crops only
+    # (:data:`CROP_PRESET`): the refinement halves the error of small motions (lossless head,
+    # 10 s: table error 0.027 → 0.016; LED flicker 0.070 → 0.040) and costs about as much
+    # on the six crops as OpenCV's ULTRAFAST on the whole frame.
+    "crops": (cv2.DISOPTICAL_FLOW_PRESET_FAST, {
+        "FinestScale": 1, "PatchSize": 8, "PatchStride": 6, "GradientDescentIterations": 12,
+        "VariationalRefinementIterations": 2,
+    }),
 }
 DEFAULT_PRESET = "fine"
+#: The preset that computes flow on crops around the regions (and the background), not
+#: on the whole frame: ``--preset auto`` on lossless and MPEG-4 video.
+CROP_PRESET = "crops"
+#: Pixels of picture around each box in its crop (at the working scale): DIS needs context
+#: beyond the box (16 px gave twice the error of 24 on the head), and a region moves
+#: several pixels between frames.
+CROP_MARGIN = 24
+CROP_MIN_PX = 96
 #: The preset for H.264, HEVC, VP9 and AV1 video: "fine" reads the encoder's artefacts in
 #: small boxes as motion and came out further from the truth than a bare ULTRAFAST loop on
 #: every such variant of the head; OpenCV's "fast" was closer on H.264 crf 18 and VP9 but
@@ -53,8 +72,9 @@ LOSSY_PRESET = "ultrafast"
 
 
 def auto_preset(modern_codec: bool) -> str:
-    """The DIS preset ``--preset auto`` picks: :data:`LOSSY_PRESET` for H.264/HEVC/VP9/AV1."""
-    return LOSSY_PRESET if modern_codec else DEFAULT_PRESET
+    """The DIS preset ``--preset auto`` picks: :data:`LOSSY_PRESET` (whole frame) for
+    H.264/HEVC/VP9/AV1, else :data:`CROP_PRESET` (region crops)."""
+    return LOSSY_PRESET if modern_codec else CROP_PRESET
 
 #: Background pixels sampled per frame for the camera's motion: a sparse grid is enough
 #: for a median (its standard error is ~2 % of the spread) and costs ~0.05 ms, not ~0.8 ms
@@ -79,7 +99,7 @@ def make_flow(method: str = "dis", *, preset: str = DEFAULT_PRESET) -> FlowFn:
     Parameters
     ----------
     method : {"dis", "farneback"}
-    preset : {"fine", "ultrafast", "fast", "medium"}
+    preset : {"fine", "ultrafast", "fast", "medium", "crops"}
         DIS settings (ignored by Farneback).
     """
     if method == "dis":
@@ -102,6 +122,43 @@ def median_xy(v: np.ndarray) -> np.ndarray:
     return np.partition(a, k, axis=1)[:, k]
 
 
+#: Fraction of a box's flow vectors dropped at each end by :func:`robust_mean_xy`.
+TRIM = 0.05
+
+
+def robust_mean_xy(v: np.ndarray) -> np.ndarray:
+    """Mean of each column of ``v`` (shape (n, 2)) over its middle 90 % (a trimmed mean).
+
+    The simulator's truth, and what a region's motion means, is the mean displacement in
+    its box; the median of a box that holds two motions (a chin and the lip above it) is
+    one of them, not their mean (lossless head, 10 s: table error 0.061 with medians,
+    0.029 with this mean, same flow). The trim drops the vectors the flow gets badly
+    wrong (noise σ 8: 0.176 with the plain mean, 0.147 trimmed).
+    """
+    a = np.ascontiguousarray(v.T)
+    n = a.shape[1]
+    k = int(n * TRIM)
+    if k == 0:
+        return a.mean(axis=1)
+    part = np.partition(a, (k, n - k - 1), axis=1)
+    return part[:, k:n - k].mean(axis=1)
+
+
+def crop_windows(boxes: list[Box], shape: tuple[int, int], margin: int = CROP_MARGIN) -> list[tuple[slice, slice, slice, slice]]:
+    """For each box: the crop around it (rows, columns of the frame) and the box within the
+    crop (rows, columns of the crop)."""
+    h, w = shape
+    out = []
+    for b in boxes:
+        # At least CROP_MIN_PX a side: DIS sizes its pyramid by the image, and a smaller crop
+        # gets no coarse level to catch a fast jaw with (12 px a frame lost the chin's box).
+        mx, my = max(margin, (CROP_MIN_PX - b.w + 1) // 2), max(margin, (CROP_MIN_PX - b.h + 1) // 2)
+        y0, x0 = max(b.y - my, 0), max(b.x - mx, 0)
+        y1, x1 = min(b.y + b.h + my, h), min(b.x + b.w + mx, w)
+        out.append((slice(y0, y1), slice(x0, x1), slice(b.y - y0, b.y - y0 + b.h), slice(b.x - x0, b.x - x0 + b.w)))
+    return out
+
+
 CAMERA_MODELS: tuple[str, ...] = ("similarity", "translation")
 
 #: Background points fitted per frame by the similarity model: RANSAC's cost grows with
@@ -112,7 +169,7 @@ _RANSAC_PX = 0.5
 
 
 class RegionReducer:
-    """Turns a dense flow field into per-region median vectors and the camera's motion.
+    """Turns a dense flow field into per-region motion vectors and the camera's motion.
 
     The camera's motion is measured on the background: by default as a similarity (shift,
     zoom, roll) fitted by RANSAC to the flow there, which a drifting, zooming phone needs;
@@ -142,7 +199,10 @@ class RegionReducer:
         self.set_boxes(boxes)
         self.remove_camera = remove_camera
         self._bg: np.ndarray | None = None
+        self._all = np.arange(0, h * w, max(h * w // _BACKGROUND_SAMPLES, 1))  # for the noise, without a background
         self.inliers: list[float] = []  # fraction of background points that follow the fit, per frame
+        #: Each box's median flow of the last call, camera included (what region tracking follows).
+        self.medians = np.zeros((len(boxes), 2))
         if remove_camera:
             mask = np.zeros((h, w), bool)
             if background is not None:
@@ -157,9 +217,14 @@ class RegionReducer:
             # Too little background to judge the camera by: leave the motion as measured.
             self._bg = idx if len(idx) >= 64 else None
         if self._bg is not None:
-            sub = self._bg[:: max(len(self._bg) // _SIMILARITY_SAMPLES, 1)]
+            self._sim_step = max(len(self._bg) // _SIMILARITY_SAMPLES, 1)
+            sub = self._bg[:: self._sim_step]
             self._sim_idx = sub
             self._sim_pts = np.stack([sub % w, sub // w], axis=1).astype(np.float32)
+            ys, xs = self._bg // w, self._bg % w
+            #: The part of the frame that holds every background sample: crop flow
+            #: computes the camera's motion there.
+            self.background_window = (slice(int(ys.min()), int(ys.max()) + 1), slice(int(xs.min()), int(xs.max()) + 1))
 
     def set_boxes(self, boxes: list[Box]) -> None:
         """Move the region boxes (region tracking); the background stays as it was set."""
@@ -180,9 +245,31 @@ class RegionReducer:
         mag = np.hypot(gx, gy).reshape(-1)[self._bg]
         return float((mag >= 2.0).mean())
 
+    def background_noise(self, prev: np.ndarray, cur: np.ndarray) -> float:
+        """The picture's noise (σ, grey levels) from two frames: the median absolute
+        difference at the background samples, as a normal's σ of one frame (÷ 0.6745 √2).
+        A moving camera adds its motion: callers take a low percentile over frames."""
+        idx = self._bg if self._bg is not None else self._all
+        d = np.abs(prev.reshape(-1)[idx].astype(np.float32) - cur.reshape(-1)[idx].astype(np.float32))
+        return float(np.median(d)) / (0.6745 * np.sqrt(2.0))
+
     def disable_camera(self) -> None:
         """Stop removing the camera's motion (a background that cannot hold it)."""
         self._bg = None
+
+    @property
+    def measures_camera(self) -> bool:
+        """The camera's motion is measured (and removed)."""
+        return self._bg is not None
+
+    def background_samples(self, window_flow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flow at the similarity and median samples, from a flow field computed over
+        :attr:`background_window` (crop flow)."""
+        assert self._bg is not None
+        w = self.shape[1]
+        sy, sx = self.background_window
+        f = window_flow[self._bg // w - sy.start, self._bg % w - sx.start]
+        return f[:: self._sim_step], f
 
     def __call__(self, flow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Median motion per region and the camera's.
@@ -199,15 +286,43 @@ class RegionReducer:
             The camera's motion at the centre of the frame.
         """
         out = np.empty((len(self._slices), 2))
+        self.medians = np.empty((len(self._slices), 2))
         for i, (sy, sx) in enumerate(self._slices):
-            out[i] = median_xy(flow[sy, sx].reshape(-1, 2))
-        cam = np.zeros(2)
-        self.camera_at = np.zeros((len(self._slices), 2))  # the camera's motion at each box's centre
+            v = flow[sy, sx].reshape(-1, 2)
+            out[i] = robust_mean_xy(v)
+            self.medians[i] = median_xy(v)
         if self._bg is None:
-            return out, cam
+            return self.remove(out, None, None)
         flat = flow.reshape(-1, 2)
+        return self.remove(out, flat[self._sim_idx], flat[self._bg])
+
+    def remove(self, out: np.ndarray, sim_flow: np.ndarray | None, bg_flow: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Take the camera's motion out of the region vectors ``out`` (in place).
+
+        Parameters
+        ----------
+        out : np.ndarray, shape=(n_regions, 2)
+            Each region's motion as measured.
+        sim_flow, bg_flow : np.ndarray or None
+            The flow at the similarity samples and at all background samples
+            (:meth:`background_samples`); None when the camera is not measured.
+
+        Returns
+        -------
+        regions, camera : see :meth:`__call__`
+        """
+        cam = self.fit(sim_flow, bg_flow)
+        out -= self.camera_at
+        return out, cam
+
+    def fit(self, sim_flow: np.ndarray | None, bg_flow: np.ndarray | None) -> np.ndarray:
+        """Fit the camera's motion to the background samples' flow: sets :attr:`camera_at`
+        (its motion at each box's centre) and returns its shift (zeros when not measured)."""
+        self.camera_at = np.zeros((len(self._slices), 2))  # the camera's motion at each box's centre
+        if self._bg is None or sim_flow is None or bg_flow is None:
+            return np.zeros(2)
         if self.camera == "similarity":
-            f = flat[self._sim_idx]
+            f = sim_flow
             m, inl = cv2.estimateAffinePartial2D(self._sim_pts, self._sim_pts + f, method=cv2.RANSAC,
                                                  ransacReprojThreshold=_RANSAC_PX, maxIters=100,
                                                  confidence=0.99, refineIters=5)
@@ -222,12 +337,10 @@ class RegionReducer:
                     rel = self._sim_pts - np.float32([cx, cy])
                     shift = median_xy(f - rel @ a.T.astype(np.float32)).astype(float)
                     self.camera_at = (self._centres - [cx, cy]) @ a.T + shift
-                    out -= self.camera_at
-                    return out, shift
-        cam = median_xy(flat[self._bg]).astype(float)
-        self.camera_at = np.broadcast_to(cam, out.shape).copy()
-        out -= cam
-        return out, cam
+                    return shift
+        cam = median_xy(bg_flow).astype(float)
+        self.camera_at = np.broadcast_to(cam, (len(self._slices), 2)).copy()
+        return cam
 
 
 def match_brightness(image: np.ndarray, ref_mean: float, mean: float) -> tuple[np.ndarray, float]:
@@ -452,6 +565,85 @@ class MotionSignals:
         return grid, np.diff(gp, axis=0) * rate, rate
 
 
+def _crop_motion(crop_dis: cv2.DISOpticalFlow, bg_flow_fn: FlowFn | None, reducer: RegionReducer, boxes: list[Box],
+                 prev: np.ndarray, cur: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One frame pair's region and camera motion from flow on crops (``crops`` preset).
+
+    The camera's motion comes first (the background's flow, with a deep pyramid), and each
+    crop's flow starts from the camera's motion at its box: a crop's pyramid is shallow,
+    and a shake of 7 px in one frame otherwise lost a box now and then (starting from the
+    box's own motion of the pair before too was worse: DIS keeps to a wrong start, and a
+    jaw turns back within a frame).
+    """
+    cam = np.zeros(2)
+    if reducer.measures_camera and bg_flow_fn is not None:
+        sy, sx = reducer.background_window
+        flow = bg_flow_fn(np.ascontiguousarray(prev[sy, sx]), np.ascontiguousarray(cur[sy, sx]))
+        cam = reducer.fit(*reducer.background_samples(flow))
+    else:
+        reducer.fit(None, None)
+    raw = np.empty((len(boxes), 2))
+    reducer.medians = np.empty((len(boxes), 2))
+    for j, (sy, sx, by, bx) in enumerate(crop_windows(boxes, prev.shape[:2])):
+        a, b = np.ascontiguousarray(prev[sy, sx]), np.ascontiguousarray(cur[sy, sx])
+        init = np.empty(a.shape[:2] + (2,), np.float32)
+        init[:] = reducer.camera_at[j]
+        f = crop_dis.calc(a, b, init)[by, bx].reshape(-1, 2)
+        raw[j] = robust_mean_xy(f)
+        reducer.medians[j] = median_xy(f)
+    return raw - reducer.camera_at, cam
+
+
+#: Background noise (σ, grey levels between frames) above which the report says so.
+NOISY_SIGMA = 3.0
+#: Repeated frames are looked for from this rate up (phones' 60 fps modes).
+_REPEAT_MIN_FPS = 45.0
+
+
+def repeated_frames(diffs: np.ndarray) -> np.ndarray | None:
+    """Which frames to keep when a video repeats frames (a 30 fps camera in a 60 fps file).
+
+    Parameters
+    ----------
+    diffs : np.ndarray, shape=(m,)
+        Mean absolute grey difference of each pair of consecutive frames.
+
+    Returns
+    -------
+    np.ndarray of bool, shape=(m + 1,), or None
+        None when the video shows no pattern of repeats: the pairs of one parity (every
+        other pair) differ less than a third as much as the other parity's, in the median.
+        Else False for each frame of the repeating parity whose pair with the one before
+        differs less than the geometric mean of the two parities' medians (a re-encoded
+        repeat is not quite identical; a still moment's repeats are dropped too, which
+        changes nothing: the motion is summed over the frames dropped).
+    """
+    if len(diffs) < 20:
+        return None
+    a, b = float(np.median(diffs[0::2])), float(np.median(diffs[1::2]))
+    lo, hi = min(a, b), max(a, b)
+    if hi <= 0 or lo >= hi / 3:
+        return None
+    keep = np.ones(len(diffs) + 1, bool)
+    low = np.zeros(len(diffs), bool)
+    low[0 if a <= b else 1::2] = True  # only the repeating parity: a still moment keeps its frames
+    keep[1:] = ~(low & (diffs < np.sqrt(max(lo, 1e-6) * hi)))
+    return keep
+
+
+def _merge_pairs(rows: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Per-pair displacements between the kept frames only (sums over the dropped ones)."""
+    pos = np.concatenate([np.zeros((1,) + rows.shape[1:]), np.cumsum(rows, axis=0)])
+    return np.diff(pos[keep], axis=0)
+
+
+def first_field(img: np.ndarray, top: bool = True) -> np.ndarray:
+    """One field of an interlaced frame (its even lines, or its odd ones), doubled back to
+    the frame's height: the picture of one instant, not two half a frame apart."""
+    h, w = img.shape[:2]
+    return cv2.resize(img[0 if top else 1::2], (w, h), interpolation=cv2.INTER_LINEAR)
+
+
 def measure_motion(
     info: VideoInfo,
     regions: Regions,
@@ -466,6 +658,7 @@ def measure_motion(
     normalise: bool = True,
     follow: str | None = None,
     track_every: int = 15,
+    deinterlace: bool = True,
     on_frame: Callable[[int], None] | None = None,
 ) -> MotionSignals:
     """Stream a video and measure every region's motion.
@@ -476,7 +669,9 @@ def measure_motion(
     regions : Regions
         Boxes already fitted to the video's frame size.
     method, preset : str
-        See :func:`make_flow`.
+        See :func:`make_flow`; DIS with :data:`CROP_PRESET` computes the flow on crops
+        around the boxes (:data:`CROP_MARGIN`) and on the background at half scale, not on
+        the whole frame.
     first, last : int
         Frame span to read (inclusive; ``last=None``: to the end).
     scale : float
@@ -493,6 +688,11 @@ def measure_motion(
         removed, else "none".
     track_every : int
         Frames between re-anchorings with ``follow="track"``.
+    deinterlace : bool
+        An interlaced video (its container says so: :func:`~animatronic.analysis.video.field_order`)
+        is measured on the field shown first of each frame (:func:`first_field`). Frames that
+        repeat the one before in a video of 45 fps or more (:func:`repeated_frames`) are
+        always dropped.
     on_frame : callable, optional
         Called with the index of every frame read (for a progress bar).
 
@@ -501,7 +701,13 @@ def measure_motion(
     UserError
         Fewer than two frames in the span.
     """
+    crops = method == "dis" and preset == CROP_PRESET
     flow_fn = make_flow(method, preset=preset)
+    # The camera's motion on the background (its box, or the frame outside the regions) with
+    # the plain "fine" settings at full scale: at half scale, or on four small patches, the
+    # camera's error spoilt every region's (patches test: 0.024 → 0.054 and worse).
+    bg_flow_fn = make_flow("dis", preset=DEFAULT_PRESET) if crops else None
+    crop_dis = make_dis(CROP_PRESET) if crops else None  # calc() starts from the flow it is given
     h = max(int(round(info.height * scale)), 1)
     w = max(int(round(info.width * scale)), 1)
     boxes = [r.box.scaled(scale, scale) for r in regions.regions]
@@ -519,8 +725,22 @@ def measure_motion(
     prev: np.ndarray | None = None
     prev_stats = 0.0
     light = [0, 0.0]  # pairs matched, largest change of gain
+    order = field_order(info.path) if deinterlace else None
+    fields = order in ("top", "bottom")
+    if fields:
+        notes.append(f"interlaced video ({order} field first, as its container says): measured on that field of "
+                     "each frame, line-doubled (a frame's two fields are 1/2 frame apart in time)")
+    dedup = info.fps >= _REPEAT_MIN_FPS
+    diffs: list[float] = []  # mean |difference| of each pair (repeated frames)
+    noise: list[float] = []  # the picture's noise on the background, per pair
     for i, ts, img in iter_timed_frames(info, first=first, last=last, scale=scale):
+        if fields:
+            img = first_field(img, order == "top")
+        if dedup and prev is not None:
+            diffs.append(cv2.norm(prev, img, cv2.NORM_L1) / img.size)
         stats = float(cv2.mean(img)[0])
+        if prev is not None:
+            noise.append(reducer.background_noise(prev, img))
         if prev is None:
             mover.first(img)
             if remove_camera:
@@ -542,9 +762,15 @@ def measure_motion(
                 if gain != 1.0:
                     light[0] += 1
                     light[1] = max(light[1], abs(gain - 1.0))
-            rows[m], cams[m] = reducer(flow_fn(prev, cur))
-            moved = mover.step(rows[m] + reducer.camera_at, reducer.camera_at, img)
+            if crop_dis is not None:
+                rows[m], cams[m] = _crop_motion(crop_dis, bg_flow_fn, reducer, boxes, prev, cur)
+            else:
+                rows[m], cams[m] = reducer(flow_fn(prev, cur))
+            # A tracked box follows its feature: the median motion in it (the mean is the
+            # box's motion, which a chin stretching below a lip is not).
+            moved = mover.step(reducer.medians, reducer.camera_at, img)
             if moved is not None:
+                boxes = moved
                 reducer.set_boxes(moved)
                 offsets.append(mover.pos - mover.start)
             m += 1
@@ -553,6 +779,12 @@ def measure_motion(
         index.append(i)
         if on_frame is not None:
             on_frame(i)
+    sigma = float(np.percentile(noise, 10)) if noise else 0.0
+    if sigma >= NOISY_SIGMA:
+        notes.append(
+            f"noisy picture: grey levels on the background vary by σ ≈ {sigma:.1f} from frame to frame (low light, "
+            "a high ISO); the flow of regions that move less than a pixel between frames drowns in it, and their "
+            "correlations can be off by 0.1 (the README's limits): more light, or a camera that denoises")
     if light[0] and light[1] > 0.01:
         notes.append(
             f"brightness changed between frames in {light[0]} of {m} pairs (by up to {100 * light[1]:.1f} %: "
@@ -574,22 +806,42 @@ def measure_motion(
                      f"farthest from the drawn box, px: {far}")
     elif mover.follow == "camera" and mover.travel.max() / scale >= 1.0:
         notes.append(f"boxes carried with the camera's motion, up to {mover.travel.max() / scale:.0f} px")
-    ft, regular, note = frame_times_or_nominal(np.array(times), np.array(index), info.fps)
+    fps = info.fps
+    rows, cams = rows[:m], cams[:m]
+    times_a, index_a = np.array(times), np.array(index)
+    box_off = np.array(offsets) / scale if mover.follow != "none" else None
+    keep = repeated_frames(np.array(diffs)) if dedup else None
+    if keep is not None and keep.sum() >= 3:
+        # Drop each repeat and add its two pairs' displacements: the motion from the frame
+        # before it to the frame after it, at the times the pictures were taken.
+        dropped = int((~keep).sum())
+        rows = _merge_pairs(rows, keep)
+        cams = _merge_pairs(cams, keep)
+        times_a, index_a = times_a[keep], index_a[keep]
+        if box_off is not None and len(box_off) == len(keep):
+            box_off = box_off[keep]
+        if dropped >= 0.4 * len(keep):
+            fps = info.fps / 2  # every other frame repeated: the camera's own rate
+        notes.append(f"{dropped} of {len(keep)} frames repeat the one before (a camera that delivers fewer frames "
+                     f"than the {info.fps:g} fps the video says): dropped, the motion measured between the "
+                     f"frames that remain ({fps:g} fps)")
+        m = len(rows)
+    ft, regular, note = frame_times_or_nominal(times_a, index_a, fps)
     # Pixels per frame on the resized image → video pixels per second: by the frame rate
     # when the frames are evenly spaced (timestamps rounded to 1 ms would add jitter), by
     # each pair's own gap when they are not.
-    per_s = (np.full((m, 1), info.fps) if regular else (1.0 / np.diff(ft))[:, None]) / scale
+    per_s = (np.full((m, 1), fps) if regular else (1.0 / np.diff(ft))[:, None]) / scale
     return MotionSignals(
         t=0.5 * (ft[1:] + ft[:-1]),
-        vx=rows[:m, :, 0] * per_s,
-        vy=rows[:m, :, 1] * per_s,
-        camera=cams[:m] * per_s,
+        vx=rows[:, :, 0] * per_s,
+        vy=rows[:, :, 1] * per_s,
+        camera=cams * per_s,
         names=regions.names,
-        fps=info.fps,
+        fps=fps,
         first_frame=first,
         times=ft,
         regular=regular,
         notes=([note] if note else []) + notes,
         travel={n: float(d / scale) for n, d in zip(regions.names, mover.travel)} if mover.follow == "track" else {},
-        box_offsets=np.array(offsets) / scale if mover.follow != "none" else None,
+        box_offsets=box_off,
     )

@@ -36,6 +36,7 @@ __all__ = [
     "check_disk_space",
     "fourcc_for",
     "find_ffmpeg",
+    "field_order",
     "mux_audio",
 ]
 
@@ -463,6 +464,24 @@ def find_ffmpeg() -> str | None:
     except Exception:  # noqa: BLE001 - any failure just means "no ffmpeg"
         return None
     return exe if exe and Path(exe).exists() else None
+
+
+def field_order(path: str | os.PathLike[str]) -> str | None:
+    """The video stream's field order from its container, by ``ffprobe``: ``"top"`` or
+    ``"bottom"`` (the field shown first) for an interlaced stream, ``"progressive"``, or None
+    when it cannot tell (no ffprobe on PATH, or the container does not say). OpenCV's
+    reader does not give it."""
+    exe = shutil.which("ffprobe")
+    if exe is None:
+        return None
+    try:
+        out = subprocess.run([exe, "-v", "error", "-select_streams", "v:0", "-show_entries", "stream=field_order",
+                              "-of", "csv=p=0", os.fspath(path)], capture_output=True, text=True, timeout=20).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    order = out.strip().split(",")[0].strip().lower()
+    # FFmpeg's names: tt/bb top/bottom coded and shown first; tb/bt coded one, shown the other.
+    return {"progressive": "progressive", "tt": "top", "bt": "top", "bb": "bottom", "tb": "bottom"}.get(order)
 
 
 def mux_audio(video: Path, audio: Path, out: Path, *, duration: float, ffmpeg: str) -> None:

@@ -75,9 +75,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--show", metavar="SHOW", help="the show the robot played, for the lag of each region's string")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the report files")
     p.add_argument("--method", choices=["dis", "farneback"], default="dis", help="optical flow (default: dis)")
-    p.add_argument("--preset", choices=["auto", "fine", "ultrafast", "fast", "medium"], default="auto",
-                   help="DIS settings: auto (default: fine for lossless and MPEG-4 video, ultrafast for H.264/HEVC/VP9/AV1), "
-                        "fine (tuned for region medians), or OpenCV's ultrafast, fast, medium")
+    p.add_argument("--preset", choices=["auto", "crops", "fine", "ultrafast", "fast", "medium"], default="auto",
+                   help="DIS settings: auto (default: crops for lossless and MPEG-4 video, ultrafast for H.264/HEVC/VP9/AV1), "
+                        "crops (flow on crops around the regions, with variational refinement), fine (whole frame, "
+                        "tuned for small boxes), or OpenCV's ultrafast, fast, medium (whole frame)")
     p.add_argument("--component", choices=list(COMPONENTS), default="vy",
                    help="component printed and written to correlation.csv (default: vy)")
     p.add_argument("--window", type=_window, action="append", default=[], metavar="START:END",
@@ -94,6 +95,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--keep-camera-motion", action="store_true", help="do not subtract the background's motion")
     p.add_argument("--camera-model", choices=["similarity", "translation"], default="similarity",
                    help="the camera's motion on the background: shift+zoom+roll (default) or shift only")
+    p.add_argument("--no-deinterlace", action="store_true",
+                   help="measure an interlaced video's frames as they are, not on their first field")
     p.add_argument("--no-brightness-match", action="store_true",
                    help="do not scale each frame to the brightness of the one before it")
     p.add_argument("--track-regions", action="store_true",
@@ -156,7 +159,8 @@ def run(args: argparse.Namespace) -> int:
             windows=args.window, frames=frames, show_duration=duration, show_name=args.show or "<show>",
             show_offset=args.show_offset, component=args.component, max_lag_ms=args.max_lag_ms,
             scale=args.scale, remove_camera=not args.keep_camera_motion, camera=args.camera_model,
-            normalise=not args.no_brightness_match, track=args.track_regions, track_every=args.track_every,
+            normalise=not args.no_brightness_match, deinterlace=not args.no_deinterlace, track=args.track_regions,
+            track_every=args.track_every,
             on_frame=lambda i: advance(1),
         )
     if note:
