@@ -11,7 +11,6 @@ import os
 import queue
 import shutil
 import subprocess
-import tempfile
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -22,7 +21,7 @@ import cv2
 import numpy as np
 
 from animatronic.errors import UserError
-from animatronic.fileio import finish_temporary, through_links
+from animatronic.fileio import finish_temporary, give_default_mode, temporary_beside, through_links
 
 __all__ = [
     "VideoInfo",
@@ -225,11 +224,11 @@ def iter_timed_frames(
     time the picture was taken. The caller checks that the times increase (some containers
     give none: they come back as ``index / fps``, see :func:`frame_times_or_nominal`).
     """
-    q: queue.Queue = queue.Queue(maxsize=_QUEUE_FRAMES)
+    # A frame, the reader's exception, or None: the end.
+    q: queue.Queue[tuple[int, float, np.ndarray] | BaseException | None] = queue.Queue(maxsize=_QUEUE_FRAMES)
     stop = threading.Event()
-    done = object()
 
-    def put(item) -> bool:
+    def put(item: tuple[int, float, np.ndarray] | BaseException | None) -> bool:
         while not stop.is_set():
             try:
                 q.put(item, timeout=0.1)
@@ -245,7 +244,7 @@ def iter_timed_frames(
             origin: float | None = None  # timestamp of frame 0: times count from the first frame
             while i < first:
                 if not cap.grab():
-                    put(done)
+                    put(None)
                     return
                 if origin is None:
                     origin = cap.get(cv2.CAP_PROP_POS_MSEC)
@@ -264,7 +263,7 @@ def iter_timed_frames(
                 if not put((i, (ms - origin) / 1000.0, frame)):
                     return
                 i += 1
-            put(done)
+            put(None)
         except BaseException as exc:  # handed to the consumer, which re-raises it
             put(exc)
         finally:
@@ -275,7 +274,7 @@ def iter_timed_frames(
     try:
         while True:
             item = q.get()
-            if item is done:
+            if item is None:
                 return
             if isinstance(item, BaseException):
                 raise item
@@ -408,24 +407,20 @@ def temp_beside(path: str | os.PathLike[str], *, staged: bool = True) -> Iterato
     On an exception the temporary file is removed and ``path`` is left as it was.
     """
     target = through_links(Path(path))
-    folder = target.parent if str(target.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp" + target.suffix, dir=folder)
-    except OSError as exc:
-        raise UserError(f"cannot write: {exc.strerror or exc}", file=target) from None
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        if target.exists():
-            os.chmod(tmp_path, target.stat().st_mode & 0o7777)
-        if staged:
-            finish_temporary(tmp_path, target)  # now, or with the command's other outputs
-        else:
-            os.replace(tmp_path, target)
-    except BaseException:
-        tmp_path.unlink(missing_ok=True)
-        raise
+    with temporary_beside(target) as tmp_path:  # a killed run's leftover goes first
+        try:
+            yield tmp_path
+            if target.exists():
+                os.chmod(tmp_path, target.stat().st_mode & 0o7777)
+            else:
+                give_default_mode(tmp_path)
+            if staged:
+                finish_temporary(tmp_path, target)  # now, or with the command's other outputs
+            else:
+                os.replace(tmp_path, target)
+        except BaseException:
+            tmp_path.unlink(missing_ok=True)
+            raise
 
 
 @contextmanager
@@ -436,7 +431,7 @@ def video_writer(path: str | os.PathLike[str], *, fps: float, size: tuple[int, i
     """
     fourcc = fourcc_for(path)
     with temp_beside(path, staged=staged) as tmp:
-        w = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), float(fps), size)
+        w = cv2.VideoWriter(str(tmp), cv2.VideoWriter.fourcc(*fourcc), float(fps), size)
         if not w.isOpened():
             raise UserError(f"OpenCV cannot write a {fourcc} video here", file=path)
         try:
