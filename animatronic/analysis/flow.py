@@ -60,6 +60,10 @@ CROP_PRESET = "crops"
 #: beyond the box (16 px gave twice the error of 24 on the head), and a region moves
 #: several pixels between frames.
 CROP_MARGIN = 24
+#: With region tracking, crops are at least this big a side: DIS sizes its pyramid by the
+#: image, and a smaller crop has no coarse level to catch a feature that moves fast (a jaw
+#: 3× exaggerated, 12 px in a frame, lost the chin's box). Not by default: on the head
+#: 640x480 it cost 0.018 → 0.040 of table error.
 CROP_MIN_PX = 96
 #: The preset for H.264, HEVC, VP9 and AV1 video: "fine" reads the encoder's artefacts in
 #: small boxes as motion and came out further from the truth than a bare ULTRAFAST loop on
@@ -145,15 +149,15 @@ def robust_mean_xy(v: np.ndarray) -> np.ndarray:
     return part[:, k:n - k].mean(axis=1)
 
 
-def crop_windows(boxes: list[Box], shape: tuple[int, int], margin: int = CROP_MARGIN) -> list[tuple[slice, slice, slice, slice]]:
+def crop_windows(boxes: list[Box], shape: tuple[int, int], margin: int = CROP_MARGIN,
+                 min_px: int = 0) -> list[tuple[slice, slice, slice, slice]]:
     """For each box: the crop around it (rows, columns of the frame) and the box within the
-    crop (rows, columns of the crop)."""
+    crop (rows, columns of the crop); ``margin`` px round the box, and at least ``min_px``
+    a side."""
     h, w = shape
     out = []
     for b in boxes:
-        # At least CROP_MIN_PX a side: DIS sizes its pyramid by the image, and a smaller crop
-        # gets no coarse level to catch a fast jaw with (12 px a frame lost the chin's box).
-        mx, my = max(margin, (CROP_MIN_PX - b.w + 1) // 2), max(margin, (CROP_MIN_PX - b.h + 1) // 2)
+        mx, my = max(margin, (min_px - b.w + 1) // 2), max(margin, (min_px - b.h + 1) // 2)
         y0, x0 = max(b.y - my, 0), max(b.x - mx, 0)
         y1, x1 = min(b.y + b.h + my, h), min(b.x + b.w + mx, w)
         out.append((slice(y0, y1), slice(x0, x1), slice(b.y - y0, b.y - y0 + b.h), slice(b.x - x0, b.x - x0 + b.w)))
@@ -567,7 +571,7 @@ class MotionSignals:
 
 
 def _crop_motion(crop_dis: cv2.DISOpticalFlow, bg_flow_fn: FlowFn | None, reducer: RegionReducer, boxes: list[Box],
-                 prev: np.ndarray, cur: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 prev: np.ndarray, cur: np.ndarray, min_px: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """One frame pair's region and camera motion from flow on crops (``crops`` preset).
 
     The camera's motion comes first (the background's flow, with a deep pyramid), and each
@@ -585,7 +589,7 @@ def _crop_motion(crop_dis: cv2.DISOpticalFlow, bg_flow_fn: FlowFn | None, reduce
         reducer.fit(None, None)
     raw = np.empty((len(boxes), 2))
     reducer.medians = np.empty((len(boxes), 2))
-    for j, (sy, sx, by, bx) in enumerate(crop_windows(boxes, prev.shape[:2])):
+    for j, (sy, sx, by, bx) in enumerate(crop_windows(boxes, prev.shape[:2], min_px=min_px)):
         a, b = np.ascontiguousarray(prev[sy, sx]), np.ascontiguousarray(cur[sy, sx])
         init = np.empty(a.shape[:2] + (2,), np.float32)
         init[:] = reducer.camera_at[j]
@@ -764,7 +768,8 @@ def measure_motion(
                     light[0] += 1
                     light[1] = max(light[1], abs(gain - 1.0))
             if crop_dis is not None:
-                rows[m], cams[m] = _crop_motion(crop_dis, bg_flow_fn, reducer, boxes, prev, cur)
+                rows[m], cams[m] = _crop_motion(crop_dis, bg_flow_fn, reducer, boxes, prev, cur,
+                                                CROP_MIN_PX if mover.follow == "track" else 0)
             else:
                 rows[m], cams[m] = reducer(flow_fn(prev, cur))
             # A tracked box follows its feature: the median motion in it (the mean is the
