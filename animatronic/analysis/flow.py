@@ -574,11 +574,11 @@ def _crop_motion(crop_dis: cv2.DISOpticalFlow, bg_flow_fn: FlowFn | None, reduce
                  prev: np.ndarray, cur: np.ndarray, min_px: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """One frame pair's region and camera motion from flow on crops (``crops`` preset).
 
-    The camera's motion comes first (the background's flow, with a deep pyramid), and each
-    crop's flow starts from the camera's motion at its box: a crop's pyramid is shallow,
-    and a shake of 7 px in one frame otherwise lost a box now and then (starting from the
-    box's own motion of the pair before too was worse: DIS keeps to a wrong start, and a
-    jaw turns back within a frame).
+    The camera's motion is measured on the background's flow (its window at full scale).
+    Each crop's DIS starts from zero: starting it from the camera's motion at its box (DIS
+    takes an initial flow) cost table error on the head (0.018 → 0.020, 0.040 with 96 px
+    crops) and on a zooming camera (0.13 against 0.08), and helped only 96 px crops under
+    a 1.5 px shake.
     """
     cam = np.zeros(2)
     if reducer.measures_camera and bg_flow_fn is not None:
@@ -591,9 +591,7 @@ def _crop_motion(crop_dis: cv2.DISOpticalFlow, bg_flow_fn: FlowFn | None, reduce
     reducer.medians = np.empty((len(boxes), 2))
     for j, (sy, sx, by, bx) in enumerate(crop_windows(boxes, prev.shape[:2], min_px=min_px)):
         a, b = np.ascontiguousarray(prev[sy, sx]), np.ascontiguousarray(cur[sy, sx])
-        init = np.empty(a.shape[:2] + (2,), np.float32)
-        init[:] = reducer.camera_at[j]
-        f = crop_dis.calc(a, b, init)[by, bx].reshape(-1, 2)
+        f = crop_dis.calc(a, b, None)[by, bx].reshape(-1, 2)  # type: ignore[call-overload]
         raw[j] = robust_mean_xy(f)
         reducer.medians[j] = median_xy(f)
     return raw - reducer.camera_at, cam
@@ -712,7 +710,7 @@ def measure_motion(
     # the plain "fine" settings at full scale: at half scale, or on four small patches, the
     # camera's error spoilt every region's (patches test: 0.024 → 0.054 and worse).
     bg_flow_fn = make_flow("dis", preset=DEFAULT_PRESET) if crops else None
-    crop_dis = make_dis(CROP_PRESET) if crops else None  # calc() starts from the flow it is given
+    crop_dis = make_dis(CROP_PRESET) if crops else None
     h = max(int(round(info.height * scale)), 1)
     w = max(int(round(info.width * scale)), 1)
     boxes = [r.box.scaled(scale, scale) for r in regions.regions]
