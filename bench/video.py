@@ -3,13 +3,15 @@
 Makes synthetic head videos with ``animatronic simulate`` (a seeded keyframe show), then
 times, alternating and repeated:
 
-  bare      decode → grey → DIS flow, nothing else (the same DIS settings as analyse)
+  bare      decode → grey → DIS flow on the whole frame, nothing else: with the "fine"
+            settings (the reference), and with OpenCV's ULTRAFAST (the stricter one)
   analyse   the library call: streamed decode on a reader thread, DIS, per-region medians,
             camera removal, correlation tables, lag against the show
   cli       the whole command, ``animatronic analyse VIDEO --regions R --show S -o DIR``
             (with the plots), as a user runs it: Python start-up and imports included
 
-and prints medians, analyse/bare frames-per-second ratios (target ≥ 0.8), the paper's
+and prints medians, analyse/bare frames-per-second ratios (target ≥ 0.8), the CPU time
+per frame of bare over analyse (what a loaded machine leaves of the speed), the paper's
 1577 frames at 640x480 end to end (target < 15 s on 2 cores), the peak memory of a 1080p
 analysis (streaming: it must not grow with the video's length), and the machine's load.
 
@@ -86,7 +88,8 @@ def make_video(folder: Path, size: tuple[int, int], frames: int) -> tuple[Path, 
     return show, video, regions
 
 
-def library(video: Path, regions: Path, show: Path) -> tuple[float, int, float]:
+def library(video: Path, regions: Path, show: Path) -> tuple[float, int, float, str]:
+    """Seconds, frames, the mouth's lag (ms) and the DIS preset of one ``analyse`` call."""
     s, rig = load_show(show)
     frames = render_show(s, rig)
     t0 = time.perf_counter()
@@ -94,7 +97,7 @@ def library(video: Path, regions: Path, show: Path) -> tuple[float, int, float]:
     reg, _ = load_regions(regions).fit_to(info.width, info.height)
     a = analyse(info, reg, frames=frames.frames, show_duration=frames.duration)
     lag = next(x.estimate.lag_ms for x in a.lags if x.region == "M")
-    return time.perf_counter() - t0, a.signals.frames, lag
+    return time.perf_counter() - t0, a.signals.frames, lag, a.preset
 
 
 def whole_command(video: Path, regions: Path, show: Path, out: Path) -> float:
@@ -160,24 +163,36 @@ def main() -> int:
     print(f"made the videos in {time.perf_counter() - t0:.1f} s ({folder})\n")
 
     print("ratio: median over runs of analyse fps / bare fps of the same run (runs alternate, so both see")
-    print("the same load); cli s: the whole command with plots, as a user runs it")
-    print(f"{'video':<18}{'frames':>7}{'bare fps':>10}{'analyse fps':>13}{'ratio':>7}{'cli s':>8}{'lag M ms':>10}")
+    print(f"the same load); bare: whole-frame DIS {DEFAULT_PRESET!r} (the reference), uf: whole-frame ULTRAFAST")
+    print("(OpenCV's fastest, the stricter reference); cpu: bare's CPU seconds / analyse's, all threads (what a")
+    print("loaded machine leaves of the speed); cli s: the whole command with plots, as a user runs it")
+    print(f"{'video':<18}{'frames':>7}{'bare fps':>10}{'uf fps':>8}{'analyse fps':>13}{'ratio':>7}{'vs uf':>7}"
+          f"{'cpu':>6}{'cli s':>8}{'lag M ms':>10}  preset")
     for size, n in cases:
         show, video, regions = videos[size]
-        bare, lib, whole, lags = [], [], [], []
+        bare, uf, lib, cpu, whole, lags = [], [], [], [], [], []
+        preset = ""
         for _ in range(args.repeat):
+            c0 = time.process_time()
             _, tb, nb = bare_loop(video, DEFAULT_PRESET, backend=cv2.CAP_ANY)
-            ta, na, lag = library(video, regions, show)
+            c1 = time.process_time()
+            _, tu, nu = bare_loop(video, "ultrafast", backend=cv2.CAP_ANY)
+            c2 = time.process_time()
+            ta, na, lag, preset = library(video, regions, show)
+            c3 = time.process_time()
             bare.append(nb / tb)
+            uf.append(nu / tu)
             lib.append(na / ta)
+            cpu.append(((c1 - c0) / nb) / ((c3 - c2) / na))
             lags.append(lag)
             whole.append(whole_command(video, regions, show, folder / "out"))
-        fb, fa = statistics.median(bare), statistics.median(lib)
         ratio = statistics.median(a / b for a, b in zip(lib, bare))
-        print(f"{size[0]}x{size[1]:<10}{n:>7}{fb:>10.1f}{fa:>13.1f}{ratio:>7.2f}{statistics.median(whole):>8.2f}"
-              f"{statistics.median(lags):>10.1f}")
-        print(f"{'':18}runs: bare {', '.join(f'{x:.0f}' for x in bare)}; analyse {', '.join(f'{x:.0f}' for x in lib)}; "
-              f"cli {', '.join(f'{x:.2f}' for x in whole)} s")
+        ratio_uf = statistics.median(a / b for a, b in zip(lib, uf))
+        print(f"{size[0]}x{size[1]:<10}{n:>7}{statistics.median(bare):>10.1f}{statistics.median(uf):>8.1f}"
+              f"{statistics.median(lib):>13.1f}{ratio:>7.2f}{ratio_uf:>7.2f}{statistics.median(cpu):>6.2f}"
+              f"{statistics.median(whole):>8.2f}{statistics.median(lags):>10.1f}  {preset}")
+        print(f"{'':18}runs: bare {', '.join(f'{x:.0f}' for x in bare)}; uf {', '.join(f'{x:.0f}' for x in uf)}; "
+              f"analyse {', '.join(f'{x:.0f}' for x in lib)}; cli {', '.join(f'{x:.2f}' for x in whole)} s")
 
     # Streaming: peak memory must not grow with the video's length.
     rss = {}

@@ -6,11 +6,23 @@ import json
 import subprocess
 import sys
 
+import cv2
 import numpy as np
 import pytest
 
 from animatronic.analysis.correlate import correlation_matrix
-from animatronic.analysis.flow import RegionReducer, median_xy
+from animatronic.analysis.flow import (
+    CROP_PRESET,
+    DEFAULT_PRESET,
+    CropFlow,
+    RegionReducer,
+    auto_preset,
+    crop_fraction,
+    crop_windows,
+    mean_and_median_xy,
+    median_xy,
+    robust_mean_xy,
+)
 from animatronic.analysis.regions import Box, load_regions, loads_regions
 from animatronic.analysis.report import format_table
 from animatronic.cli import main
@@ -38,6 +50,68 @@ def test_median_xy_is_the_median():
     assert np.allclose(median_xy(v), np.median(v, axis=0))
     w = rng.standard_normal((1000, 2))  # even count: the upper middle value
     assert np.allclose(median_xy(w), np.sort(w, axis=0)[500])
+    for x in (v, w, rng.standard_normal((15, 2))):  # one partial sort gives both
+        mean, median = mean_and_median_xy(x)
+        assert np.allclose(mean, robust_mean_xy(x)) and np.array_equal(median, median_xy(x))
+    trimmed = np.sort(v, axis=0)[50:951].mean(axis=0)
+    assert np.allclose(robust_mean_xy(v), trimmed)
+
+
+def _texture(h: int, w: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    img = cv2.GaussianBlur(rng.uniform(0, 255, (h, w)).astype(np.float32), (0, 0), 2.0)
+    return cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+
+
+def _shifted(img: np.ndarray, dx: float, dy: float) -> np.ndarray:
+    m = np.float32([[1, 0, dx], [0, 1, dy]])
+    return cv2.warpAffine(img, m, (img.shape[1], img.shape[0]), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+
+
+def test_crop_flow_shares_a_pair_between_two_threads_without_mixing_regions_up():
+    # A camera shift, and on top of it a different motion in each region's patch.
+    h, w = 240, 320
+    prev = _texture(h, w, 3)
+    camera = np.array([0.6, -0.4])
+    boxes = [Box(110, 30, 30, 24), Box(170, 40, 36, 24), Box(230, 100, 30, 30), Box(120, 150, 40, 26),
+             Box(200, 170, 28, 28)]
+    own = np.array([[0.0, 1.2], [-0.8, 0.0], [0.5, 0.5], [0.0, -1.0], [1.1, 0.3]])
+    cur = _shifted(prev, *camera)
+    for b, d in zip(boxes, own):
+        moved = _shifted(prev, *(camera + d))
+        cur[b.y - 14:b.y + b.h + 14, b.x - 14:b.x + b.w + 14] = moved[b.y - 14:b.y + b.h + 14, b.x - 14:b.x + b.w + 14]
+    background = Box(4, 4, 80, 232)
+    threads = cv2.getNumThreads()
+    results = []
+    for n in (1, 2):
+        flow = CropFlow(RegionReducer(boxes, (h, w), background=background), len(boxes), threads=n)
+        with flow.run():
+            assert cv2.getNumThreads() == 1  # DIS's own threads off while the crops run
+            results.append(flow(boxes, prev, cur))
+            medians = flow.reducer.medians.copy()
+        theirs, ours = flow._share(crop_windows(boxes, (h, w)))
+        assert sorted(theirs + ours) == list(range(len(boxes)))
+        assert cv2.getNumThreads() == threads
+    assert theirs and ours  # two threads: each took some crops
+    (one, cam1), (two, cam2) = results
+    assert np.array_equal(one, two) and np.array_equal(cam1, cam2)
+    assert np.allclose(cam2, camera, atol=0.06), cam2
+    # 0.10 px off at most here; the boxes' motions differ by 0.8 px or more, so a crop
+    # whose result went to another box's row fails this.
+    assert np.allclose(two, own, atol=0.15), two - own
+    assert np.allclose(medians, own + camera, atol=0.15)
+
+
+def test_auto_preset_leaves_crops_that_would_cover_more_than_the_frame():
+    head = head_regions(320, 240)
+    assert crop_fraction(head, 320, 240) < 0.5
+    assert auto_preset(False, crop_fraction(head, 320, 240)) == CROP_PRESET
+    assert auto_preset(True, crop_fraction(head, 320, 240)) != CROP_PRESET  # H.264 & co: whole frame
+    big = loads_regions("size = [320, 240]\n" + "".join(
+        f"[regions.R{i}]\nbox = [{20 + 70 * (i % 4)}, {20 + 100 * (i // 4)}, 60, 90]\n" for i in range(8)))
+    covered = crop_fraction(big, 320, 240)
+    assert covered > 1.0
+    assert auto_preset(False, covered) == DEFAULT_PRESET
 
 
 def test_reducer_removes_the_camera_motion():

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from animatronic.analysis.correlate import LagEstimate, correlation_matrix, estimate_lag, frame_velocity
-from animatronic.analysis.flow import DEFAULT_PRESET, MotionSignals, auto_preset, measure_motion
+from animatronic.analysis.flow import CROP_PRESET, DEFAULT_PRESET, MotionSignals, auto_preset, crop_fraction, measure_motion
 from animatronic.analysis.regions import COMPONENTS, Regions
 from animatronic.analysis.video import VideoInfo
 from animatronic.errors import UserError
@@ -194,10 +194,14 @@ def analyse(
                     last_frame / info.fps, show_offset, show_name)
     chosen: str | None = None
     if preset == "auto":
-        preset = auto_preset(info.modern_codec)
+        covered = crop_fraction(regions, info.width, info.height, scale=scale, track=track)
+        preset = auto_preset(info.modern_codec, covered)
         if info.modern_codec and method == "dis":
             chosen = (f"lossy {info.codec or 'compressed'} video: DIS preset '{preset}' on the whole frame "
                       "(region crops read the encoder's artefacts as motion)")
+        elif preset != CROP_PRESET and method == "dis":
+            chosen = (f"DIS preset '{preset}' on the whole frame, not on crops round the regions: the crops would "
+                      f"cover {covered:.1f}× the frame's pixels (many or big regions), slower than the whole frame")
     sig = measure_motion(info, regions, method=method, preset=preset, first=first, last=last, scale=scale,
                          remove_camera=remove_camera, camera=camera, normalise=normalise, deinterlace=deinterlace,
                          follow="track" if track else None, track_every=track_every, on_frame=on_frame)

@@ -13,7 +13,10 @@ alike.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -24,9 +27,9 @@ from animatronic.analysis.regions import Box, Regions
 from animatronic.analysis.video import VideoInfo, field_order, frame_times_or_nominal, iter_timed_frames
 from animatronic.errors import UserError
 
-__all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "median_xy", "robust_mean_xy", "MotionSignals", "make_flow",
+__all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "median_xy", "robust_mean_xy", "mean_and_median_xy", "MotionSignals", "make_flow",
            "RegionReducer", "measure_motion", "CAMERA_MODELS", "match_brightness", "auto_preset", "LOSSY_PRESET",
-           "CROP_PRESET", "CROP_MARGIN", "crop_windows", "BoxMover", "FOLLOW"]
+           "CROP_PRESET", "CROP_MARGIN", "crop_windows", "crop_fraction", "CropFlow", "BoxMover", "FOLLOW"]
 
 METHODS: tuple[str, ...] = ("dis", "farneback")
 Method = Literal["dis", "farneback"]
@@ -75,10 +78,23 @@ CROP_MIN_PX = 96
 LOSSY_PRESET = "ultrafast"
 
 
-def auto_preset(modern_codec: bool) -> str:
+def auto_preset(modern_codec: bool, crop_fraction: float = 0.0) -> str:
     """The DIS preset ``--preset auto`` picks: :data:`LOSSY_PRESET` (whole frame) for
-    H.264/HEVC/VP9/AV1, else :data:`CROP_PRESET` (region crops)."""
-    return LOSSY_PRESET if modern_codec else CROP_PRESET
+    H.264/HEVC/VP9/AV1, else :data:`CROP_PRESET` (region crops), unless the crops would
+    cover more pixels than the frame (``crop_fraction``, :func:`crop_fraction`: many or big
+    regions), where :data:`DEFAULT_PRESET` on the whole frame is the faster."""
+    if modern_codec:
+        return LOSSY_PRESET
+    return CROP_PRESET if crop_fraction < 1.0 else DEFAULT_PRESET
+
+
+def crop_fraction(regions: Regions, width: int, height: int, *, scale: float = 1.0, track: bool = False) -> float:
+    """The crops' total area (:func:`crop_windows`, as :func:`measure_motion` makes them)
+    over the frame's: overlapping crops count twice, as their pixels are flowed twice."""
+    h, w = max(int(round(height * scale)), 1), max(int(round(width * scale)), 1)
+    boxes = [r.box.scaled(scale, scale) for r in regions.regions]
+    wins = crop_windows(boxes, (h, w), min_px=CROP_MIN_PX if track else 0)
+    return sum((sy.stop - sy.start) * (sx.stop - sx.start) for sy, sx, _, _ in wins) / (h * w)
 
 #: Background pixels sampled per frame for the camera's motion: a sparse grid is enough
 #: for a median (its standard error is ~2 % of the spread) and costs ~0.05 ms, not ~0.8 ms
@@ -149,6 +165,15 @@ def robust_mean_xy(v: np.ndarray) -> np.ndarray:
     return part[:, k:n - k].mean(axis=1)
 
 
+def mean_and_median_xy(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`robust_mean_xy` and :func:`median_xy` of ``v`` from one partial sort."""
+    a = np.ascontiguousarray(v.T)
+    n = a.shape[1]
+    k = int(n * TRIM)
+    part = np.partition(a, sorted({k, n // 2, max(n - k - 1, 0)}), axis=1)
+    return (part[:, k:n - k].mean(axis=1) if k else a.mean(axis=1)), part[:, n // 2]
+
+
 def crop_windows(boxes: list[Box], shape: tuple[int, int], margin: int = CROP_MARGIN,
                  min_px: int = 0) -> list[tuple[slice, slice, slice, slice]]:
     """For each box: the crop around it (rows, columns of the frame) and the box within the
@@ -204,6 +229,7 @@ class RegionReducer:
         self.set_boxes(boxes)
         self.remove_camera = remove_camera
         self._bg: np.ndarray | None = None
+        self._window_index: np.ndarray | None = None  # the background samples in the window's flow
         self._all = np.arange(0, h * w, max(h * w // _BACKGROUND_SAMPLES, 1))  # for the noise, without a background
         self.inliers: list[float] = []  # fraction of background points that follow the fit, per frame
         #: Each box's median flow of the last call, camera included (what region tracking follows).
@@ -271,9 +297,11 @@ class RegionReducer:
         """Flow at the similarity and median samples, from a flow field computed over
         :attr:`background_window` (crop flow)."""
         assert self._bg is not None
-        w = self.shape[1]
-        sy, sx = self.background_window
-        f = window_flow[self._bg // w - sy.start, self._bg % w - sx.start]
+        if self._window_index is None:
+            w = self.shape[1]
+            sy, sx = self.background_window
+            self._window_index = (self._bg // w - sy.start) * (sx.stop - sx.start) + self._bg % w - sx.start
+        f = window_flow.reshape(-1, 2)[self._window_index]
         return f[:: self._sim_step], f
 
     def __call__(self, flow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -293,9 +321,7 @@ class RegionReducer:
         out = np.empty((len(self._slices), 2))
         self.medians = np.empty((len(self._slices), 2))
         for i, (sy, sx) in enumerate(self._slices):
-            v = flow[sy, sx].reshape(-1, 2)
-            out[i] = robust_mean_xy(v)
-            self.medians[i] = median_xy(v)
+            out[i], self.medians[i] = mean_and_median_xy(flow[sy, sx].reshape(-1, 2))
         if self._bg is None:
             return self.remove(out, None, None)
         flat = flow.reshape(-1, 2)
@@ -396,6 +422,8 @@ class BoxMover:
         self.start = np.array([[b.x, b.y] for b in boxes], float).reshape(-1, 2)
         self.pos = self.start.copy()
         self.size = [(b.w, b.h) for b in boxes]
+        h, w = shape
+        self._limit = np.array([[max(w - bw, 0), max(h - bh, 0)] for bw, bh in self.size], float).reshape(-1, 2)
         self.travel = np.zeros(len(boxes))  # farthest distance from the start, px
         self.anchored = 0
         self._templates: list[tuple[np.ndarray, int]] = []
@@ -411,13 +439,8 @@ class BoxMover:
             self._templates.append((image[y0:y + bh + pad, x0:x + bw + pad].copy(), min(pad, x, y)))
 
     def boxes(self) -> list[Box]:
-        h, w = self.shape
-        out = []
-        for (x, y), (bw, bh) in zip(self.pos, self.size):
-            xi = int(np.clip(round(x), 0, max(w - bw, 0)))
-            yi = int(np.clip(round(y), 0, max(h - bh, 0)))
-            out.append(Box(xi, yi, bw, bh))
-        return out
+        xy = np.clip(np.round(self.pos), 0, self._limit).astype(int).tolist()
+        return [Box(x, y, bw, bh) for (x, y), (bw, bh) in zip(xy, self.size)]
 
     def step(self, raw: np.ndarray, camera_at: np.ndarray, image: np.ndarray) -> list[Box] | None:
         """Advance by one frame pair; return the new boxes, or None when they stay put.
@@ -435,12 +458,10 @@ class BoxMover:
             return None
         self._frames += 1
         self.pos += raw if self.follow == "track" else camera_at
-        h, w = self.shape
         if self.follow == "track" and self._frames % self.every == 0:
             for j, (tpl, _) in enumerate(self._templates):
                 self._anchor(j, tpl, image)
-        for j, (bw, bh) in enumerate(self.size):
-            self.pos[j] = np.clip(self.pos[j], 0, [max(w - bw, 0), max(h - bh, 0)])
+        np.clip(self.pos, 0, self._limit, out=self.pos)
         self.travel = np.maximum(self.travel, np.hypot(*(self.pos - self.start).T))
         return self.boxes()
 
@@ -570,35 +591,128 @@ class MotionSignals:
         return grid, np.diff(gp, axis=0) * rate, rate
 
 
-def _crop_motion(crop_dis: cv2.DISOpticalFlow, bg_flow_fn: FlowFn | None, reducer: RegionReducer, boxes: list[Box],
-                 prev: np.ndarray, cur: np.ndarray, min_px: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """One frame pair's region and camera motion from flow on crops (``crops`` preset).
+#: Relative cost per pixel of a crop's flow (``crops``: variational refinement) against the
+#: background's (``fine``), and the fixed cost of the camera fit (RANSAC, sampling) in
+#: background pixels: measured single-threaded at 640x480 (≈ 64 and 22 ns per pixel, 0.9 ms),
+#: to share a frame pair's work evenly between two threads.
+_CROP_PX_COST = 3.0
+_FIT_PX = 40_000
 
-    The camera's motion is measured on the background's flow (its window at full scale).
+
+class CropFlow:
+    """A frame pair's region and camera motion from flow on crops (the ``crops`` preset).
+
+    The camera's motion is measured on the background's window with the "fine" settings at
+    full scale (at half scale, or on four small patches, the camera's error spoilt every
+    region's: patches test 0.024 → 0.054 and worse); each region's on a crop round its box
+    (:func:`crop_windows`) with the ``crops`` settings. Every crop keeps its own DIS object (its buffers are sized once),
+    and the work of a pair is shared between the calling thread and one worker (OpenCV
+    releases the GIL): on crops of a few thousand pixels, DIS's own threads spend more time
+    waiting for each other than computing (640x480 head on 2 quiet cores: 0.68 of a bare
+    whole-frame loop's speed with them, see bench/video.py), so :meth:`run` runs OpenCV
+    single-threaded and splits the crops between two threads instead.
+
     Each crop's DIS starts from zero: starting it from the camera's motion at its box (DIS
     takes an initial flow) cost table error on the head (0.018 → 0.020, 0.040 with 96 px
     crops) and on a zooming camera (0.13 against 0.08), and helped only 96 px crops under
     a 1.5 px shake.
+
+    Parameters
+    ----------
+    reducer : RegionReducer
+        Holds the background and fits the camera's motion.
+    n_boxes : int
+    min_px : int
+        Crops are at least this big a side (:data:`CROP_MIN_PX` with region tracking).
+    threads : int
+        1: everything in the calling thread; 2: a worker thread takes about half the work.
     """
-    cam = np.zeros(2)
-    if reducer.measures_camera and bg_flow_fn is not None:
+
+    def __init__(self, reducer: RegionReducer, n_boxes: int, *, min_px: int = 0, threads: int = 2) -> None:
+        self.reducer = reducer
+        self.min_px = min_px
+        self._bg_dis = make_dis(DEFAULT_PRESET)
+        self._dis = [make_dis(CROP_PRESET) for _ in range(n_boxes)]
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="crop-flow") if threads > 1 else None
+        self._split: tuple[tuple[int, ...], list[int], list[int]] | None = None  # crop sizes → (worker's, ours)
+        self._bg_index: np.ndarray | None = None
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    @contextmanager
+    def run(self) -> Iterator[CropFlow]:
+        """Use the object with OpenCV single-threaded (restored on exit), then shut its worker down."""
+        before = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        try:
+            yield self
+        finally:
+            cv2.setNumThreads(before)
+            self.close()
+
+    def _share(self, windows: list[tuple[slice, slice, slice, slice]]) -> tuple[list[int], list[int]]:
+        """The crops the worker takes (with the background) and the ones the caller takes:
+        largest first to the lighter side, by :data:`_CROP_PX_COST`."""
+        sizes = tuple((sy.stop - sy.start) * (sx.stop - sx.start) for sy, sx, _, _ in windows)
+        if self._split is None or self._split[0] != sizes:
+            load = [0.0, 0.0]
+            if self.reducer.measures_camera:
+                sy, sx = self.reducer.background_window
+                load[0] = (sy.stop - sy.start) * (sx.stop - sx.start) + _FIT_PX
+            sides: tuple[list[int], list[int]] = ([], [])
+            for j in sorted(range(len(sizes)), key=lambda j: -sizes[j]):
+                k = 0 if load[0] < load[1] else 1
+                sides[k].append(j)
+                load[k] += _CROP_PX_COST * sizes[j]
+            self._split = (sizes, sorted(sides[0]), sorted(sides[1]))
+        return self._split[1], self._split[2]
+
+    def _camera(self, prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
+        reducer = self.reducer
+        if not reducer.measures_camera:
+            reducer.fit(None, None)
+            return np.zeros(2)
         sy, sx = reducer.background_window
-        flow = bg_flow_fn(np.ascontiguousarray(prev[sy, sx]), np.ascontiguousarray(cur[sy, sx]))
-        cam = reducer.fit(*reducer.background_samples(flow))
-    else:
-        reducer.fit(None, None)
-    raw = np.empty((len(boxes), 2))
-    reducer.medians = np.empty((len(boxes), 2))
-    for j, (sy, sx, by, bx) in enumerate(crop_windows(boxes, prev.shape[:2], min_px=min_px)):
-        a, b = np.ascontiguousarray(prev[sy, sx]), np.ascontiguousarray(cur[sy, sx])
-        f = crop_dis.calc(a, b, None)[by, bx].reshape(-1, 2)  # type: ignore[call-overload]
-        raw[j] = robust_mean_xy(f)
-        reducer.medians[j] = median_xy(f)
-    return raw - reducer.camera_at, cam
+        flow = self._bg_dis.calc(np.ascontiguousarray(prev[sy, sx]), np.ascontiguousarray(cur[sy, sx]), None)  # type: ignore[call-overload]
+        return reducer.fit(*reducer.background_samples(flow))
+
+    def _crops(self, which: list[int], windows: list[tuple[slice, slice, slice, slice]], prev: np.ndarray,
+               cur: np.ndarray, out: np.ndarray) -> None:
+        for j in which:
+            sy, sx, by, bx = windows[j]
+            f = self._dis[j].calc(np.ascontiguousarray(prev[sy, sx]), np.ascontiguousarray(cur[sy, sx]), None)  # type: ignore[call-overload]
+            out[j] = mean_and_median_xy(f[by, bx].reshape(-1, 2))
+
+    def _worker(self, which: list[int], windows: list[tuple[slice, slice, slice, slice]], prev: np.ndarray,
+                cur: np.ndarray, out: np.ndarray) -> np.ndarray:
+        cam = self._camera(prev, cur)
+        self._crops(which, windows, prev, cur, out)
+        return cam
+
+    def __call__(self, boxes: list[Box], prev: np.ndarray, cur: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Region motion (camera removed) and the camera's, as :meth:`RegionReducer.__call__`;
+        sets the reducer's :attr:`~RegionReducer.medians` (what region tracking follows)."""
+        windows = crop_windows(boxes, prev.shape[:2], min_px=self.min_px)
+        theirs, ours = self._share(windows)
+        out = np.empty((len(boxes), 2, 2))  # per box: robust mean, median
+        if self._pool is None:
+            cam = self._worker(theirs + ours, windows, prev, cur, out)
+        else:
+            job = self._pool.submit(self._worker, theirs, windows, prev, cur, out)
+            self._crops(ours, windows, prev, cur, out)
+            cam = job.result()
+        self.reducer.medians = out[:, 1].copy()
+        return out[:, 0] - self.reducer.camera_at, cam
 
 
 #: Background noise (σ, grey levels between frames) above which the report says so.
 NOISY_SIGMA = 3.0
+#: The picture's noise is measured on every this many-th pair (a low percentile over the
+#: video does not need every pair, and each costs ≈ 0.4 ms at 640x480).
+_NOISE_EVERY = 4
 #: Repeated frames are looked for from this rate up (phones' 60 fps modes).
 _REPEAT_MIN_FPS = 45.0
 
@@ -673,8 +787,8 @@ def measure_motion(
         Boxes already fitted to the video's frame size.
     method, preset : str
         See :func:`make_flow`; DIS with :data:`CROP_PRESET` computes the flow on crops
-        around the boxes (:data:`CROP_MARGIN`) and on the background at half scale, not on
-        the whole frame.
+        around the boxes (:data:`CROP_MARGIN`) and on the background's window, not on the
+        whole frame (:class:`CropFlow`).
     first, last : int
         Frame span to read (inclusive; ``last=None``: to the end).
     scale : float
@@ -705,18 +819,26 @@ def measure_motion(
         Fewer than two frames in the span.
     """
     crops = method == "dis" and preset == CROP_PRESET
-    flow_fn = make_flow(method, preset=preset)
-    # The camera's motion on the background (its box, or the frame outside the regions) with
-    # the plain "fine" settings at full scale: at half scale, or on four small patches, the
-    # camera's error spoilt every region's (patches test: 0.024 → 0.054 and worse).
-    bg_flow_fn = make_flow("dis", preset=DEFAULT_PRESET) if crops else None
-    crop_dis = make_dis(CROP_PRESET) if crops else None
+    flow_fn = None if crops else make_flow(method, preset=preset)
     h = max(int(round(info.height * scale)), 1)
     w = max(int(round(info.width * scale)), 1)
     boxes = [r.box.scaled(scale, scale) for r in regions.regions]
     bg = regions.background.scaled(scale, scale) if regions.background else None
     reducer = RegionReducer(boxes, (h, w), background=bg, remove_camera=remove_camera, camera=camera)
     mover = BoxMover(boxes, (h, w), follow=follow or ("camera" if remove_camera else "none"), every=track_every)
+    crop_flow = CropFlow(reducer, len(boxes), min_px=CROP_MIN_PX if mover.follow == "track" else 0,
+                         threads=min(os.cpu_count() or 1, 2)) if crops else None
+    with crop_flow.run() if crop_flow is not None else nullcontext():
+        return _measure(info, regions, crop_flow, flow_fn, reducer, mover, boxes, bg, scale=scale, first=first,
+                        last=last, remove_camera=remove_camera, normalise=normalise, deinterlace=deinterlace,
+                        on_frame=on_frame)
+
+
+def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow_fn: FlowFn | None,
+             reducer: RegionReducer, mover: BoxMover, boxes: list[Box], bg: Box | None, *, scale: float, first: int,
+             last: int | None, remove_camera: bool, normalise: bool, deinterlace: bool,
+             on_frame: Callable[[int], None] | None) -> MotionSignals:
+    """The frame loop of :func:`measure_motion`."""
     capacity = max((last if last is not None else info.frame_count) - first, 16)
     rows = np.empty((capacity, len(boxes), 2))
     cams = np.empty((capacity, 2))
@@ -742,7 +864,7 @@ def measure_motion(
         if dedup and prev is not None:
             diffs.append(cv2.norm(prev, img, cv2.NORM_L1) / img.size)
         stats = float(cv2.mean(img)[0])
-        if prev is not None:
+        if prev is not None and len(times) % _NOISE_EVERY == 1:
             noise.append(reducer.background_noise(prev, img))
         if prev is None:
             mover.first(img)
@@ -765,10 +887,10 @@ def measure_motion(
                 if gain != 1.0:
                     light[0] += 1
                     light[1] = max(light[1], abs(gain - 1.0))
-            if crop_dis is not None:
-                rows[m], cams[m] = _crop_motion(crop_dis, bg_flow_fn, reducer, boxes, prev, cur,
-                                                CROP_MIN_PX if mover.follow == "track" else 0)
+            if crop_flow is not None:
+                rows[m], cams[m] = crop_flow(boxes, prev, cur)
             else:
+                assert flow_fn is not None
                 rows[m], cams[m] = reducer(flow_fn(prev, cur))
             # A tracked box follows its feature: the median motion in it (the mean is the
             # box's motion, which a chin stretching below a lip is not).
