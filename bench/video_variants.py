@@ -177,13 +177,17 @@ VARIANTS = [
 ]
 
 
-def _stamp(seconds: float, size: tuple[int, int]) -> str:
-    """What the kept videos were made from: the simulator's source, length and size."""
+def _stamp(frames: Frames, seconds: float, size: tuple[int, int]) -> str:
+    """What the kept videos were made from: the simulator's source, the show's rendered pulls
+    over the seconds drawn (its jaw is derived from the audio: a changed jaw generator
+    changes the truth, not a kept video), length and size."""
     import hashlib
 
     import animatronic.simulate as sim
 
     h = hashlib.sha256(Path(sim.__file__).read_bytes())
+    drawn = frames.t <= seconds + 1.0
+    h.update(np.round(frames.pulls[drawn], 4).tobytes())
     h.update(f"{seconds:g} {size}".encode())
     return h.hexdigest()[:16]
 
@@ -196,7 +200,7 @@ def make_bases(frames: Frames, folder: Path, seconds: float, size: tuple[int, in
     simulator changed since gave the tables of the old drawing against the new truth).
     """
     stamp = folder / "made-by.txt"
-    if not stamp.exists() or stamp.read_text().strip() != _stamp(seconds, size):
+    if not stamp.exists() or stamp.read_text().strip() != _stamp(frames, seconds, size):
         for old in list(folder.glob("*.mkv")) + list(folder.glob("*.mp4")) + list(folder.glob("*.webm")):
             old.unlink()
     b60, b30, por = folder / "base60.mkv", folder / "base30.mkv", folder / "portrait.mkv"
@@ -207,7 +211,7 @@ def make_bases(frames: Frames, folder: Path, seconds: float, size: tuple[int, in
     if not por.exists():
         psize = (int(round(size[1] * 9 / 16 / 2)) * 2, size[1])
         simulate_video(frames, por, duration=seconds, fps=30.0, size=psize, delay_ms=DELAY_MS)
-    stamp.write_text(_stamp(seconds, size) + "\n")
+    stamp.write_text(_stamp(frames, seconds, size) + "\n")
     return {"60": b60, "30": b30, "portrait": por}
 
 
