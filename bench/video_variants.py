@@ -226,8 +226,8 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
     ptruth = truth_table(frames, preg, open_video(bases["portrait"]).size, n30, 30.0)
     configs = configs or {"analyse": {}}
     head = f"{'variant':<22}" + "".join(f"{name + ' err':>14}" for name in configs) + f"{'bare err':>10}" \
-        + "".join(f"{'lag ' + name:>13}" for name in configs) + "".join(f"{'ratio ' + n:>13}" for n in configs) \
-        + "".join(f"{'same ' + n:>12}" for n in configs) + "  preset"
+        + "".join(f"{'lag ' + name:>13}" for name in configs) + "".join(f"{'ratio ' + n:>15}" for n in configs) \
+        + "".join(f"{'same ' + n:>14}" for n in configs) + "  preset"
     print("err: largest |Δ| of the vy table against the truth; bare: DIS ULTRAFAST + median per box, nothing else;")
     print("lag: the mouth's (100 ms put in); ratio: analyse fps / bare ULTRAFAST loop fps, same frames, alternated;")
     print("same: analyse fps / a bare loop with analyse's own DIS preset")
@@ -261,7 +261,7 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
             notes += [n for n in a.notes if n not in notes]
         be = float(np.nanmax(np.abs(bt - tt)))
         print(f"{v.name:<22}" + "".join(f"{e:>14.3f}" for e in errs) + f"{be:>10.3f}"
-              + "".join(f"{x:>13.1f}" for x in lags) + "".join(f"{r:>13.2f}" for r in ratios)
-              + "".join(f"{r:>12.2f}" if r == r else f"{'—':>12}" for r in same) + "  " + "/".join(dict.fromkeys(presets)), flush=True)
+              + "".join(f"{x:>13.1f}" for x in lags) + "".join(f"{r:>15.2f}" for r in ratios)
+              + "".join(f"{r:>14.2f}" if r == r else f"{'—':>14}" for r in same) + "  " + "/".join(dict.fromkeys(presets)), flush=True)
         for n in notes:
             print(f"{'':<22}note: {n[:150]}")
