@@ -12,6 +12,7 @@ import pytest
 
 from animatronic.analysis.correlate import correlation_matrix
 from animatronic.analysis.flow import (
+    CROP_MIN_LONG,
     CROP_PRESET,
     DEFAULT_PRESET,
     CropFlow,
@@ -100,6 +101,25 @@ def test_crop_flow_shares_a_pair_between_two_threads_without_mixing_regions_up()
     # whose result went to another box's row fails this.
     assert np.allclose(two, own, atol=0.15), two - own
     assert np.allclose(medians, own + camera, atol=0.15)
+    assert not flow.widened.any()  # nothing moved 2.5 px
+
+
+def test_crop_flow_widens_the_crop_of_a_region_once_it_moves_fast():
+    h, w = 240, 320
+    prev = _texture(h, w, 4)
+    boxes = [Box(60, 60, 30, 20), Box(200, 150, 30, 20)]  # crops of 78x68 px
+    flow = CropFlow(RegionReducer(boxes, (h, w), remove_camera=False), len(boxes), threads=1)
+    with flow.run():
+        for dy in (1.0, 3.0, 1.0):  # the first box moves 3 px once
+            cur = prev.copy()
+            moved = _shifted(prev, 0.0, dy)
+            cur[30:110, 30:120] = moved[30:110, 30:120]
+            regions, _ = flow(boxes, prev, cur)
+            assert np.allclose(regions[0], [0.0, dy], atol=0.1) and np.allclose(regions[1], 0.0, atol=0.05)
+    assert flow.widened.tolist() == [True, False]
+    wide, _ = crop_windows(boxes, (h, w), min_long=CROP_MIN_LONG)
+    assert (wide[1].stop - wide[1].start, wide[0].stop - wide[0].start) == (CROP_MIN_LONG, 68)
+    assert flow._split is not None and flow._split[0][0] == CROP_MIN_LONG * 68  # what it flowed last
 
 
 def test_auto_preset_leaves_crops_that_would_cover_more_than_the_frame():

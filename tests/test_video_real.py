@@ -191,6 +191,12 @@ def test_flicker_and_auto_exposure_leave_the_tables(head, clean, tmp_path):
 def _truth_vy(show: Path, regions: Path, size: tuple[int, int], n: int, fps: float = 30.0, gain: float = 1.0) -> np.ndarray:
     """The true vy table from the simulator's displacement fields (mean over each box)."""
     from animatronic.analysis.correlate import correlation_matrix
+
+    return correlation_matrix(_true_dy(show, regions, size, n, fps, gain))
+
+
+def _true_dy(show: Path, regions: Path, size: tuple[int, int], n: int, fps: float = 30.0, gain: float = 1.0) -> np.ndarray:
+    """Each region's true vertical motion between frames (px), shape (n − 1, regions)."""
     from animatronic.analysis.regions import load_regions
     from animatronic.pipeline import render_show
     from animatronic.show import load_show
@@ -207,7 +213,7 @@ def _truth_vy(show: Path, regions: Path, size: tuple[int, int], n: int, fps: flo
         full[view._y0:view._y0 + d.shape[0], view._x0:view._x0 + d.shape[1]] = d
         for j, r in enumerate(reg.regions):
             dy[k, j] = full[r.box.y:r.box.y + r.box.h, r.box.x:r.box.x + r.box.w].mean()
-    return correlation_matrix(np.diff(dy, axis=0))
+    return np.diff(dy, axis=0)
 
 
 def test_zooming_panning_camera_is_taken_out(head, clean, tmp_path):
@@ -233,6 +239,39 @@ def test_zooming_panning_camera_is_taken_out(head, clean, tmp_path):
     print(err)
     assert err["similarity"] <= err["clean"] + 0.05, err
     assert err["similarity"] < err["translation"] and err["kept"] > 0.3, err
+
+
+def test_a_fast_mouth_in_a_small_box_is_not_read_short(head, tmp_path, monkeypatch):
+    """A 9:16 portrait head with the motion doubled: the mouth's box is 41x20 px and moves up
+    to 4 px a frame; its crop (89 px long) is widened to 91 px once it moves fast, which
+    gives DIS a coarser pyramid level (:data:`~animatronic.analysis.flow.FAST_CROP_PX`)."""
+    from animatronic.analysis import flow
+
+    show, _, _ = head
+    video = tmp_path / "portrait.mkv"
+    assert main(["simulate", str(show), "-o", str(video), "--size", "270x480", "--gain", "2",
+                 "--delay-ms", f"{DELAY_MS:g}", "-q"]) == 0
+    true = _true_dy(show, regions_of(video), (270, 480), 181, gain=2.0)[:, 4]
+    assert np.abs(true).max() > 3.0  # the mouth moves fast
+
+    truth = _truth_vy(show, regions_of(video), (270, 480), 181, gain=2.0)
+
+    def mouth(a) -> tuple[float, float, float]:
+        """The mouth's gain and residual (px) against the truth, and the table's error."""
+        measured = a.signals.vy[:, 4] / a.signals.fps
+        n = min(len(measured), len(true))
+        return (float(np.polyfit(true[:n], measured[:n], 1)[0]), float(np.std(measured[:n] - true[:n])),
+                float(np.nanmax(np.abs(a.tables["vy"] - truth))))
+
+    a = _lib(video, regions_of(video))
+    assert a.preset == "crops"
+    gain, resid, err = mouth(a)
+    monkeypatch.setattr(flow, "FAST_CROP_PX", np.inf)  # never widened: as before
+    short_gain, short_resid, short_err = mouth(_lib(video, regions_of(video)))
+    # Measured: gain 0.88, residual 0.30 px, table 0.072; never widened 0.62, 0.75 px, 0.105.
+    assert gain >= 0.83 and short_gain < 0.75, (gain, short_gain)
+    assert resid < 0.5 * short_resid, (resid, short_resid)
+    assert err < short_err - 0.02, (err, short_err)
 
 
 def test_a_flat_background_is_reported(head, tmp_path):

@@ -29,7 +29,7 @@ from animatronic.errors import UserError
 
 __all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "median_xy", "robust_mean_xy", "mean_and_median_xy", "MotionSignals", "make_flow",
            "RegionReducer", "measure_motion", "CAMERA_MODELS", "match_brightness", "auto_preset", "LOSSY_PRESET",
-           "CROP_PRESET", "CROP_MARGIN", "crop_windows", "crop_fraction", "CropFlow", "BoxMover", "FOLLOW"]
+           "CROP_PRESET", "CROP_MARGIN", "CROP_MIN_LONG", "FAST_CROP_PX", "crop_windows", "crop_fraction", "CropFlow", "BoxMover", "FOLLOW"]
 
 METHODS: tuple[str, ...] = ("dis", "farneback")
 Method = Literal["dis", "farneback"]
@@ -68,6 +68,18 @@ CROP_MARGIN = 24
 #: 3× exaggerated, 12 px in a frame, lost the chin's box). Not by default: on the head
 #: 640x480 it cost 0.018 → 0.040 of table error.
 CROP_MIN_PX = 96
+#: A region's crop, once the region has moved this many pixels (working scale) between two
+#: frames, is at least :data:`CROP_MIN_LONG` along its longer side from then on. DIS picks
+#: its coarsest pyramid level from the image, round(log2(longer side / (4 × patch size 8))):
+#: a crop under 91 px gets no level below the "fine" settings' finest (half resolution),
+#: and a motion of a few pixels a frame in it reads short. The 9:16 portrait head (boxes of
+#: 26–41 px, crops of 74–89 px) read its mouth with r 0.958 and gain 0.88 against the
+#: truth, its table 0.072 off; with the mouth's crop widened, 0.041. Widening every crop
+#: instead spoilt the slow regions (0.083 → 0.125 on a 320x240 head: the refinement spreads
+#: the neighbours' motion into them); widening only while a region moves fast (per pair)
+#: helped little (0.068): the switch between crops costs what it gains.
+FAST_CROP_PX = 2.5
+CROP_MIN_LONG = 91
 #: The preset for H.264, HEVC, VP9 and AV1 video: "fine" reads the encoder's artefacts in
 #: small boxes as motion and came out further from the truth than a bare ULTRAFAST loop on
 #: every such variant of the head; OpenCV's "fast" was closer on H.264 crf 18 and VP9 but
@@ -175,18 +187,35 @@ def mean_and_median_xy(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def crop_windows(boxes: list[Box], shape: tuple[int, int], margin: int = CROP_MARGIN,
-                 min_px: int = 0) -> list[tuple[slice, slice, slice, slice]]:
+                 min_px: int = 0, min_long: int = 0) -> list[tuple[slice, slice, slice, slice]]:
     """For each box: the crop around it (rows, columns of the frame) and the box within the
-    crop (rows, columns of the crop); ``margin`` px round the box, and at least ``min_px``
-    a side."""
+    crop (rows, columns of the crop); ``margin`` px round the box, at least ``min_px`` a
+    side, and at least ``min_long`` along its longer side (:data:`CROP_MIN_LONG`)."""
     h, w = shape
     out = []
     for b in boxes:
         mx, my = max(margin, (min_px - b.w + 1) // 2), max(margin, (min_px - b.h + 1) // 2)
         y0, x0 = max(b.y - my, 0), max(b.x - mx, 0)
         y1, x1 = min(b.y + b.h + my, h), min(b.x + b.w + mx, w)
+        if x1 - x0 >= y1 - y0:
+            x0, x1 = _grow(x0, x1, min_long, w)
+        else:
+            y0, y1 = _grow(y0, y1, min_long, h)
         out.append((slice(y0, y1), slice(x0, x1), slice(b.y - y0, b.y - y0 + b.h), slice(b.x - x0, b.x - x0 + b.w)))
     return out
+
+
+def _grow(lo: int, hi: int, length: int, size: int) -> tuple[int, int]:
+    """``[lo, hi)`` widened evenly to ``length`` within ``[0, size)`` (as far as it fits)."""
+    need = length - (hi - lo)
+    if need <= 0:
+        return lo, hi
+    lo, hi = lo - need // 2, hi + need - need // 2
+    if lo < 0:
+        lo, hi = 0, hi - lo
+    if hi > size:
+        lo, hi = max(lo - (hi - size), 0), size
+    return lo, hi
 
 
 CAMERA_MODELS: tuple[str, ...] = ("similarity", "translation")
@@ -635,7 +664,8 @@ class CropFlow:
         self._dis = [make_dis(CROP_PRESET) for _ in range(n_boxes)]
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="crop-flow") if threads > 1 else None
         self._split: tuple[tuple[int, ...], list[int], list[int]] | None = None  # crop sizes → (worker's, ours)
-        self._bg_index: np.ndarray | None = None
+        #: The regions whose crops are widened (:data:`FAST_CROP_PX`).
+        self.widened = np.zeros(n_boxes, bool)
 
     def close(self) -> None:
         if self._pool is not None:
@@ -696,6 +726,9 @@ class CropFlow:
         """Region motion (camera removed) and the camera's, as :meth:`RegionReducer.__call__`;
         sets the reducer's :attr:`~RegionReducer.medians` (what region tracking follows)."""
         windows = crop_windows(boxes, prev.shape[:2], min_px=self.min_px)
+        if self.widened.any():
+            wide = crop_windows(boxes, prev.shape[:2], min_px=self.min_px, min_long=CROP_MIN_LONG)
+            windows = [w if f else n for n, w, f in zip(windows, wide, self.widened)]
         theirs, ours = self._share(windows)
         out = np.empty((len(boxes), 2, 2))  # per box: robust mean, median
         if self._pool is None:
@@ -705,6 +738,7 @@ class CropFlow:
             self._crops(ours, windows, prev, cur, out)
             cam = job.result()
         self.reducer.medians = out[:, 1].copy()
+        self.widened |= np.abs(out[:, 1]).max(axis=1) >= FAST_CROP_PX
         return out[:, 0] - self.reducer.camera_at, cam
 
 
