@@ -6,6 +6,8 @@ test_servo_client.py)."""
 from __future__ import annotations
 
 import os
+import socket
+import threading
 import time
 
 import numpy as np
@@ -122,3 +124,45 @@ def test_virtual_bus_in_a_thread_speaks_the_same(tmp_path):
         assert os.path.exists(vb.port)
 
 
+
+
+def _serve_in_thread(parent_gone_at: str) -> tuple[threading.Thread, list[BaseException]]:
+    """The virtual bus's serving loop, with a parent that goes away (``"ready"``: before the
+    bus reports its port; ``"reply"``: after sending a call, before reading its answer)."""
+    from multiprocessing.connection import Connection
+
+    from animatronic.servo.sim.pty import _child_main
+
+    a, b = socket.socketpair()
+    parent = Connection(os.dup(a.fileno()))
+    parent.send(VirtualBus([1], process=False, wire=False).config)
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            _child_main(Connection(b.detach()))
+        except BaseException as exc:  # noqa: BLE001 - what would be a traceback on the terminal
+            errors.append(exc)
+
+    if parent_gone_at == "ready":
+        a.shutdown(socket.SHUT_RD)  # the bus's "ready" now meets a closed reader: EPIPE
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    if parent_gone_at == "reply":
+        assert parent.recv()[0] == "ready"
+        a.shutdown(socket.SHUT_RD)
+        parent.send(("records", ()))
+    t.join(10)
+    parent.close()
+    a.close()
+    return t, errors
+
+
+@pytest.mark.parametrize("when", ["ready", "reply"])
+def test_bus_whose_parent_went_ends_quietly(when):
+    # A signal that ends `servos sim` between its call and the bus's answer left the bus
+    # process printing a traceback on the user's terminal (seen once in bench/stress.py's
+    # 20 runs: test_play's servos-sim SIGHUP test). The bus now ends without one.
+    t, errors = _serve_in_thread(when)
+    assert not t.is_alive(), "the bus kept serving for a parent that is gone"
+    assert errors == []

@@ -152,15 +152,18 @@ def _serve(master: int, conn: Any, server: SimServer, latency: tuple[float, floa
         if cfd in ready:
             try:
                 name, args = conn.recv()
+                if name == "stop":
+                    conn.send(("ok", None))
+                    return
+                try:
+                    reply = ("ok", server.call(name, args, time.monotonic()))
+                except Exception as exc:  # noqa: BLE001 - report to the parent, keep serving
+                    reply = ("error", f"{type(exc).__name__}: {exc}")
+                conn.send(reply)
             except (EOFError, OSError):
+                # The parent went (a signal ended it between its request and our reply):
+                # nobody is left to serve, and a traceback would land on its terminal.
                 return
-            if name == "stop":
-                conn.send(("ok", None))
-                return
-            try:
-                conn.send(("ok", server.call(name, args, time.monotonic())))
-            except Exception as exc:  # noqa: BLE001 - report to the parent, keep serving
-                conn.send(("error", f"{type(exc).__name__}: {exc}"))
 
 
 def _open_pty() -> tuple[int, int, str]:
@@ -195,9 +198,11 @@ def _child_main(conn: Any) -> None:
     server = make_server(config)
     latency = pty_latency(master, slave) if config.get("wire", True) else (0.0, 0.0)
     gc.freeze()  # what exists now never needs collecting: keep collections short
-    conn.send(("ready", path))
     try:
+        conn.send(("ready", path))
         _serve(master, conn, server, latency)
+    except (EOFError, OSError):
+        pass  # the parent went before we were ready: end quietly
     finally:
         # Closing the master is what a vanished port looks like to the client (EIO).
         os.close(master)
