@@ -60,22 +60,28 @@ def speech_file(path: Path, seconds: float) -> Path:
     return path
 
 
-def time_new(audio: Path, folder: Path, repeat: int, extra: list[str]) -> list[float]:
+def time_new(audio: Path, folder: Path, repeat: int, extra: list[str]) -> tuple[list[float], list[float]]:
+    """Wall-clock and CPU seconds (this process, all its threads) of each run."""
     from animatronic.cli import main
 
-    times = []
+    times, cpu = [], []
     for k in range(repeat):
         show = folder / f"bench{k}.show"
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rc = main(["new", str(show), "--audio", str(audio), "--no-cache", "--force", "-q", *extra])
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         assert rc == 0, rc
-    return times
+    return times, cpu
 
 
-def report(label: str, seconds: float, times: list[float]) -> None:
-    med = statistics.median(times)
-    print(f"{label:<34} audio {seconds:7.1f} s   new {med:7.3f} s (median of {len(times)}; min {min(times):.3f}, max {max(times):.3f})   {seconds / med:7.1f}x real time")
+def report(label: str, seconds: float, runs: tuple[list[float], list[float]]) -> None:
+    # The CPU-time figure is the one to compare on a shared machine: the wall clock there
+    # counts the other users' work too.
+    times, cpu = runs
+    med, cmed = statistics.median(times), statistics.median(cpu)
+    print(f"{label:<34} audio {seconds:7.1f} s   new {med:7.3f} s wall (median of {len(times)}; min {min(times):.3f}, max {max(times):.3f})   "
+          f"{seconds / med:7.1f}x real time wall, {seconds / cmed:7.1f}x by CPU time ({cmed:.3f} s)")
 
 
 def main() -> int:

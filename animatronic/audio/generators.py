@@ -156,7 +156,11 @@ def mouth_classes(
 
 #: A rule-based closure (mouth class ``closed``) is kept only where the learned opening is
 #: below this: the 1–3 kHz dip also fires inside some vowels, where the model knows better.
-LEARNED_CLOSE_BELOW = 0.35
+#: Over a music bed a third of the open-vowel frames the jaw shuts are such rule closures.
+#: 0.35 → 0.30, with whole prompt families held out (the same fold weights): 5.3 → 4.9 % of
+#: open-vowel frames shut over music, closures there 93.8 → 91.2 %, clean closures 99.1 %
+#: both (bench/train_jaw.py --check now: 4.5 % and 90.7 %).
+LEARNED_CLOSE_BELOW = 0.30
 #: ... and a local minimum of the learned opening below this is a closure too.
 LEARNED_SHUT = 0.2
 
