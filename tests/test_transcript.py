@@ -91,11 +91,15 @@ def test_transcript_mouth_on_real_and_espeak_speech(tmp_path):
     tx.write_text(TEXT_B, encoding="utf-8")
     f = features_from_array(s.samples, s.samplerate)
     cls = mouth_classes(f, "transcript", audio=audio, transcript=tx)
-    c = ms.score(run_generator("jaw", f, {"phonemes": "transcript"}, classes=cls), ms.espeak_segments(s))
-    # Measured 0.86, lag 0 (0.72 before the aligner heard a noise floor under espeak-ng's
-    # digital silence: no word could be placed, the mouth was the features').
+    segs = ms.espeak_segments(s)
+    c = ms.score(run_generator("jaw", f, {"phonemes": "transcript"}, classes=cls), segs)
+    # Measured 0.905, lag +10 ms, vowels shut 0.9 % (0.72 before the aligner heard a noise
+    # floor under espeak-ng's digital silence: no word could be placed, the mouth was the
+    # features'; 0.87 and 3.3 % from the phones' classes alone, phone_blend = 0).
     r, lag = c.best()
-    assert r >= 0.8 and abs(lag) <= 1 and c.closure_rate >= 0.9, (r, lag, c.closure_rate)
+    assert r >= 0.88 and abs(lag) <= 1 and c.closure_rate >= 0.9 and c.vowel_closed_rate <= 0.02, (r, lag, c.closure_rate, c.vowel_closed_rate)
+    alone = ms.score(run_generator("jaw", f, {"phonemes": "transcript", "phone_blend": 0.0}, classes=cls), segs)
+    assert r >= alone.best()[0] + 0.015, (r, alone.best())  # the learned opening grades the phones' classes
 
 
 # Single-word prompts (the spy-* lines of core-sounds-en.txt say just the name) between
@@ -224,3 +228,14 @@ def test_a_chunk_without_alignment_is_named_with_its_times(tmp_path):
     fallback = np.full(1000, 4, np.int8)
     cls = transcript_classes(al, fallback, rate=100.0)
     assert np.all(cls[100:750] == 4) and (cls[20], cls[40], cls[80]) == (2, 5, 0)  # the features there; hh, aa and rest before
+
+
+def test_an_aligned_vowel_lasts_into_the_consonant_after_it():
+    from animatronic.audio.align import VOWEL_HOLD_S, vowels_held
+
+    starts, ends = vowels_held(np.array([0.0, 0.1, 0.2, 0.215, 0.4]), np.array([0.1, 0.2, 0.215, 0.4, 0.5]), ["SIL", "AA", "T", "IY", "SIL"])
+    assert VOWEL_HOLD_S == 0.01
+    # aa → t: 10 ms into the t; a 15 ms k would give at most half; t → iy and iy → silence stay.
+    assert np.allclose(starts, [0.0, 0.1, 0.2075, 0.215, 0.4]) and np.allclose(ends, [0.1, 0.2075, 0.215, 0.4, 0.5])
+    starts, ends = vowels_held(np.array([0.0, 0.1, 0.3]), np.array([0.1, 0.3, 0.4]), ["M", "AH", "N"])
+    assert np.allclose(starts, [0.0, 0.1, 0.31]) and np.allclose(ends, [0.1, 0.31, 0.4])

@@ -545,6 +545,31 @@ def _collect(entries: list, failed: list[tuple[int, int]], words: list[str], gue
     )
 
 
+#: ARPAbet vowels (stress digits removed).
+VOWELS = frozenset("AA AE AH AO AW AY EH ER EY IH IY OW OY UH UW".split())
+#: A vowel's mouth class lasts this much into the consonant after it (at most half of
+#: it): the aligned vowels end early. On espeak-ng speech pocketsphinx's vowel → consonant
+#: edges came 17 ms (mid vowels) to 25 ms (open ones) before libespeak-ng's, its consonant
+#: → vowel edges on time (means over 6 clips); 10 ms more vowel: r 0.898 → 0.906 there
+#: (0.869 → 0.875 on 20 clips of other texts and voices), real speech 0.938 either way.
+VOWEL_HOLD_S = 0.01
+
+
+def vowels_held(starts: np.ndarray, ends: np.ndarray, phones: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Phone times with each vowel's end moved :data:`VOWEL_HOLD_S` into a consonant that
+    follows it without a gap (at most half of the consonant); silence is left alone."""
+    starts, ends = np.array(starts, float), np.array(ends, float)
+    if len(phones) < 2:
+        return starts, ends
+    v = np.array([p in VOWELS for p in phones])
+    cons = ~v & np.array([p != "SIL" for p in phones])
+    at = np.flatnonzero(v[:-1] & cons[1:] & (np.abs(ends[:-1] - starts[1:]) < 1e-6))
+    d = np.minimum(VOWEL_HOLD_S, 0.5 * (ends[at + 1] - starts[at + 1]))
+    ends[at] += d
+    starts[at + 1] += d
+    return starts, ends
+
+
 def transcript_classes(alignment: Alignment, fallback: np.ndarray, *, rate: float) -> np.ndarray:
     """Mouth classes per frame from the aligned phones; where words could not be aligned
     (or outside the alignment), the ``fallback`` classes (from the audio features).
@@ -564,7 +589,8 @@ def transcript_classes(alignment: Alignment, fallback: np.ndarray, *, rate: floa
 
     n = len(fallback)
     codes = np.array([c if (c := phone_class(p)) is not None else 0 for p in alignment.phones], np.int8)
-    cls = intervals_to_frames(alignment.starts, alignment.ends, codes, n=n, rate=rate)
+    starts, ends = vowels_held(alignment.starts, alignment.ends, alignment.phones)
+    cls = intervals_to_frames(starts, ends, codes, n=n, rate=rate)
     spans = alignment.unaligned_spans() + [(a, b, "") for a, b in alignment.failed]
     if not len(alignment.phones):
         return fallback.copy()

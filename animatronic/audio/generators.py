@@ -177,25 +177,30 @@ def _jaw(f: Features, p: Mapping[str, Any], cls: np.ndarray, model: Mapping[str,
     # Lip closures: every closure lasts at least min_closed_ms, extended backwards from
     # its release (the closure before a plosive release is what the eye looks for).
     closed = cls == CLOSED
-    learned = p["model_blend"] if features_mode else 0.0
+    learned = p["model_blend"] if features_mode else p["phone_blend"]
     if learned > 0:
         # The learned opening (animatronic.audio.openness), scaled like the class table
-        # (its "open" entry is a fully open jaw).
+        # (its "open" entry is a fully open jaw). It reads the features' own mouth classes
+        # (those it was fitted with), also under classes from phones.
+        from animatronic.audio.mouth import classify
         from animatronic.audio.openness import heard, predict
 
-        est = predict(f, cls, dict(model) if model is not None else None) * table[CLASSES.index("open")]
-        # Rest stays rest where nothing is heard; next to speech, where the level is near the
-        # speech's (a music bed under the voice hides its quieter vowels from the speech
-        # gate), the model decides.
+        est = predict(f, cls if features_mode else classify(f), dict(model) if model is not None else None) * table[CLASSES.index("open")]
+        # Rest stays rest where nothing is heard (from phones: where they say silence);
+        # next to speech, where the level is near the speech's (a music bed under the voice
+        # hides its quieter vowels from the speech gate), the model decides.
         hd = heard(f)
         rest = cls == CLASSES.index("rest")
-        est = np.where(rest & ~hd, table[0], est)
+        est = np.where(rest & ~hd if features_mode else rest, table[0], est)
         # Unvoiced noise (s, sh, f or hiss) never opens the jaw wide, nor shuts it (the lips
         # part for it), whatever the model says.
         fric = cls == CLASSES.index("fricative")
         t_fric = table[CLASSES.index("fricative")]
         est = np.where(fric, np.clip(est, 0.5 * t_fric, 2.0 * t_fric), est)
         target = (1.0 - learned) * target + learned * est
+    if learned > 0 and features_mode:
+        # The rules' closures are checked against the model, and the model finds more
+        # (phones say where the lips close: those stay as they are).
         closed &= est < LEARNED_CLOSE_BELOW + (1.0 - learned)
         # And where the model itself has the mouth nearly shut (a local minimum within
         # ±40 ms below LEARNED_SHUT, at least 0.15 under the most open frame within ±100 ms),

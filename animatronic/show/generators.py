@@ -102,6 +102,7 @@ GENERATOR_SCHEMAS: dict[str, GeneratorSchema] = {
             Param("envelope", 0.5, lo=0.0, hi=1.0, help="how much loudness scales the opening (0 none .. 1 fully)"),
             Param("f1_blend", 0.5, lo=0.0, hi=1.0, help="vowels: class opening (0) .. F1-like estimate (1)"),
             Param("model_blend", 1.0, lo=0.0, hi=1.0, help="features mode: the rules above (0) .. the learned opening from the voice (1)"),
+            Param("phone_blend", 0.5, lo=0.0, hi=1.0, help="phones (transcript, pocketsphinx, label file): their class opening (0) .. the learned opening from the voice (1)"),
             Param("max_speed", 35.0, lo=0.0, hi=1000.0, help="fastest change in control units per second (0: no limit)"),
             Param("openness", dict(DEFAULT_OPENNESS), kind="table", lo=0.0, hi=1.0, help="jaw opening of each mouth class"),
         ), lo=0.0, hi=1.0,
