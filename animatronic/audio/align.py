@@ -194,7 +194,9 @@ def _decoder(**beams: float):
         raise UserError("--transcript needs the pocketsphinx package: pip install 'animatronic[phonemes]'") from None
     from animatronic.audio.load import ANALYSIS_SR
 
-    return Decoder(samprate=float(ANALYSIS_SR), loglevel="FATAL", bestpath=False, **beams)
+    # No language model: every search here is a grammar (loading the default one costs
+    # 0.4 s of CPU a decoder, and rebuilding its search after add_word as much again).
+    return Decoder(samprate=float(ANALYSIS_SR), loglevel="FATAL", bestpath=False, lm=None, **beams)
 
 
 def _pcm(path: str | os.PathLike[str], progress) -> tuple[bytes, float]:
