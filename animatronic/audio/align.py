@@ -591,8 +591,7 @@ def transcript_classes(alignment: Alignment, fallback: np.ndarray, *, rate: floa
 
     n = len(fallback)
     codes = np.array([c if (c := phone_class(p)) is not None else 0 for p in alignment.phones], np.int8)
-    starts, ends = vowels_held(alignment.starts, alignment.ends, alignment.phones)
-    cls = intervals_to_frames(starts, ends, codes, n=n, rate=rate)
+    cls = intervals_to_frames(*vowels_held(alignment.starts, alignment.ends, alignment.phones), codes, n=n, rate=rate)
     spans = alignment.unaligned_spans() + [(a, b, "") for a, b in alignment.failed]
     if not len(alignment.phones):
         return fallback.copy()
