@@ -256,6 +256,10 @@ _LEAST = 0.5
 _HEARD = 0.3
 
 
+#: A pause is at least this far (dB) under the speech level.
+_PAUSE_UNDER = 6.0
+
+
 def _pauses(pcm: bytes) -> tuple[np.ndarray, np.ndarray]:
     """Silent 10 ms frames of 16 kHz int16 audio (35 dB under the speech level, or 6 dB over
     the floor), shape=(n,), and the chunk cuts: frame indices at the middle of pauses of at
@@ -265,7 +269,7 @@ def _pauses(pcm: bytes) -> tuple[np.ndarray, np.ndarray]:
     n = len(x) // fr
     e = 10.0 * np.log10(np.mean(x[: n * fr].reshape(n, fr) ** 2, axis=1) + 1e-10) if n else np.zeros(0)
     ref, floor = (float(np.percentile(e, 95)), float(np.percentile(e, 10))) if n else (0.0, 0.0)
-    sil = e < max(ref - 35.0, min(floor + 6.0, ref - 6.0))
+    sil = e < max(ref - 35.0, min(floor + 6.0, ref - _PAUSE_UNDER))
     d = np.diff(np.concatenate(([0], sil.astype(np.int8), [0])))
     cuts = [0]
     for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
