@@ -244,12 +244,13 @@ def family_folds(folds: int = 4) -> list[int]:
     return [fold_of[fm] for fm in fam]
 
 
-def held_out(es_train: list, rl: list, mus: list, mus_groups: list[str], rl_music: list | None = None, *, folds: int = 4, fold_of: list[int] | None = None) -> tuple[ms.Counts, ms.Counts | None]:
+def held_out(es_train: list, rl: list, mus: list, mus_groups: list[str], rl_music: list | None = None, *, folds: int = 4, fold_of: list[int] | None = None, on_fold=None) -> tuple[ms.Counts, ms.Counts | None]:
     """Real-speech figures on prompts the weights never saw: for each of ``folds`` quarters
     of the real clips (every ``folds``-th clip, or ``fold_of``), weights fitted on everything
     else (espeak-ng, the other real clips, the music mixes of both, music alone), scored on
     that quarter — clean, and over the tests' music (``rl_music``, if given). Pooled over
-    the quarters."""
+    the quarters. ``on_fold(indices, weights)``, if given, is called with each quarter's
+    real-clip indices and the weights that never saw them (to score other modes)."""
     clean, music = ms.Counts(), ms.Counts()
     base = es_train + rl
     gb = groups(es_train, rl)
@@ -258,6 +259,8 @@ def held_out(es_train: list, rl: list, mus: list, mus_groups: list[str], rl_musi
         held = {f"real{i}" for i in range(len(rl)) if fold[i] == k}
         train = [e for e, g in zip(base + mus, gb + mus_groups) if g not in held]
         m = fit(train)
+        if on_fold is not None:
+            on_fold([i for i in range(len(rl)) if fold[i] == k], m)
         clean.add(figures([e for i, e in enumerate(rl) if fold[i] == k], m))
         if rl_music is not None:
             music.add(figures([e for i, e in enumerate(rl_music) if fold[i] == k], m))

@@ -22,12 +22,13 @@ of audio per second of work on all clips of the set joined into one file (the ma
 rate; fixed per-file costs excluded), after a warm-up, by the wall clock and by CPU time
 (medians of three runs; one for the slow pocketsphinx-based modes), with the load average.
 
-The default mode's learned opening was fitted on the real development prompts, so its
-figures on them are in sample. The headline for real speech is therefore the held-out
-row (``real (held out)``): bench/train_jaw.py's 4-fold split, weights fitted without a
-quarter of the prompts (nor their music mixes) and scored on that quarter, pooled — clean,
-and with ``--music`` over the tests' music too. ``--no-cv`` skips it (it fits four networks,
-a few minutes).
+The learned opening (the default mode's, and half of the phone modes' jaw) was fitted on
+the real development prompts, so those modes' figures on them are in sample. The headline
+for real speech is therefore the held-out row (``real (held out)``): bench/train_jaw.py's
+4-fold split, weights fitted without a quarter of the prompts (nor their music mixes) and
+scored on that quarter, pooled — for the default mode clean, and with ``--music`` over the
+tests' music too; for the transcript mode clean. ``--no-cv`` skips it (it fits four
+networks, a few minutes).
 """
 
 from __future__ import annotations
@@ -158,7 +159,8 @@ def write_wav(folder: Path, item: Item) -> Path:
     return p
 
 
-def jaw_for(mode: str, item: Item, path: Path) -> np.ndarray:
+def jaw_for(mode: str, item: Item, path: Path, model: dict | None = None) -> np.ndarray:
+    """The jaw of ``mode`` on one clip (``model``: other weights of the learned opening)."""
     from animatronic.audio.features import features_from_file
     from animatronic.audio.generators import mouth_classes, run_generator
 
@@ -166,13 +168,13 @@ def jaw_for(mode: str, item: Item, path: Path) -> np.ndarray:
         return baseline_jaw(item.samples, item.samplerate)
     f = features_from_file(path)
     if mode == "default":
-        return run_generator("jaw", f)
+        return run_generator("jaw", f, model=model)
     if mode == "pocketsphinx":
-        return run_generator("jaw", f, {"phonemes": "pocketsphinx"}, classes=mouth_classes(f, "pocketsphinx", audio=path))
+        return run_generator("jaw", f, {"phonemes": "pocketsphinx"}, classes=mouth_classes(f, "pocketsphinx", audio=path), model=model)
     if mode == "transcript":
         tx = path.with_suffix(".txt")
         tx.write_text(item.text + "\n", encoding="utf-8")
-        return run_generator("jaw", f, {"phonemes": "transcript"}, classes=mouth_classes(f, "transcript", audio=path, transcript=tx))
+        return run_generator("jaw", f, {"phonemes": "transcript"}, classes=mouth_classes(f, "transcript", audio=path, transcript=tx), model=model)
     raise ValueError(mode)
 
 
@@ -261,7 +263,7 @@ def main() -> int:
     ap.add_argument("--quiet", action="store_true", help="pooled figures only")
     ap.add_argument("--no-speed", action="store_true")
     ap.add_argument("--limit", type=int, help="only the first N real clips (no held-out figure)")
-    ap.add_argument("--no-cv", action="store_true", help="skip the held-out (cross-validated) figure of the default mode on real speech")
+    ap.add_argument("--no-cv", action="store_true", help="skip the held-out (cross-validated) figures of the default and transcript modes on real speech")
     args = ap.parse_args()
 
     modes = [m for m in args.modes if m != "transcript" or transcript_available()]
@@ -286,38 +288,54 @@ def main() -> int:
         for name, items in sets:
             summary[name] = run_set(name, items, modes, folder, quiet=args.quiet, timing=not args.no_speed and "music" not in name)
 
-    if "default" in modes and "real" in args.sets and not args.limit and not args.no_cv:
-        summary = {**held_out(music=args.music), **summary}
+    cv = [m for m in ("default", "transcript") if m in modes]
+    if cv and "real" in args.sets and not args.limit and not args.no_cv:
+        summary = {**held_out(music=args.music, modes=cv), **summary}
 
     print("\n== summary (pooled) ==")
     print(f"{'set':<22} {'mode':<20} {'r':>6} {'lag':>5}  {'m/b/p':>6}  {'vowel shut':>10}  {'pause shut':>10}  speed")
     for name, res in summary.items():
         for mode, (c, r, lag, sp) in res.items():
-            label = mode + (" (in sample)" if mode == "default" and name.startswith("real") and "held out" not in name else "")
+            label = mode + (" (in sample)" if mode != "baseline" and name.startswith("real") and "held out" not in name else "")
             print(f"{name:<22} {label:<20} {r:6.3f} {10 * lag:+5d}  {fmt_pct(c.closure_rate)}  {fmt_pct(c.vowel_closed_rate):>10}  {fmt_pct(c.pause_closed_rate):>10}  {sp}")
     return 0
 
 
-def held_out(*, music: bool) -> dict:
+def held_out(*, music: bool, modes: list[str]) -> dict:
     """The default mode on real prompts its weights never saw (bench/train_jaw.py's
-    4-fold split), clean and (``music``) 6 dB over the tests' music."""
+    4-fold split), clean and (``music``) 6 dB over the tests' music; ``transcript`` in
+    ``modes``: also the transcript mode's jaw (its learned opening grades the phones) with
+    those weights, clean."""
     sys.path.insert(0, str(ROOT / "bench"))
     import train_jaw as tj
 
     from animatronic.audio.features import one_blas_thread
 
-    print("\n== real · mode default · held out (4 folds: weights fitted without the quarter scored) ==", flush=True)
+    print(f"\n== real · mode {' + '.join(modes)} · held out (4 folds: weights fitted without the quarter scored) ==", flush=True)
     t0 = time.perf_counter()
+    script = ms.Counts()
+    items, _ = real_items()
+    folder = Path(tempfile.mkdtemp(prefix="animatronic-voices-"))
+
+    def on_fold(indices: list[int], weights: dict) -> None:
+        if "transcript" in modes:
+            for i in indices:
+                script.add(ms.score(jaw_for("transcript", items[i], write_wav(folder, items[i]), model=weights), items[i].segs))
+
     with one_blas_thread():
         es_train, rl = tj.espeak_train(), tj.real()
+        assert len(rl) == len(items)
         mus, groups = tj.with_music(es_train, rl)
-        clean, mixed = tj.held_out(es_train, rl, mus, groups, tj.over_tests_music(rl) if music else None)
-    out = {}
-    for name, c in (("real (held out)", clean), ("real +music (held out)", mixed)):
+        clean, mixed = tj.held_out(es_train, rl, mus, groups, tj.over_tests_music(rl) if music and "default" in modes else None, on_fold=on_fold)
+    out: dict = {}
+    rows = [("real (held out)", "default", clean), ("real +music (held out)", "default", mixed)] if "default" in modes else []
+    if "transcript" in modes:
+        rows.append(("real (held out)", "transcript", script))
+    for name, mode, c in rows:
         if c is not None:
             r, lag = c.best()
-            print(row(f"{name}, {len(rl)} clips", c, r, lag))
-            out[name] = {"default": (c, r, lag, "")}
+            print(row(f"{name} {mode}, {len(rl)} clips", c, r, lag))
+            out.setdefault(name, {})[mode] = (c, r, lag, "")
     print(f"({time.perf_counter() - t0:.0f} s)")
     return out
 
