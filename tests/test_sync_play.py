@@ -126,10 +126,14 @@ def test_two_remotes_follow_the_master_one_joining_late(tmp_path):
     assert "MultiSync master of 't.fseq' to 127.0.0.1:" in errs[0]
     arr = [frame_arrivals(t, g, ticks, frames_of(lg)) for (t, g), lg in zip(recs, logs)]
     a1, a2 = agreement(arr[0], arr[1]), agreement(arr[0], arr[2])
-    assert a1["frames"] >= 500 and a1["p99"] < 20.0, a1  # bench/sync.py: ≈ 1.2 ms at load 9
+    # The remotes follow the master's clock: a remote on its own clock would be off by its
+    # start-up time (hundreds of ms). The median, not the p99: the tail is the scheduler's
+    # (p99 57 ms once beside three other copies of the suite, load 13) — bench/sync.py
+    # measures the tail (p99 ≈ 1.2 ms at load 9).
+    assert a1["frames"] >= 500 and a1["p50"] < 10.0, a1
     joined = int(np.flatnonzero(~np.isnan(arr[2]))[0])
     assert 100 < joined < 550 and "joined the running clock at" in errs[2]
-    assert a2["frames"] >= 0.8 * (601 - joined) and a2["p99"] < 20.0, a2
+    assert a2["frames"] >= 0.8 * (601 - joined) and a2["p50"] < 10.0, a2
     assert "offset to the master: mean" in errs[1] and "sync: the master stopped" in errs[1]
     for (_, g) in recs:
         assert np.array_equal(g[-1], REST)
