@@ -194,7 +194,9 @@ def _decoder(**beams: float):
         raise UserError("--transcript needs the pocketsphinx package: pip install 'animatronic[phonemes]'") from None
     from animatronic.audio.load import ANALYSIS_SR
 
-    return Decoder(samprate=float(ANALYSIS_SR), loglevel="FATAL", bestpath=False, **beams)
+    # No language model: every search here is a grammar (loading the default one costs
+    # 0.4 s of CPU a decoder, and rebuilding its search after add_word as much again).
+    return Decoder(samprate=float(ANALYSIS_SR), loglevel="FATAL", bestpath=False, lm=None, **beams)
 
 
 def _pcm(path: str | os.PathLike[str], progress) -> tuple[bytes, float]:
@@ -254,6 +256,10 @@ _LEAST = 0.5
 _HEARD = 0.3
 
 
+#: A pause is at least this far (dB) under the speech level.
+_PAUSE_UNDER = 6.0
+
+
 def _pauses(pcm: bytes) -> tuple[np.ndarray, np.ndarray]:
     """Silent 10 ms frames of 16 kHz int16 audio (35 dB under the speech level, or 6 dB over
     the floor), shape=(n,), and the chunk cuts: frame indices at the middle of pauses of at
@@ -263,7 +269,7 @@ def _pauses(pcm: bytes) -> tuple[np.ndarray, np.ndarray]:
     n = len(x) // fr
     e = 10.0 * np.log10(np.mean(x[: n * fr].reshape(n, fr) ** 2, axis=1) + 1e-10) if n else np.zeros(0)
     ref, floor = (float(np.percentile(e, 95)), float(np.percentile(e, 10))) if n else (0.0, 0.0)
-    sil = e < max(ref - 35.0, min(floor + 6.0, ref - 6.0))
+    sil = e < max(ref - 35.0, min(floor + 6.0, ref - _PAUSE_UNDER))
     d = np.diff(np.concatenate(([0], sil.astype(np.int8), [0])))
     cuts = [0]
     for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
@@ -545,6 +551,31 @@ def _collect(entries: list, failed: list[tuple[int, int]], words: list[str], gue
     )
 
 
+#: ARPAbet vowels (stress digits removed).
+VOWELS = frozenset("AA AE AH AO AW AY EH ER EY IH IY OW OY UH UW".split())
+#: A vowel's mouth class lasts this much into the consonant after it (at most half of
+#: it): the aligned vowels end early. On espeak-ng speech pocketsphinx's vowel → consonant
+#: edges came 17 ms (mid vowels) to 25 ms (open ones) before libespeak-ng's, its consonant
+#: → vowel edges on time (means over 6 clips); 10 ms more vowel: r 0.898 → 0.906 there
+#: (0.869 → 0.875 on 20 clips of other texts and voices), real speech 0.938 either way.
+VOWEL_HOLD_S = 0.01
+
+
+def vowels_held(starts: np.ndarray, ends: np.ndarray, phones: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Phone times with each vowel's end moved :data:`VOWEL_HOLD_S` into a consonant that
+    follows it without a gap (at most half of the consonant); silence is left alone."""
+    starts, ends = np.array(starts, float), np.array(ends, float)
+    if len(phones) < 2:
+        return starts, ends
+    v = np.array([p in VOWELS for p in phones])
+    cons = ~v & np.array([p != "SIL" for p in phones])
+    at = np.flatnonzero(v[:-1] & cons[1:] & (np.abs(ends[:-1] - starts[1:]) < 1e-6))
+    d = np.minimum(VOWEL_HOLD_S, 0.5 * (ends[at + 1] - starts[at + 1]))
+    ends[at] += d
+    starts[at + 1] += d
+    return starts, ends
+
+
 def transcript_classes(alignment: Alignment, fallback: np.ndarray, *, rate: float) -> np.ndarray:
     """Mouth classes per frame from the aligned phones; where words could not be aligned
     (or outside the alignment), the ``fallback`` classes (from the audio features).
@@ -564,7 +595,7 @@ def transcript_classes(alignment: Alignment, fallback: np.ndarray, *, rate: floa
 
     n = len(fallback)
     codes = np.array([c if (c := phone_class(p)) is not None else 0 for p in alignment.phones], np.int8)
-    cls = intervals_to_frames(alignment.starts, alignment.ends, codes, n=n, rate=rate)
+    cls = intervals_to_frames(*vowels_held(alignment.starts, alignment.ends, alignment.phones), codes, n=n, rate=rate)
     spans = alignment.unaligned_spans() + [(a, b, "") for a, b in alignment.failed]
     if not len(alignment.phones):
         return fallback.copy()
