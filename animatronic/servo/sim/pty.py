@@ -150,20 +150,15 @@ def _serve(master: int, conn: Any, server: SimServer, latency: tuple[float, floa
             server.line_baud = line_rate(master)
             pending.extend(server.receive(data, now, sent=now - inward))
         if cfd in ready:
-            try:
-                name, args = conn.recv()
-                if name == "stop":
-                    conn.send(("ok", None))
-                    return
-                try:
-                    reply = ("ok", server.call(name, args, time.monotonic()))
-                except Exception as exc:  # noqa: BLE001 - report to the parent, keep serving
-                    reply = ("error", f"{type(exc).__name__}: {exc}")
-                conn.send(reply)
-            except (EOFError, OSError):
-                # The parent went (a signal ended it between its request and our reply):
-                # nobody is left to serve, and a traceback would land on its terminal.
+            name, args = conn.recv()  # EOFError/OSError: the parent went (see _child_main)
+            if name == "stop":
+                conn.send(("ok", None))
                 return
+            try:
+                reply = ("ok", server.call(name, args, time.monotonic()))
+            except Exception as exc:  # noqa: BLE001 - report to the parent, keep serving
+                reply = ("error", f"{type(exc).__name__}: {exc}")
+            conn.send(reply)
 
 
 def _open_pty() -> tuple[int, int, str]:
@@ -202,7 +197,9 @@ def _child_main(conn: Any) -> None:
         conn.send(("ready", path))
         _serve(master, conn, server, latency)
     except (EOFError, OSError):
-        pass  # the parent went before we were ready: end quietly
+        # The parent went (a signal ended it between its request and our reply): nobody is
+        # left to serve, and a traceback would land on its terminal.
+        pass
     finally:
         # Closing the master is what a vanished port looks like to the client (EIO).
         os.close(master)
