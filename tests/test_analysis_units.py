@@ -18,6 +18,7 @@ from animatronic.analysis.flow import (
     CropFlow,
     RegionReducer,
     auto_preset,
+    blend_fields,
     crop_fraction,
     crop_windows,
     mean_and_median_xy,
@@ -132,6 +133,18 @@ def test_auto_preset_leaves_crops_that_would_cover_more_than_the_frame():
     covered = crop_fraction(big, 320, 240)
     assert covered > 1.0
     assert auto_preset(False, covered) == DEFAULT_PRESET
+
+
+def test_blend_fields_is_the_mean_of_the_two_fields():
+    """A frame whose fields differ everywhere (even lines 40, odd 200: a comb) blends to one
+    flat picture, edge lines included; a vertical ramp (no comb) stays as it is."""
+    comb = np.zeros((9, 5), np.uint8)
+    comb[0::2], comb[1::2] = 40, 200
+    out = blend_fields(comb)
+    assert out.shape == comb.shape and out.dtype == np.uint8
+    assert np.all(out == 120)
+    ramp = np.repeat((np.arange(9) * 10)[:, None], 5, axis=1).astype(np.uint8)
+    assert np.array_equal(blend_fields(ramp)[1:-1], ramp[1:-1])
 
 
 def test_reducer_removes_the_camera_motion():

@@ -363,10 +363,36 @@ def test_a_60_fps_video_that_repeats_every_frame_is_measured_at_its_own_rate(hea
     assert real["frames"] == 361
 
 
-def test_an_interlaced_video_is_measured_on_its_first_field(head, tmp_path):
+def _bare_table(video: Path, regions: Path) -> np.ndarray:
+    """The vy table of a bare loop on the frames as they are: OpenCV's DIS ULTRAFAST on the
+    whole frame, the median per box (bench/video.py's reference)."""
+    from animatronic.analysis.correlate import correlation_matrix
+    from animatronic.analysis.regions import load_regions
+
+    info = open_video(video)
+    boxes = [r.box for r in load_regions(regions).fit_to(info.width, info.height)[0].regions]
+    dis = cv2.DISOpticalFlow.create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)
+    cap = cv2.VideoCapture(str(video))
+    rows, prev = [], None
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        cur = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        if prev is not None:
+            f = dis.calc(prev, cur, None)
+            rows.append([float(np.median(f[b.y:b.y + b.h, b.x:b.x + b.w, 1])) for b in boxes])
+        prev = cur
+    cap.release()
+    return correlation_matrix(np.array(rows))
+
+
+def test_an_interlaced_video_is_measured_on_its_two_fields_blended(head, clean, tmp_path):
     """30i from a 60 fps head: each frame weaves two instants 1/60 s apart, which moved the
     lag by a quarter of a frame (94.5 ms for 100). The container says "top first"; the
-    analysis reads the top field of each frame, the picture of one instant."""
+    analysis blends each frame's two fields and times the picture at their mean instant.
+    The first field alone (line-doubled) had half the vertical detail: its table was
+    further from the clean video's than a bare loop on the woven frames."""
     if shutil.which("ffprobe") is None:
         pytest.skip("needs ffprobe (Debian package ffmpeg) to read the field order")
     show, video, _ = head
@@ -376,8 +402,13 @@ def test_an_interlaced_video_is_measured_on_its_first_field(head, tmp_path):
            "-field_order", "tt", str(inter))
     rep = analyse(inter, regions_of(src), show, tmp_path / "o")
     assert any("interlaced video (top field first" in n for n in rep["notes"]), rep["notes"]
-    assert abs(rep["lag_ms"]["M"] - DELAY_MS) < 1000 / 30 / 4, rep["lag"]
     woven = analyse(inter, regions_of(src), show, tmp_path / "w", "--no-deinterlace")
     assert not any("interlaced" in n for n in woven.get("notes", []))
+    ref = np.array(clean["correlation"]["vy"], float)
+    bare = float(np.nanmax(np.abs(_bare_table(inter, regions_of(src)) - ref)))
+    assert abs(rep["lag_ms"]["M"] - DELAY_MS) < 1000 / 30 / 4, rep["lag"]
     # Woven, the lag moves by about a quarter of a frame: the test can fail.
     assert abs(woven["lag_ms"]["M"] - DELAY_MS) > abs(rep["lag_ms"]["M"] - DELAY_MS)
+    # Blended: 0.020 from the clean video's table, woven 0.026, the bare loop 0.26; the
+    # first field alone, line-doubled, was 0.14.
+    assert table_change(rep, clean) <= min(bare, table_change(woven, clean), 0.05)

@@ -27,7 +27,7 @@ from animatronic.analysis.regions import Box, Regions
 from animatronic.analysis.video import VideoInfo, field_order, frame_times_or_nominal, iter_timed_frames
 from animatronic.errors import UserError
 
-__all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "median_xy", "robust_mean_xy", "mean_and_median_xy", "MotionSignals", "make_flow",
+__all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "blend_fields", "median_xy", "robust_mean_xy", "mean_and_median_xy", "MotionSignals", "make_flow",
            "RegionReducer", "measure_motion", "CAMERA_MODELS", "match_brightness", "auto_preset", "LOSSY_PRESET",
            "CROP_PRESET", "CROP_MARGIN", "CROP_MIN_LONG", "FAST_CROP_PX", "crop_windows", "crop_fraction", "CropFlow", "BoxMover", "FOLLOW"]
 
@@ -788,11 +788,21 @@ def _merge_pairs(rows: np.ndarray, keep: np.ndarray) -> np.ndarray:
     return np.diff(pos[keep], axis=0)
 
 
-def first_field(img: np.ndarray, top: bool = True) -> np.ndarray:
-    """One field of an interlaced frame (its even lines, or its odd ones), doubled back to
-    the frame's height: the picture of one instant, not two half a frame apart."""
-    h, w = img.shape[:2]
-    return cv2.resize(img[0 if top else 1::2], (w, h), interpolation=cv2.INTER_LINEAR)
+#: Weights of a frame's lines in :func:`blend_fields`: each line half, its two neighbours (of
+#: the other field) a quarter each.
+_BLEND = np.array([0.25, 0.5, 0.25])
+
+
+def blend_fields(img: np.ndarray) -> np.ndarray:
+    """An interlaced frame's two fields blended into one picture: a vertical [1, 2, 1] / 4
+    filter, which is the mean of the two fields with each one's missing lines interpolated
+    from its own lines. It shows the frame's mean instant, a quarter of a frame after the
+    first field's (callers shift its time by that), without the combs a moving edge has in
+    the woven frame and with the vertical detail of both fields: on the head 30i, H.264
+    crf 18, table error 0.141 against 0.142 woven, 0.166–0.177 on the first field alone
+    (line-doubled), 0.162 for the bare loop; lossless 30i 0.047 against 0.063 woven and
+    0.136 on the first field (bench/video.py --variants)."""
+    return cv2.sepFilter2D(img, -1, np.ones(1), _BLEND, borderType=cv2.BORDER_REFLECT_101)
 
 
 def measure_motion(
@@ -841,7 +851,8 @@ def measure_motion(
         Frames between re-anchorings with ``follow="track"``.
     deinterlace : bool
         An interlaced video (its container says so: :func:`~animatronic.analysis.video.field_order`)
-        is measured on the field shown first of each frame (:func:`first_field`). Frames that
+        is measured on its frames' two fields blended (:func:`blend_fields`), each frame's
+        time a quarter of a frame after the container's (the mean of its fields'). Frames that
         repeat the one before in a video of 45 fps or more (:func:`repeated_frames`) are
         always dropped.
     on_frame : callable, optional
@@ -887,14 +898,15 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
     order = field_order(info.path) if deinterlace else None
     fields = order in ("top", "bottom")
     if fields:
-        notes.append(f"interlaced video ({order} field first, as its container says): measured on that field of "
-                     "each frame, line-doubled (a frame's two fields are 1/2 frame apart in time)")
+        notes.append(f"interlaced video ({order} field first, as its container says): each frame's two fields "
+                     "(1/2 frame apart in time) blended and timed at their mean instant, 1/4 frame after the "
+                     "frame's timestamp")
     dedup = info.fps >= _REPEAT_MIN_FPS
     diffs: list[float] = []  # mean |difference| of each pair (repeated frames)
     noise: list[float] = []  # the picture's noise on the background, per pair
     for i, ts, img in iter_timed_frames(info, first=first, last=last, scale=scale):
         if fields:
-            img = first_field(img, order == "top")
+            img = blend_fields(img)
         if dedup and prev is not None:
             diffs.append(cv2.norm(prev, img, cv2.NORM_L1) / img.size)
         stats = float(cv2.mean(img)[0])
@@ -987,6 +999,8 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
                      f"frames that remain ({fps:g} fps)")
         m = len(rows)
     ft, regular, note = frame_times_or_nominal(times_a, index_a, fps)
+    if fields:
+        ft = ft + 0.25 / info.fps  # a blended frame shows the mean instant of its two fields
     # Pixels per frame on the resized image → video pixels per second: by the frame rate
     # when the frames are evenly spaced (timestamps rounded to 1 ms would add jitter), by
     # each pair's own gap when they are not.

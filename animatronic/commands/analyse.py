@@ -96,7 +96,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--camera-model", choices=["similarity", "translation"], default="similarity",
                    help="the camera's motion on the background: shift+zoom+roll (default) or shift only")
     p.add_argument("--no-deinterlace", action="store_true",
-                   help="measure an interlaced video's frames as they are, not on their first field")
+                   help="measure an interlaced video's frames as they are (woven), not its two fields blended")
     p.add_argument("--no-brightness-match", action="store_true",
                    help="do not scale each frame to the brightness of the one before it")
     p.add_argument("--track-regions", action="store_true",
