@@ -24,7 +24,7 @@ zoom and pan, portrait without a background box); for each, the vy table's large
 against the simulator's truth for analyse and for a bare DIS ULTRAFAST loop, the mouth's
 lag (100 ms put in) and analyse's throughput against the bare loop on the same frames:
 
-    .venv/bin/python bench/video.py --variants [--seconds 20] [--only h.264] [--keep DIR]
+    .venv/bin/python bench/video.py --variants [--seconds 20] [--only h.264] [--keep DIR] [--repeat N]
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ def load() -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, help="timed runs (median): default 3, with --variants 1")
     ap.add_argument("--frames", type=int, default=1577, help="frames of the 640x480 video (the paper's 1577)")
     ap.add_argument("--frames-720", type=int, default=600)
     ap.add_argument("--frames-1080", type=int, default=300)
@@ -153,7 +153,7 @@ def main() -> int:
         print(f"cores: {os.cpu_count()}, OpenCV {cv2.__version__}; Life of Pi head, first {args.seconds:g} s, "
               f"640x480, 100 ms lag; videos in {folder}")
         run_variants(rendered.frames, rendered.duration, folder, seconds=args.seconds, size=(640, 480),
-                     only=args.only, configs=configs)
+                     only=args.only, configs=configs, repeat=args.repeat or 1)
         print(f"\nload after: {load()}")
         return 0
     print(f"cores: {os.cpu_count()}, OpenCV {cv2.__version__} threads {cv2.getNumThreads()}, DIS preset {DEFAULT_PRESET!r}")
@@ -172,7 +172,7 @@ def main() -> int:
         show, video, regions = videos[size]
         bare, uf, lib, cpu, whole, lags = [], [], [], [], [], []
         preset = ""
-        for _ in range(args.repeat):
+        for _ in range(args.repeat or 3):
             c0 = time.process_time()
             _, tb, nb = bare_loop(video, DEFAULT_PRESET, backend=cv2.CAP_ANY)
             c1 = time.process_time()

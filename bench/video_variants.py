@@ -216,7 +216,7 @@ def make_bases(frames: Frames, folder: Path, seconds: float, size: tuple[int, in
 
 
 def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: float, size: tuple[int, int],
-                 only: list[str] | None = None, configs: dict[str, dict] | None = None) -> None:
+                 only: list[str] | None = None, configs: dict[str, dict] | None = None, repeat: int = 1) -> None:
     bases = make_bases(frames, folder, seconds, size)
     reg = HeadView(*size).regions()
     # The portrait head fills the frame: no background box (the frame outside the regions).
@@ -227,10 +227,12 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
     configs = configs or {"analyse": {}}
     head = f"{'variant':<22}" + "".join(f"{name + ' err':>14}" for name in configs) + f"{'bare err':>10}" \
         + "".join(f"{'lag ' + name:>13}" for name in configs) + "".join(f"{'ratio ' + n:>15}" for n in configs) \
-        + "".join(f"{'same ' + n:>14}" for n in configs) + "  preset"
+        + "".join(f"{'cpu ' + n:>13}" for n in configs) + "".join(f"{'same ' + n:>14}" for n in configs) + "  preset"
     print("err: largest |Δ| of the vy table against the truth; bare: DIS ULTRAFAST + median per box, nothing else;")
     print("lag: the mouth's (100 ms put in); ratio: analyse fps / bare ULTRAFAST loop fps, same frames, alternated;")
-    print("same: analyse fps / a bare loop with analyse's own DIS preset")
+    print("cpu: bare ULTRAFAST loop's CPU seconds / analyse's, all threads (what a loaded machine leaves of the")
+    print(f"speed); ratio and cpu: medians of {repeat} alternated run(s); same: analyse fps / a bare loop with")
+    print("analyse's own DIS preset")
     print(head)
     for v in VARIANTS:
         if only and not any(o.lower() in v.name.lower() for o in only):
@@ -241,13 +243,19 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
         info = open_video(video)
         fitted, _ = regions.fit_to(info.width, info.height)
         bt, _, _ = bare_loop(video, boxes=[r.box for r in fitted.regions])
-        errs, lags, ratios, same, notes = [], [], [], [], []
+        errs, lags, ratios, cpus, same, notes = [], [], [], [], [], []
         presets = []
         for name, kw in configs.items():
-            _, tb, nb = bare_loop(video)
-            t0 = time.perf_counter()
-            a = analyse(info, fitted, frames=frames, show_duration=duration, **kw)
-            ta = time.perf_counter() - t0
+            runs, cpu = [], []
+            for _ in range(max(repeat, 1)):
+                c0 = time.process_time()
+                _, tb, nb = bare_loop(video)
+                c1 = time.process_time()
+                t0 = time.perf_counter()
+                a = analyse(info, fitted, frames=frames, show_duration=duration, **kw)
+                ta = time.perf_counter() - t0
+                runs.append(tb / ta)
+                cpu.append((c1 - c0) / (time.process_time() - c1))
             if a.preset in PRESETS and a.preset != CROP_PRESET:  # a whole-frame loop with analyse's preset
                 _, ts, ns = bare_loop(video, a.preset)
                 same.append(ts / ta)  # the same frames read: a ratio of times (repeats are dropped later)
@@ -257,11 +265,13 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
             errs.append(float(np.nanmax(np.abs(a.tables["vy"] - tt))))
             m = next(x.estimate for x in a.lags if x.region == "M")
             lags.append(m.lag_ms if m else float("nan"))
-            ratios.append(tb / ta)
+            ratios.append(float(np.median(runs)))
+            cpus.append(float(np.median(cpu)))
             notes += [n for n in a.notes if n not in notes]
         be = float(np.nanmax(np.abs(bt - tt)))
         print(f"{v.name:<22}" + "".join(f"{e:>14.3f}" for e in errs) + f"{be:>10.3f}"
               + "".join(f"{x:>13.1f}" for x in lags) + "".join(f"{r:>15.2f}" for r in ratios)
+              + "".join(f"{r:>13.2f}" for r in cpus)
               + "".join(f"{r:>14.2f}" if r == r else f"{'—':>14}" for r in same) + "  " + "/".join(dict.fromkeys(presets)), flush=True)
         for n in notes:
             print(f"{'':<22}note: {n[:150]}")

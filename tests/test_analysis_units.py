@@ -147,6 +147,27 @@ def test_blend_fields_is_the_mean_of_the_two_fields():
     assert np.array_equal(blend_fields(ramp)[1:-1], ramp[1:-1])
 
 
+def test_without_a_background_box_the_camera_is_measured_on_the_border():
+    """No [background]: the samples lie in the band along the frame's border (1/12 of the
+    smaller side, 40 px at 640x480) outside the boxes, not on the face between them; crop
+    flow computes it on the band's four strips, and the samples index each strip's flow."""
+    boxes = [Box(200, 150, 60, 40), Box(380, 150, 60, 40), Box(0, 0, 100, 30)]
+    red = RegionReducer(boxes, (480, 640))
+    assert red.background_kind == "border" and len(red.background_windows) == 4
+    ys, xs = np.divmod(red._bg, 640)
+    assert len(red._bg) > 1000
+    assert np.all((ys < 40) | (ys >= 440) | (xs < 40) | (xs >= 600))
+    assert not np.any((ys < 30) & (xs < 100))  # the box in the corner is not background
+    # A flow field that is each pixel's own (x, y): every sample reads its own place back.
+    yy, xx = np.mgrid[0:480, 0:640].astype(np.float32)
+    field = np.dstack([xx, yy])
+    _, got = red.background_samples([field[sy, sx] for sy, sx in red.background_windows])
+    assert np.array_equal(got, np.stack([xs, ys], axis=1).astype(np.float32))
+    # Boxes over most of the band: the whole frame outside them, as before.
+    big = RegionReducer([Box(0, 0, 640, 200), Box(0, 200, 640, 280 - 30)], (480, 640))
+    assert big.background_kind == "outside" and len(big.background_windows) == 1
+
+
 def test_reducer_removes_the_camera_motion():
     flow = np.zeros((120, 160, 2), np.float32)
     flow[:] = (1.5, -0.5)           # the camera moves everything...

@@ -194,7 +194,7 @@ def analyse(
                     last_frame / info.fps, show_offset, show_name)
     chosen: str | None = None
     if preset == "auto":
-        covered = crop_fraction(regions, info.width, info.height, scale=scale, track=track)
+        covered = crop_fraction(regions, info.width, info.height, scale=scale)
         preset = auto_preset(info.modern_codec, covered)
         if info.modern_codec and method == "dis":
             chosen = (f"lossy {info.codec or 'compressed'} video: DIS preset '{preset}' on the whole frame "

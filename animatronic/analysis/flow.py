@@ -5,10 +5,10 @@ Farneback on request): on lossless and MPEG-4 video only on a crop around each r
 (the ``crops`` preset: finer settings in less time than the whole frame), on H.264, HEVC,
 VP9 and AV1 video on the whole frame. Each region's motion is a *robust mean* of the flow
 inside its box (the mean of the middle 90 %: the mean is what the box's motion is, and the
-trim drops the few vectors the flow gets badly wrong). The camera's motion is the median flow over the background — the ``[background]`` box of
-the regions file, or else the frame outside all regions, sampled on a sparse grid — and is
-subtracted from every region, so that a shaking camera does not make every region look
-alike.
+trim drops the few vectors the flow gets badly wrong). The camera's motion is measured on
+the background — the ``[background]`` box of the regions file, or else a band along the
+frame's border outside all regions, sampled on a sparse grid — and is subtracted from every
+region, so that a shaking camera does not make every region look alike.
 """
 
 from __future__ import annotations
@@ -63,11 +63,6 @@ CROP_PRESET = "crops"
 #: beyond the box (16 px gave twice the error of 24 on the head), and a region moves
 #: several pixels between frames.
 CROP_MARGIN = 24
-#: With region tracking, crops are at least this big a side: DIS sizes its pyramid by the
-#: image, and a smaller crop has no coarse level to catch a feature that moves fast (a jaw
-#: 3× exaggerated, 12 px in a frame, lost the chin's box). Not by default: on the head
-#: 640x480 it cost 0.018 → 0.040 of table error.
-CROP_MIN_PX = 96
 #: A region's crop, once the region has moved this many pixels (working scale) between two
 #: frames, is at least :data:`CROP_MIN_LONG` along its longer side from then on. DIS picks
 #: its coarsest pyramid level from the image, round(log2(longer side / (4 × patch size 8))):
@@ -77,7 +72,10 @@ CROP_MIN_PX = 96
 #: truth, its table 0.072 off; with the mouth's crop widened, 0.041. Widening every crop
 #: instead spoilt the slow regions (0.083 → 0.125 on a 320x240 head: the refinement spreads
 #: the neighbours' motion into them); widening only while a region moves fast (per pair)
-#: helped little (0.068): the switch between crops costs what it gains.
+#: helped little (0.068): the switch between crops costs what it gains. With region
+#: tracking too: its crops were once at least 96 px a side for a jaw moving 12 px a frame
+#: (3× exaggerated); the widening by speed keeps that jaw's box on it, and the 9:16 portrait's
+#: tracked table went 0.071 → 0.043 without the minimum (lossless head 0.017 → 0.016).
 FAST_CROP_PX = 2.5
 CROP_MIN_LONG = 91
 #: The preset for H.264, HEVC, VP9 and AV1 video: "fine" reads the encoder's artefacts in
@@ -100,12 +98,12 @@ def auto_preset(modern_codec: bool, crop_fraction: float = 0.0) -> str:
     return CROP_PRESET if crop_fraction < 1.0 else DEFAULT_PRESET
 
 
-def crop_fraction(regions: Regions, width: int, height: int, *, scale: float = 1.0, track: bool = False) -> float:
+def crop_fraction(regions: Regions, width: int, height: int, *, scale: float = 1.0) -> float:
     """The crops' total area (:func:`crop_windows`, as :func:`measure_motion` makes them)
     over the frame's: overlapping crops count twice, as their pixels are flowed twice."""
     h, w = max(int(round(height * scale)), 1), max(int(round(width * scale)), 1)
     boxes = [r.box.scaled(scale, scale) for r in regions.regions]
-    wins = crop_windows(boxes, (h, w), min_px=CROP_MIN_PX if track else 0)
+    wins = crop_windows(boxes, (h, w))
     return sum((sy.stop - sy.start) * (sx.stop - sx.start) for sy, sx, _, _ in wins) / (h * w)
 
 #: Background pixels sampled per frame for the camera's motion: a sparse grid is enough
@@ -187,16 +185,15 @@ def mean_and_median_xy(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def crop_windows(boxes: list[Box], shape: tuple[int, int], margin: int = CROP_MARGIN,
-                 min_px: int = 0, min_long: int = 0) -> list[tuple[slice, slice, slice, slice]]:
+                 min_long: int = 0) -> list[tuple[slice, slice, slice, slice]]:
     """For each box: the crop around it (rows, columns of the frame) and the box within the
-    crop (rows, columns of the crop); ``margin`` px round the box, at least ``min_px`` a
-    side, and at least ``min_long`` along its longer side (:data:`CROP_MIN_LONG`)."""
+    crop (rows, columns of the crop); ``margin`` px round the box, and at least
+    ``min_long`` along its longer side (:data:`CROP_MIN_LONG`)."""
     h, w = shape
     out = []
     for b in boxes:
-        mx, my = max(margin, (min_px - b.w + 1) // 2), max(margin, (min_px - b.h + 1) // 2)
-        y0, x0 = max(b.y - my, 0), max(b.x - mx, 0)
-        y1, x1 = min(b.y + b.h + my, h), min(b.x + b.w + mx, w)
+        y0, x0 = max(b.y - margin, 0), max(b.x - margin, 0)
+        y1, x1 = min(b.y + b.h + margin, h), min(b.x + b.w + margin, w)
         if x1 - x0 >= y1 - y0:
             x0, x1 = _grow(x0, x1, min_long, w)
         else:
@@ -225,6 +222,17 @@ CAMERA_MODELS: tuple[str, ...] = ("similarity", "translation")
 _SIMILARITY_SAMPLES = 1_500
 #: RANSAC inlier threshold (px): a background point "follows the camera" within this.
 _RANSAC_PX = 0.5
+#: Without a ``[background]`` box, the camera's motion is measured on a band along the
+#: frame's border this fraction of its smaller side wide (outside the regions), not on all
+#: of the frame outside them: the border is where the scene stands still (round a face the
+#: frame holds more face, which turns and nods), it spans the frame (zoom and roll show
+#: there), and its flow costs a third of the whole frame's. Head 640x480 without its
+#: background box, zooming and panning: table error 0.039 → 0.025; shaking patches 0.029 →
+#: 0.019; the 9:16 portrait 0.037 either way (a flow on the frame at half scale instead:
+#: 0.067 and 0.077).
+BORDER_BAND = 1 / 12
+#: ... unless the regions cover more of the band than this: then the whole frame outside them.
+_BAND_MIN_FREE = 0.25
 
 
 class RegionReducer:
@@ -242,7 +250,9 @@ class RegionReducer:
     shape : (int, int)
         ``(height, width)`` of the flow field.
     background : Box or None
-        Where the camera's motion is measured; None: everywhere outside the boxes.
+        Where the camera's motion is measured; None: a band along the frame's border outside
+        the boxes (:data:`BORDER_BAND`), or everywhere outside them when they cover most of
+        the band.
     remove_camera : bool
         Subtract the camera's motion from every region.
     camera : {"similarity", "translation"}
@@ -258,33 +268,71 @@ class RegionReducer:
         self.set_boxes(boxes)
         self.remove_camera = remove_camera
         self._bg: np.ndarray | None = None
-        self._window_index: np.ndarray | None = None  # the background samples in the window's flow
+        #: Where crop flow computes the camera's motion (:meth:`background_samples`): the
+        #: background box, the four strips of the border band, or the bounding window of
+        #: the frame outside the regions.
+        self.background_windows: list[tuple[slice, slice]] = []
+        self._window_index: list[np.ndarray] = []  # each window's samples in its own flow
         self._all = np.arange(0, h * w, max(h * w // _BACKGROUND_SAMPLES, 1))  # for the noise, without a background
         self.inliers: list[float] = []  # fraction of background points that follow the fit, per frame
         #: Each box's median flow of the last call, camera included (what region tracking follows).
         self.medians = np.zeros((len(boxes), 2))
+        #: What the camera's motion is measured on: "box", "border" or "outside" (the regions).
+        self.background_kind = "box" if background is not None else "border"
         if remove_camera:
             mask = np.zeros((h, w), bool)
             if background is not None:
-                mask[background.y:background.y + background.h, background.x:background.x + background.w] = True
+                sy, sx = slice(background.y, background.y + background.h), slice(background.x, background.x + background.w)
+                mask[sy, sx] = True
+                windows = [(sy, sx)]
             else:
-                mask[:] = True
+                windows = self._border_windows(h, w)
+                for sy, sx in windows:
+                    mask[sy, sx] = True
+                band = int(mask.sum())
                 for sy, sx in self._slices:
                     mask[sy, sx] = False
+                if mask.sum() < _BAND_MIN_FREE * band:
+                    self.background_kind = "outside"
+                    mask[:] = True
+                    for sy, sx in self._slices:
+                        mask[sy, sx] = False
+                    ys, xs = np.nonzero(mask)
+                    windows = [(slice(int(ys.min()), int(ys.max()) + 1), slice(int(xs.min()), int(xs.max()) + 1))] \
+                        if len(ys) else []
             idx = np.flatnonzero(mask)
             if len(idx) > _BACKGROUND_SAMPLES:
                 idx = idx[:: int(np.ceil(len(idx) / _BACKGROUND_SAMPLES))]
             # Too little background to judge the camera by: leave the motion as measured.
-            self._bg = idx if len(idx) >= 64 else None
+            if len(idx) >= 64:
+                # Samples grouped by window (each strip of the band), in the order crop
+                # flow concatenates the windows' flows.
+                ys, xs = idx // w, idx % w
+                which = np.full(len(idx), -1)
+                for k, (sy, sx) in reversed(list(enumerate(windows))):
+                    which[(ys >= sy.start) & (ys < sy.stop) & (xs >= sx.start) & (xs < sx.stop)] = k
+                order = np.argsort(which, kind="stable")
+                self._bg, which = idx[order], which[order]
+                for k, (sy, sx) in enumerate(windows):
+                    mine = self._bg[which == k]
+                    if len(mine):
+                        self.background_windows.append((sy, sx))
+                        self._window_index.append((mine // w - sy.start) * (sx.stop - sx.start) + mine % w - sx.start)
         if self._bg is not None:
             self._sim_step = max(len(self._bg) // _SIMILARITY_SAMPLES, 1)
             sub = self._bg[:: self._sim_step]
             self._sim_idx = sub
             self._sim_pts = np.stack([sub % w, sub // w], axis=1).astype(np.float32)
-            ys, xs = self._bg // w, self._bg % w
-            #: The part of the frame that holds every background sample: crop flow
-            #: computes the camera's motion there.
-            self.background_window = (slice(int(ys.min()), int(ys.max()) + 1), slice(int(xs.min()), int(xs.max()) + 1))
+
+    @staticmethod
+    def _border_windows(h: int, w: int) -> list[tuple[slice, slice]]:
+        """The border band (:data:`BORDER_BAND`) as four strips: top and bottom the frame's
+        width, left and right between them."""
+        b = max(int(round(BORDER_BAND * min(h, w))), 8)
+        if 2 * b >= min(h, w):
+            return [(slice(0, h), slice(0, w))]
+        return [(slice(0, b), slice(0, w)), (slice(h - b, h), slice(0, w)),
+                (slice(b, h - b), slice(0, b)), (slice(b, h - b), slice(w - b, w))]
 
     def set_boxes(self, boxes: list[Box]) -> None:
         """Move the region boxes (region tracking); the background stays as it was set."""
@@ -322,15 +370,11 @@ class RegionReducer:
         """The camera's motion is measured (and removed)."""
         return self._bg is not None
 
-    def background_samples(self, window_flow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Flow at the similarity and median samples, from a flow field computed over
-        :attr:`background_window` (crop flow)."""
+    def background_samples(self, window_flows: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Flow at the similarity and median samples, from the flow fields computed over
+        each of :attr:`background_windows` (crop flow)."""
         assert self._bg is not None
-        if self._window_index is None:
-            w = self.shape[1]
-            sy, sx = self.background_window
-            self._window_index = (self._bg // w - sy.start) * (sx.stop - sx.start) + self._bg % w - sx.start
-        f = window_flow.reshape(-1, 2)[self._window_index]
+        f = np.concatenate([fl.reshape(-1, 2)[ix] for fl, ix in zip(window_flows, self._window_index)])
         return f[:: self._sim_step], f
 
     def __call__(self, flow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -631,9 +675,10 @@ _FIT_PX = 40_000
 class CropFlow:
     """A frame pair's region and camera motion from flow on crops (the ``crops`` preset).
 
-    The camera's motion is measured on the background's window with the "fine" settings at
-    full scale (at half scale, or on four small patches, the camera's error spoilt every
-    region's: patches test 0.024 → 0.054 and worse); each region's on a crop round its box
+    The camera's motion is measured on the background's windows (the background box, or
+    the four strips of the border band: :attr:`RegionReducer.background_windows`) with the
+    "fine" settings at full scale (at half scale, or on four small patches, the camera's
+    error spoilt every region's: patches test 0.024 → 0.054 and worse); each region's on a crop round its box
     (:func:`crop_windows`) with the ``crops`` settings. Every crop keeps its own DIS object (its buffers are sized once),
     and the work of a pair is shared between the calling thread and one worker (OpenCV
     releases the GIL): on crops of a few thousand pixels, DIS's own threads spend more time
@@ -651,16 +696,13 @@ class CropFlow:
     reducer : RegionReducer
         Holds the background and fits the camera's motion.
     n_boxes : int
-    min_px : int
-        Crops are at least this big a side (:data:`CROP_MIN_PX` with region tracking).
     threads : int
         1: everything in the calling thread; 2: a worker thread takes about half the work.
     """
 
-    def __init__(self, reducer: RegionReducer, n_boxes: int, *, min_px: int = 0, threads: int = 2) -> None:
+    def __init__(self, reducer: RegionReducer, n_boxes: int, *, threads: int = 2) -> None:
         self.reducer = reducer
-        self.min_px = min_px
-        self._bg_dis = make_dis(DEFAULT_PRESET)
+        self._bg_dis: list[cv2.DISOpticalFlow] = []
         self._dis = [make_dis(CROP_PRESET) for _ in range(n_boxes)]
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="crop-flow") if threads > 1 else None
         self._split: tuple[tuple[int, ...], list[int], list[int]] | None = None  # crop sizes → (worker's, ours)
@@ -690,8 +732,8 @@ class CropFlow:
         if self._split is None or self._split[0] != sizes:
             load = [0.0, 0.0]
             if self.reducer.measures_camera:
-                sy, sx = self.reducer.background_window
-                load[0] = (sy.stop - sy.start) * (sx.stop - sx.start) + _FIT_PX
+                load[0] = sum((sy.stop - sy.start) * (sx.stop - sx.start) for sy, sx in self.reducer.background_windows)
+                load[0] += _FIT_PX
             sides: tuple[list[int], list[int]] = ([], [])
             for j in sorted(range(len(sizes)), key=lambda j: -sizes[j]):
                 k = 0 if load[0] < load[1] else 1
@@ -705,9 +747,12 @@ class CropFlow:
         if not reducer.measures_camera:
             reducer.fit(None, None)
             return np.zeros(2)
-        sy, sx = reducer.background_window
-        flow = self._bg_dis.calc(np.ascontiguousarray(prev[sy, sx]), np.ascontiguousarray(cur[sy, sx]), None)  # type: ignore[call-overload]
-        return reducer.fit(*reducer.background_samples(flow))
+        wins = reducer.background_windows
+        while len(self._bg_dis) < len(wins):  # a DIS object per window: its buffers sized once
+            self._bg_dis.append(make_dis(DEFAULT_PRESET))
+        flows = [d.calc(np.ascontiguousarray(prev[sy, sx]), np.ascontiguousarray(cur[sy, sx]), None)  # type: ignore[call-overload]
+                 for d, (sy, sx) in zip(self._bg_dis, wins)]
+        return reducer.fit(*reducer.background_samples(flows))
 
     def _crops(self, which: list[int], windows: list[tuple[slice, slice, slice, slice]], prev: np.ndarray,
                cur: np.ndarray, out: np.ndarray) -> None:
@@ -725,9 +770,9 @@ class CropFlow:
     def __call__(self, boxes: list[Box], prev: np.ndarray, cur: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Region motion (camera removed) and the camera's, as :meth:`RegionReducer.__call__`;
         sets the reducer's :attr:`~RegionReducer.medians` (what region tracking follows)."""
-        windows = crop_windows(boxes, prev.shape[:2], min_px=self.min_px)
+        windows = crop_windows(boxes, prev.shape[:2])
         if self.widened.any():
-            wide = crop_windows(boxes, prev.shape[:2], min_px=self.min_px, min_long=CROP_MIN_LONG)
+            wide = crop_windows(boxes, prev.shape[:2], min_long=CROP_MIN_LONG)
             windows = [w if f else n for n, w, f in zip(windows, wide, self.widened)]
         theirs, ours = self._share(windows)
         out = np.empty((len(boxes), 2, 2))  # per box: robust mean, median
@@ -831,7 +876,7 @@ def measure_motion(
         Boxes already fitted to the video's frame size.
     method, preset : str
         See :func:`make_flow`; DIS with :data:`CROP_PRESET` computes the flow on crops
-        around the boxes (:data:`CROP_MARGIN`) and on the background's window, not on the
+        around the boxes (:data:`CROP_MARGIN`) and on the background's windows, not on the
         whole frame (:class:`CropFlow`).
     first, last : int
         Frame span to read (inclusive; ``last=None``: to the end).
@@ -871,8 +916,7 @@ def measure_motion(
     bg = regions.background.scaled(scale, scale) if regions.background else None
     reducer = RegionReducer(boxes, (h, w), background=bg, remove_camera=remove_camera, camera=camera)
     mover = BoxMover(boxes, (h, w), follow=follow or ("camera" if remove_camera else "none"), every=track_every)
-    crop_flow = CropFlow(reducer, len(boxes), min_px=CROP_MIN_PX if mover.follow == "track" else 0,
-                         threads=min(os.cpu_count() or 1, 2)) if crops else None
+    crop_flow = CropFlow(reducer, len(boxes), threads=min(os.cpu_count() or 1, 2)) if crops else None
     with crop_flow.run() if crop_flow is not None else nullcontext():
         return _measure(info, regions, crop_flow, flow_fn, reducer, mover, boxes, bg, scale=scale, first=first,
                         last=last, remove_camera=remove_camera, normalise=normalise, deinterlace=deinterlace,
@@ -917,7 +961,8 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
             if remove_camera:
                 texture = reducer.background_texture(img)
                 if texture < 0.2:
-                    where = "the [background] box" if bg is not None else "the frame outside the regions"
+                    where = {"box": "the [background] box", "border": "the frame's border outside the regions"}.get(
+                        reducer.background_kind, "the frame outside the regions")
                     notes.append(
                         f"camera motion not removed: {where} is too uniform to measure it by (only "
                         f"{100 * texture:.0f} % of it has texture); give a [background] box on a textured, "
