@@ -532,6 +532,39 @@ async def test_playback_goes_on_under_a_dialog(show_path: Path) -> None:
 
 
 @aio
+async def test_the_palette_taken_down_mid_search_does_not_crash_the_editor(show_path: Path) -> None:
+    # Textual takes a screen down children first; the palette's search worker, its "no
+    # matches" countdown and its watchers then looked for the gone list (NoMatches: a
+    # traceback when the editor quit with the palette searching, keys in one burst on a
+    # loaded machine). Here the list goes first, as in that teardown, and each runs after.
+    from textual.command import CommandList, CommandPalette
+    from textual.widgets import Input
+
+    from animatronic.tui.commands import EditorPalette
+
+    app = make_app(show_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await settle(pilot)
+        await pilot.press("ctrl+p", *"zzq")
+        palette = app.screen
+        assert isinstance(palette, EditorPalette) and CommandPalette.is_open(app)
+        for _ in range(50):  # the search for "zzq" found nothing: the countdown is set
+            await pilot.pause(0.02)
+            if palette.has_class("-ready") and palette._no_matches_timer is not None:
+                break
+        assert palette._no_matches_timer is not None
+        await palette.query_one(CommandList).remove()
+        palette._list_visible = not palette._list_visible  # the watcher
+        palette._show_busy = True  # the async watcher
+        palette.query_one(Input).value = "zzqx"  # a search starting after the list went
+        await pilot.pause(0.8)  # past the 0.5 s "no matches" countdown
+        assert app.is_running and app.return_code is None
+        await pilot.press("escape")
+        await pilot.pause(0.1)
+        assert not CommandPalette.is_open(app) and app.is_running
+
+
+@aio
 async def test_command_palette_runs_actions(show_path: Path) -> None:
     app = make_app(show_path)
     async with app.run_test(size=SIZE) as pilot:

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 from textual.app import App
 from textual.binding import Binding
+from textual.command import CommandPalette
 from textual.driver import Driver
 from textual.notifications import SeverityLevel
 from textual.timer import Timer
@@ -28,7 +29,7 @@ from animatronic.errors import UserError
 from animatronic.rig import Rig
 from animatronic.show import Show, save_show
 from animatronic.tui import live
-from animatronic.tui.commands import EditorCommands
+from animatronic.tui.commands import EditorCommands, EditorPalette
 from animatronic.tui.edits import ShowEditor
 from animatronic.tui.gestures import Gesture, gesture_library
 from animatronic.tui.main_screen import MainScreen
@@ -312,6 +313,11 @@ class EditorApp(App[None]):
         self.push_screen(RecoveryScreen(self.path.name, rec.modified.strftime("%Y-%m-%d %H:%M:%S"), note), done)
 
     # -- the session's actions ------------------------------------------------------------------------
+
+    def action_command_palette(self) -> None:
+        """Textual's palette, as :class:`EditorPalette` (closing it mid-search is safe)."""
+        if self.use_command_palette and not isinstance(self.screen, CommandPalette):
+            self.push_screen(EditorPalette(id="--command-palette"))
 
     def action_help(self) -> None:
         rows = [(keys, desc) for keys, _, desc in self.action_table()]
