@@ -52,10 +52,27 @@ def remote_args(port: int, timeout: float = 2.0) -> list[str]:
             "--sync-timeout", str(timeout)]
 
 
-def wait_for(pred, timeout: float) -> None:
-    end = time.monotonic() + timeout
-    while not pred() and time.monotonic() < end:
+def wait_for(pred, timeout: float, what: str) -> None:
+    """Wait until ``pred()``; fail the test if it does not come in ``timeout`` s. Never go
+    on regardless: a step taken before its condition holds (a master killed before it sent a
+    packet, a relay opened before the master's show began) tests something else."""
+    t0 = time.monotonic()
+    while not pred():
+        if time.monotonic() - t0 > timeout:
+            pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
         time.sleep(0.05)
+
+
+def show_frame_on(vb, ticks: np.ndarray) -> int:
+    """The newest show frame (index into ``ticks``) the virtual bus has received, ``-1``
+    before the show: the rows after the ease-in's last frame (the first show frame's pose)
+    looked up among the show's frames. Where a player is in its show, read off the bus."""
+    _, g = vb.goal_frames(IDS)
+    first = np.flatnonzero(np.all(g == ticks[0], axis=1))
+    if not len(first):
+        return -1
+    index = {row.tobytes(): k for k, row in reversed(list(enumerate(ticks)))}
+    return max(index.get(row.tobytes(), -1) for row in g[first[0]:])
 
 
 RELAY = r"""
@@ -110,12 +127,14 @@ def test_two_remotes_follow_the_master_one_joining_late(tmp_path):
         try:
             procs.append(play(show, b1.port, logs[1], *remote_args(ports[0])))
             procs.append(play(show, b2.port, logs[2], *remote_args(ports[1])))
-            wait_for(lambda: frames_on(b1) > 0 and frames_on(b2) > 0, 60)  # both remotes set up, waiting
+            wait_for(lambda: frames_on(b1) > 0 and frames_on(b2) > 0, 120, "both remotes set up, waiting")
             procs.insert(0, play(show, b0.port, logs[0], "--sync", "master", "--sync-to",
                                  f"127.0.0.1:{ports[0]}", f"127.0.0.1:{relay.port}"))
-            wait_for(lambda: frames_on(b0) > 80, 60)  # the master's show is under way
-            time.sleep(1.0)
-            relay.open()  # remote 2 hears the master from here on: ≈ 1.5 s late
+            # Where the master is in its show, not how long it has been: a loaded machine can
+            # take a minute to start it (then a fixed count of frames, ease-in included, and a
+            # sleep opened the relay before its show began: remote 2 "joined" at frame 35).
+            wait_for(lambda: show_frame_on(b0, ticks) >= 150, 120, "the master 1.5 s into its show")
+            relay.open()  # remote 2 hears the master from here on: ≥ 1.5 s late
             errs = [p.communicate(timeout=90)[1] for p in procs]
         finally:
             for p in procs:
@@ -142,14 +161,18 @@ def test_two_remotes_follow_the_master_one_joining_late(tmp_path):
 @pytest.mark.realtime
 def test_a_remote_ends_at_rest_when_the_master_is_killed(tmp_path):
     show = write_show(tmp_path, 8.0, audio=False)
+    ticks = render_ticks(show, tmp_path)
     port = free_port()
     with VirtualBus(IDS) as b0, VirtualBus(IDS) as b1:
         r = play(show, b1.port, tmp_path / "r.csv", *remote_args(port, timeout=1.0))
         m = None
         try:
-            wait_for(lambda: frames_on(b1) > 0, 20)
+            wait_for(lambda: frames_on(b1) > 0, 120, "the remote set up, waiting")
             m = play(show, b0.port, tmp_path / "m.csv", "--sync", "master", "--sync-to", f"127.0.0.1:{port}")
-            wait_for(lambda: frames_on(b0) > 150, 30)
+            # Killed once the remote follows it (killed before its first packet, the master
+            # leaves a remote that never heard of a show waiting for one, as it should).
+            wait_for(lambda: show_frame_on(b0, ticks) >= 150 and show_frame_on(b1, ticks) >= 100, 120,
+                     "the master 1.5 s into its show and the remote following")
             m.send_signal(signal.SIGKILL)
             killed = time.monotonic()
             _, err = r.communicate(timeout=30)
