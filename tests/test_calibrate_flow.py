@@ -16,6 +16,7 @@ import csv
 import functools
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -23,6 +24,7 @@ import pytest
 from animatronic.cli import main
 from animatronic.commands.servos import finish_calibration
 from animatronic.render import channels_for
+from animatronic.servo.monitor import ServoStatus
 from animatronic.servo.sim import SimString
 from animatronic.servo.simbus import SimBus
 from animatronic.show.file import loads_show
@@ -94,6 +96,32 @@ async def until(pilot, cond, timeout: float = 8.0, what: str = "") -> None:
 
 async def at(pilot, tick: int) -> None:
     await until(pilot, lambda: pilot.app.last is not None and pilot.app.last.present == tick and pilot.app._inflight == 0, what=f"present {tick}")
+
+
+@dataclass(frozen=True)
+class Said:
+    t: float  # bus time
+    text: str
+    status: ServoStatus | None  # the reading it was about (the screen's last)
+
+
+def transcript(app: CalibrateApp, clock) -> list[Said]:
+    """Every message the screen shows through ``_say``, in order: what it said, not only
+    what it says now (a message can give way to the next before a loaded machine looks)."""
+    said: list[Said] = []
+    say = app._say
+
+    def recording(text: str) -> None:
+        said.append(Said(clock.now(), text, app.last))
+        say(text)
+
+    app._say = recording
+    return said
+
+
+async def first_said(pilot, said: list[Said], text: str, what: str) -> Said:
+    await until(pilot, lambda: any(text in s.text for s in said), what=what)
+    return next(s for s in said if text in s.text)
 
 
 @pytest.fixture
@@ -239,18 +267,22 @@ async def test_ctrl_c_leaves_the_show_unchanged_and_the_servo_at_rest(show_path,
 async def test_a_stall_past_the_bind_is_reported_and_an_overload_recovered(show_path):
     # The screen calls a stall when two polls (10 Hz) _STALL_S apart find the horn where it
     # was; the servo holds out 0.6 s longer. On the bus's clock the polls are 0.1 s of bus
-    # time each however late the machine runs them (on the pty and the wall clock a loaded
-    # machine held them up past the overload, and the stall message was missed).
+    # time each however late the machine runs them, so the stall is said before the overload
+    # (about 0.4 s of bus time after the horn stops, 4-6 polls ahead of it). app.message is
+    # only what the screen says now, and the polls go on (10 Hz, wall clock) while the test
+    # is held up: pilot.press alone took 0.6 s idle and 2-66 s beside three copies of the
+    # suite, and the overload had replaced the stall message before it was looked at (2 of 4
+    # runs). So the test reads what was said, in order, on the bus's clock.
     figure = {5: SimString(taut=2148, bind=2250, overload_s=_STALL_S + 0.6)}
     show, text, bus, app = open_flow(show_path, ["e"], servos={5: 2048}, figure=figure)
+    said = transcript(app, bus.clock)
     limit = bus.virtual.get(5, "current_limit")
     try:
         async with app.run_test(size=SIZE) as pilot:
             await until(pilot, lambda: app.phase == "taut")
             await pilot.press("up", "up", "up", "up")  # goal 2304: past the bind at 2250
-            await until(pilot, lambda: "stalled at 2250" in app.message, what="stall message")
-            assert app.last.current == limit
-            await until(pilot, lambda: "shut down (overload) at 2250" in app.message, what="overload message")
+            stall = await first_said(pilot, said, "stalled at 2250", what="stall message")
+            overload = await first_said(pilot, said, "shut down (overload) at 2250", what="overload message")
             await until(pilot, lambda: app.last.torque and not app.last.hardware_error and app.last.goal == 2250, what="recovery")
             threading.Thread(target=app.request_abort).start()  # as SIGTERM does
             await until(pilot, lambda: app.return_value is not None, what="exit")
@@ -258,6 +290,9 @@ async def test_a_stall_past_the_bind_is_reported_and_an_overload_recovered(show_
     finally:
         bus.close()
     assert app.return_value.action == "abort"
+    assert said.index(stall) < said.index(overload) and stall.t < overload.t, said
+    assert stall.status.present == 2250 and stall.status.current == limit and stall.status.torque, stall
+    assert overload.status.hardware_error and not overload.status.torque, overload
 
 
 @pytest.mark.realtime
