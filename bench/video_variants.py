@@ -54,6 +54,19 @@ def truth_table(frames: Frames, regions: Regions, size: tuple[int, int], n: int,
     return correlation_matrix(np.diff(mean_dy, axis=0))
 
 
+def table_error(table: np.ndarray, truth: np.ndarray) -> tuple[float, int]:
+    """The largest |Δ| of ``table`` against ``truth``, and how many entries the truth has
+    that the table lacks (NaN: a region measured as never moving). Those are counted, not
+    skipped: a largest |Δ| over the rest alone would flatter a table that lost a region."""
+    d = np.abs(np.asarray(table, float) - truth)
+    missing = int((np.isnan(table) & np.isfinite(truth)).sum())
+    return (float(np.nanmax(d)) if np.isfinite(d).any() else float("nan")), missing
+
+
+def _err(e: tuple[float, int], width: int) -> str:
+    return f"{f'{e[0]:.3f}' + (f' ({e[1]} nan)' if e[1] else ''):>{width}}"
+
+
 def bare_loop(video: Path, preset: str = "ultrafast", *, backend: int = cv2.CAP_FFMPEG,
               boxes: list[Box] | None = None) -> tuple[np.ndarray | None, float, int]:
     """The bare loop: decode, grey, DIS on the whole frame, and (with ``boxes``) the median
@@ -144,6 +157,14 @@ def _enc(name: str, args: list[str], suffix: str = ".mp4", src30: bool = True) -
     return make
 
 
+def _twins(name: str, stem: str, args: list[str], *, src30: bool = True, lag_tol_ms: float = 1000 / 30,
+           h264: tuple[str, ...] = (), ffv1: tuple[str, ...] = ()) -> tuple[Variant, Variant]:
+    """A variant encoded as a phone does (H.264 crf 18) and its lossless (FFV1) twin."""
+    return (Variant(name, _enc(stem, [*args, *X264, *h264, "-crf", "18"], src30=src30), lag_tol_ms=lag_tol_ms),
+            Variant(f"{name.split(' (')[0]}, FFV1", _enc(stem + "_ffv1", [*args, "-c:v", "ffv1", *ffv1], ".mkv", src30=src30),
+                    lag_tol_ms=lag_tol_ms))
+
+
 def _py(name: str, fn: Callable[[int, float, np.ndarray], np.ndarray]) -> Callable[[Path, Path, Path], Path]:
     def make(b60: Path, b30: Path, folder: Path) -> Path:
         out = folder / (name + ".mkv")
@@ -162,13 +183,15 @@ VARIANTS = [
                                             "-x265-params", "log-level=error", "-pix_fmt", "yuv420p"])),
     Variant("VP9 crf 40", _enc("vp9_40", ["-c:v", "libvpx-vp9", "-crf", "40", "-b:v", "0", "-deadline", "good",
                                           "-cpu-used", "5", "-row-mt", "1"], ".webm")),
-    Variant("VFR (10 % dropped)", _enc("vfr", ["-vf", "select='eq(n,0)+gt(random(0),0.1)'", "-fps_mode", "vfr",
-                                               *X264, "-crf", "18"])),
-    Variant("60 fps (fps filter)", _enc("fps60", ["-vf", "fps=60", *X264, "-crf", "18"]), lag_tol_ms=1000 / 60),
-    Variant("interlaced 30i", _enc("interlaced", ["-vf", "tinterlace=mode=interleave_top,setfield=tff", *X264,
-                                                  "-flags", "+ildct+ilme", "-crf", "18"], src30=False)),
-    Variant("motion blur (3 fr)", _enc("blur", ["-vf", "tmix=frames=3,select='mod(n\\,2)',setpts=N/30/TB", "-r", "30",
-                                                *X264, "-crf", "18"], src30=False)),
+    # The next four are encoded as phones do (H.264 crf 18), and each again lossless (FFV1):
+    # the lossless twin measures what the variant itself does to the table, apart from what
+    # the encoder does (the crf 18 row).
+    *_twins("VFR (10 % dropped)", "vfr", ["-vf", "select='eq(n,0)+gt(random(0),0.1)'", "-fps_mode", "vfr"]),
+    *_twins("60 fps (fps filter)", "fps60", ["-vf", "fps=60"], lag_tol_ms=1000 / 60),
+    *_twins("interlaced 30i", "interlaced", ["-vf", "tinterlace=mode=interleave_top,setfield=tff"], src30=False,
+            h264=("-flags", "+ildct+ilme"), ffv1=("-field_order", "tt")),
+    *_twins("motion blur (3 fr)", "blur", ["-vf", "tmix=frames=3,select='mod(n\\,2)',setpts=N/30/TB", "-r", "30"],
+            src30=False),
     Variant("LED flicker ±10 %", _py("flicker", flicker)),
     Variant("auto-exposure ramp", _py("exposure", exposure)),
     Variant("noise σ 8", _py("noise", noise)),
@@ -228,7 +251,9 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
     head = f"{'variant':<22}" + "".join(f"{name + ' err':>14}" for name in configs) + f"{'bare err':>10}" \
         + "".join(f"{'lag ' + name:>13}" for name in configs) + "".join(f"{'ratio ' + n:>15}" for n in configs) \
         + "".join(f"{'cpu ' + n:>13}" for n in configs) + "".join(f"{'same ' + n:>14}" for n in configs) + "  preset"
-    print("err: largest |Δ| of the vy table against the truth; bare: DIS ULTRAFAST + median per box, nothing else;")
+    print("err: largest |Δ| of the vy table against the truth (\"(k nan)\": k entries the table lacks, a region")
+    print("measured as never moving); bare: DIS ULTRAFAST + median per box, nothing else; FFV1: a variant's")
+    print("lossless twin (what it does apart from the encoder);")
     print("lag: the mouth's (100 ms put in); ratio: analyse fps / bare ULTRAFAST loop fps, same frames, alternated;")
     print("cpu: bare ULTRAFAST loop's CPU seconds / analyse's, all threads (what a loaded machine leaves of the")
     print(f"speed); ratio and cpu: medians of {repeat} alternated run(s); same: analyse fps / a bare loop with")
@@ -262,14 +287,14 @@ def run_variants(frames: Frames, duration: float, folder: Path, *, seconds: floa
             else:
                 same.append(float("nan"))
             presets.append(a.preset)
-            errs.append(float(np.nanmax(np.abs(a.tables["vy"] - tt))))
+            errs.append(table_error(a.tables["vy"], tt))
             m = next(x.estimate for x in a.lags if x.region == "M")
             lags.append(m.lag_ms if m else float("nan"))
             ratios.append(float(np.median(runs)))
             cpus.append(float(np.median(cpu)))
             notes += [n for n in a.notes if n not in notes]
-        be = float(np.nanmax(np.abs(bt - tt)))
-        print(f"{v.name:<22}" + "".join(f"{e:>14.3f}" for e in errs) + f"{be:>10.3f}"
+        be = table_error(bt, tt)
+        print(f"{v.name:<22}" + "".join(_err(e, 14) for e in errs) + _err(be, 10)
               + "".join(f"{x:>13.1f}" for x in lags) + "".join(f"{r:>15.2f}" for r in ratios)
               + "".join(f"{r:>13.2f}" for r in cpus)
               + "".join(f"{r:>14.2f}" if r == r else f"{'—':>14}" for r in same) + "  " + "/".join(dict.fromkeys(presets)), flush=True)

@@ -182,10 +182,44 @@ def test_flicker_and_auto_exposure_leave_the_tables(head, clean, tmp_path):
     a = _lib(lit, regions_of(src))
     assert _change(a, clean) <= 0.05
     assert any("brightness changed" in n for n in a.notes), a.notes
+    # Light that changes is not noise: the noise is read on the brightness-matched pair
+    # (read on the raw pair, this flicker said "σ ≈ 5").
+    assert not any(n.startswith("noisy picture") for n in a.notes), a.notes
     raw = _lib(lit, regions_of(src), normalise=False)
     # The flow alone reads flicker as motion, beyond the target (0.074 here with the crops
     # preset's refinement, 0.1 and more with whole-frame 'fine').
     assert _change(raw, clean) > 0.05
+
+
+def test_a_noisy_picture_is_reported_and_the_noisy_preset_measures_it_closer(head, clean, tmp_path):
+    """Sensor noise σ 8 (a new draw every frame) is said with its size, and the note names
+    --preset noisy, whose table comes closer to the truth (here 0.28 → 0.21; on the bench's
+    640x480 head 0.095 → 0.037). The clean head gets no such note."""
+    show, video, _ = head
+    src = video()
+
+    def noisy(k: int, t: float, img: np.ndarray) -> np.ndarray:
+        g = np.random.default_rng(k).normal(0.0, 8.0, img.shape[:2])[:, :, None]
+        return np.clip(img.astype(np.float32) + g, 0, 255).astype(np.uint8)
+
+    grainy = _rewrite(src, tmp_path / "noisy.mkv", noisy)
+    a = _lib(grainy, regions_of(src))
+    said = [n for n in a.notes if n.startswith("noisy picture")]
+    assert len(said) == 1, a.notes
+    sigma = float(said[0].split("σ ≈ ")[1].split()[0])
+    assert 6.0 <= sigma <= 9.0, said
+    assert "--preset noisy" in said[0]
+    assert not any(n.startswith("noisy picture") for n in clean.get("notes", [])), clean.get("notes")
+
+    info = open_video(src)
+    truth = _truth_vy(show, regions_of(src), info.size, info.frame_count)
+    b = _lib(grainy, regions_of(src), preset="noisy")
+    assert b.preset == "noisy"
+    assert not any("--preset noisy" in n for n in b.notes), b.notes  # it is what it was asked for
+    err_auto = float(np.nanmax(np.abs(a.tables["vy"] - truth)))
+    err_noisy = float(np.nanmax(np.abs(b.tables["vy"] - truth)))
+    assert not np.isnan(b.tables["vy"]).any()
+    assert err_noisy <= err_auto - 0.03, (err_auto, err_noisy)
 
 
 def _truth_vy(show: Path, regions: Path, size: tuple[int, int], n: int, fps: float = 30.0, gain: float = 1.0) -> np.ndarray:

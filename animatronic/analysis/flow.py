@@ -29,7 +29,7 @@ from animatronic.errors import UserError
 
 __all__ = ["METHODS", "PRESETS", "DEFAULT_PRESET", "make_dis", "blend_fields", "median_xy", "robust_mean_xy", "mean_and_median_xy", "MotionSignals", "make_flow",
            "RegionReducer", "measure_motion", "CAMERA_MODELS", "match_brightness", "auto_preset", "LOSSY_PRESET",
-           "CROP_PRESET", "CROP_MARGIN", "CROP_MIN_LONG", "FAST_CROP_PX", "crop_windows", "crop_fraction", "CropFlow", "BoxMover", "FOLLOW"]
+           "CROP_PRESET", "NOISY_PRESET", "CROP_MARGIN", "CROP_MIN_LONG", "FAST_CROP_PX", "crop_windows", "crop_fraction", "CropFlow", "BoxMover", "FOLLOW"]
 
 METHODS: tuple[str, ...] = ("dis", "farneback")
 Method = Literal["dis", "farneback"]
@@ -53,6 +53,12 @@ PRESETS: dict[str, tuple[int, dict[str, int]]] = {
     "crops": (cv2.DISOPTICAL_FLOW_PRESET_FAST, {
         "FinestScale": 1, "PatchSize": 8, "PatchStride": 6, "GradientDescentIterations": 12,
         "VariationalRefinementIterations": 2,
+    }),
+    # For noisy pictures (low light, high ISO): patches of 16 px at half resolution average
+    # the noise out before they are matched, and five refinement passes smooth what is left.
+    "noisy": (cv2.DISOPTICAL_FLOW_PRESET_FAST, {
+        "FinestScale": 1, "PatchSize": 16, "PatchStride": 12, "GradientDescentIterations": 16,
+        "VariationalRefinementIterations": 5,
     }),
 }
 DEFAULT_PRESET = "fine"
@@ -787,6 +793,8 @@ class CropFlow:
         return out[:, 0] - self.reducer.camera_at, cam
 
 
+#: The DIS preset for noisy pictures (``--preset noisy``; not picked by ``auto``: it is slower).
+NOISY_PRESET = "noisy"
 #: Background noise (σ, grey levels between frames) above which the report says so.
 NOISY_SIGMA = 3.0
 #: The picture's noise is measured on every this many-th pair (a low percentile over the
@@ -920,13 +928,13 @@ def measure_motion(
     with crop_flow.run() if crop_flow is not None else nullcontext():
         return _measure(info, regions, crop_flow, flow_fn, reducer, mover, boxes, bg, scale=scale, first=first,
                         last=last, remove_camera=remove_camera, normalise=normalise, deinterlace=deinterlace,
-                        on_frame=on_frame)
+                        on_frame=on_frame, preset=preset if method == "dis" else None)
 
 
 def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow_fn: FlowFn | None,
              reducer: RegionReducer, mover: BoxMover, boxes: list[Box], bg: Box | None, *, scale: float, first: int,
              last: int | None, remove_camera: bool, normalise: bool, deinterlace: bool,
-             on_frame: Callable[[int], None] | None) -> MotionSignals:
+             on_frame: Callable[[int], None] | None, preset: str | None = None) -> MotionSignals:
     """The frame loop of :func:`measure_motion`."""
     capacity = max((last if last is not None else info.frame_count) - first, 16)
     rows = np.empty((capacity, len(boxes), 2))
@@ -954,8 +962,6 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
         if dedup and prev is not None:
             diffs.append(cv2.norm(prev, img, cv2.NORM_L1) / img.size)
         stats = float(cv2.mean(img)[0])
-        if prev is not None and len(times) % _NOISE_EVERY == 1:
-            noise.append(reducer.background_noise(prev, img))
         if prev is None:
             mover.first(img)
             if remove_camera:
@@ -978,6 +984,10 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
                 if gain != 1.0:
                     light[0] += 1
                     light[1] = max(light[1], abs(gain - 1.0))
+            if len(times) % _NOISE_EVERY == 1:
+                # On the brightness-matched pair: flicker is light that changes, not noise
+                # (read on the raw pair, ±10 % LED flicker said σ ≈ 5-6).
+                noise.append(reducer.background_noise(prev, cur))
             if crop_flow is not None:
                 rows[m], cams[m] = crop_flow(boxes, prev, cur)
             else:
@@ -1001,7 +1011,9 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
         notes.append(
             f"noisy picture: grey levels on the background vary by σ ≈ {sigma:.1f} from frame to frame (low light, "
             "a high ISO); the flow of regions that move less than a pixel between frames drowns in it, and their "
-            "correlations can be off by 0.1 (the README's limits): more light, or a camera that denoises")
+            "correlations can be off by 0.1 (the README's limits): more light, or a camera that denoises"
+            + ("" if preset in (NOISY_PRESET, None) else
+               f", or --preset {NOISY_PRESET} (flow that averages the noise out, at about 2.5x the time)"))
     if light[0] and light[1] > 0.01:
         notes.append(
             f"brightness changed between frames in {light[0]} of {m} pairs (by up to {100 * light[1]:.1f} %: "

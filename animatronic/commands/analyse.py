@@ -75,10 +75,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--show", metavar="SHOW", help="the show the robot played, for the lag of each region's string")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the report files")
     p.add_argument("--method", choices=["dis", "farneback"], default="dis", help="optical flow (default: dis)")
-    p.add_argument("--preset", choices=["auto", "crops", "fine", "ultrafast", "fast", "medium"], default="auto",
+    p.add_argument("--preset", choices=["auto", "crops", "fine", "noisy", "ultrafast", "fast", "medium"], default="auto",
                    help="DIS settings: auto (default: crops for lossless and MPEG-4 video, ultrafast for H.264/HEVC/VP9/AV1), "
                         "crops (flow on crops around the regions, with variational refinement), fine (whole frame, "
-                        "tuned for small boxes), or OpenCV's ultrafast, fast, medium (whole frame)")
+                        "tuned for small boxes), noisy (whole frame, big patches at half resolution: for a noisy "
+                        "picture, low light or a high ISO; about 2.5x slower), or OpenCV's ultrafast, fast, medium "
+                        "(whole frame)")
     p.add_argument("--component", choices=list(COMPONENTS), default="vy",
                    help="component printed and written to correlation.csv (default: vy)")
     p.add_argument("--window", type=_window, action="append", default=[], metavar="START:END",
