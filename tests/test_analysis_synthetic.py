@@ -159,3 +159,25 @@ def test_windows_get_their_own_tables(still_camera, tmp_path):
         assert np.abs(np.array(w["correlation"]["vy"]) - want).max() <= 0.06
     whole = np.array(rep["correlation"]["vy"])
     assert np.abs(whole - correlation_matrix(v)).max() <= 0.05
+
+
+@pytest.mark.parametrize("track", [False, True])
+def test_whole_frame_flow_reduced_in_a_worker_is_the_same_as_in_line(shaky_camera, monkeypatch, track):
+    """The worker that reduces pair k's whole-frame flow while pair k + 1's is computed gives,
+    to the last bit, what the loop gives reducing each pair in line: in order, with the boxes
+    carried by the camera (or tracked, re-anchored every 5 frames) before the next pair."""
+    import animatronic.analysis.flow as flow
+
+    path, _ = shaky_camera
+    info = open_video(path)
+
+    def run() -> flow.MotionSignals:
+        return flow.measure_motion(info, _regions(), preset="ultrafast", follow="track" if track else None,
+                                   track_every=5)
+
+    pooled = run()
+    monkeypatch.setattr(flow.os, "cpu_count", lambda: 1)  # no worker: every pair in line
+    inline = run()
+    assert pooled.box_offsets is not None and np.abs(pooled.box_offsets).max() >= 1.0  # the boxes did move
+    for name in ("vx", "vy", "camera", "box_offsets"):
+        np.testing.assert_array_equal(getattr(pooled, name), getattr(inline, name), err_msg=name)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from typing import Literal
@@ -224,8 +224,13 @@ def _grow(lo: int, hi: int, length: int, size: int) -> tuple[int, int]:
 CAMERA_MODELS: tuple[str, ...] = ("similarity", "translation")
 
 #: Background points fitted per frame by the similarity model: RANSAC's cost grows with
-#: them, and 1500 spread over the background pin 4 parameters to ~0.01 px.
-_SIMILARITY_SAMPLES = 1_500
+#: them, and 500 spread over the background pin 4 parameters to ~0.02 px (1500: 0.01 px at
+#: 3× the cost; the tables of the zooming head and of H.264 differ by < 0.003).
+_SIMILARITY_SAMPLES = 500
+#: A whole-frame flow's vectors in a box are read on every this many-th row and column:
+#: DIS's flow is smooth over its 8 px patches, so a quarter of them give the same mean and
+#: median (tables within 0.003) at a quarter of the partial sort's cost.
+_BOX_STEP = 2
 #: RANSAC inlier threshold (px): a background point "follows the camera" within this.
 _RANSAC_PX = 0.5
 #: Without a ``[background]`` box, the camera's motion is measured on a band along the
@@ -328,6 +333,9 @@ class RegionReducer:
             self._sim_step = max(len(self._bg) // _SIMILARITY_SAMPLES, 1)
             sub = self._bg[:: self._sim_step]
             self._sim_idx = sub
+            # Both components of every background sample in the flattened flow: one np.take
+            # of these is 2× faster than fancy-indexing rows of the (h·w, 2) flow.
+            self._bg_flat = (2 * self._bg[:, None] + np.arange(2)).ravel()
             self._sim_pts = np.stack([sub % w, sub // w], axis=1).astype(np.float32)
 
     @staticmethod
@@ -399,12 +407,13 @@ class RegionReducer:
         """
         out = np.empty((len(self._slices), 2))
         self.medians = np.empty((len(self._slices), 2))
+        step = _BOX_STEP
         for i, (sy, sx) in enumerate(self._slices):
-            out[i], self.medians[i] = mean_and_median_xy(flow[sy, sx].reshape(-1, 2))
+            out[i], self.medians[i] = mean_and_median_xy(flow[sy, sx][::step, ::step].reshape(-1, 2))
         if self._bg is None:
             return self.remove(out, None, None)
-        flat = flow.reshape(-1, 2)
-        return self.remove(out, flat[self._sim_idx], flat[self._bg])
+        bg = np.take(flow.reshape(-1), self._bg_flat).reshape(-1, 2)
+        return self.remove(out, bg[:: self._sim_step], bg)  # the similarity samples are every _sim_step-th
 
     def remove(self, out: np.ndarray, sim_flow: np.ndarray | None, bg_flow: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Take the camera's motion out of the region vectors ``out`` (in place).
@@ -925,17 +934,23 @@ def measure_motion(
     reducer = RegionReducer(boxes, (h, w), background=bg, remove_camera=remove_camera, camera=camera)
     mover = BoxMover(boxes, (h, w), follow=follow or ("camera" if remove_camera else "none"), every=track_every)
     crop_flow = CropFlow(reducer, len(boxes), threads=min(os.cpu_count() or 1, 2)) if crops else None
-    with crop_flow.run() if crop_flow is not None else nullcontext():
+    # Whole-frame flow: a worker reduces pair k's flow (region means, the camera's fit, the
+    # boxes' moves) while the next flow is computed (H.264 head, ULTRAFAST: 0.68 → see
+    # bench/video.py of the bare loop's speed). Crop flow needs the boxes' moves first.
+    pool = ThreadPoolExecutor(1, thread_name_prefix="flow-reduce") if crop_flow is None and (os.cpu_count() or 1) > 1 else None
+    with crop_flow.run() if crop_flow is not None else nullcontext(), pool if pool is not None else nullcontext():
         return _measure(info, regions, crop_flow, flow_fn, reducer, mover, boxes, bg, scale=scale, first=first,
                         last=last, remove_camera=remove_camera, normalise=normalise, deinterlace=deinterlace,
-                        on_frame=on_frame, preset=preset if method == "dis" else None)
+                        on_frame=on_frame, preset=preset if method == "dis" else None, pool=pool)
 
 
 def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow_fn: FlowFn | None,
              reducer: RegionReducer, mover: BoxMover, boxes: list[Box], bg: Box | None, *, scale: float, first: int,
              last: int | None, remove_camera: bool, normalise: bool, deinterlace: bool,
-             on_frame: Callable[[int], None] | None, preset: str | None = None) -> MotionSignals:
-    """The frame loop of :func:`measure_motion`."""
+             on_frame: Callable[[int], None] | None, preset: str | None = None,
+             pool: ThreadPoolExecutor | None = None) -> MotionSignals:
+    """The frame loop of :func:`measure_motion`; with ``pool``, each whole-frame flow is
+    reduced in its worker while the loop computes the next one."""
     capacity = max((last if last is not None else info.frame_count) - first, 16)
     rows = np.empty((capacity, len(boxes), 2))
     cams = np.empty((capacity, 2))
@@ -945,6 +960,21 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
     offsets = [np.zeros((len(boxes), 2))]
     m = 0
     prev: np.ndarray | None = None
+    pending: Future[None] | None = None  # the worker's reduction of the last pair
+
+    def follow(img: np.ndarray) -> None:
+        # A tracked box follows its feature: the median motion in it (the mean is the
+        # box's motion, which a chin stretching below a lip is not).
+        nonlocal boxes
+        moved = mover.step(reducer.medians, reducer.camera_at, img)
+        if moved is not None:
+            boxes = moved
+            reducer.set_boxes(moved)
+            offsets.append(mover.pos - mover.start)
+
+    def reduce_pair(k: int, flow: np.ndarray, img: np.ndarray) -> None:
+        rows[k], cams[k] = reducer(flow)
+        follow(img)
     prev_stats = 0.0
     light = [0, 0.0]  # pairs matched, largest change of gain
     order = field_order(info.path) if deinterlace else None
@@ -956,7 +986,11 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
     dedup = info.fps >= _REPEAT_MIN_FPS
     diffs: list[float] = []  # mean |difference| of each pair (repeated frames)
     noise: list[float] = []  # the picture's noise on the background, per pair
-    for i, ts, img in iter_timed_frames(info, first=first, last=last, scale=scale):
+    # Whole-frame flow at full size keeps both cores busy (OpenCV's threads, the worker):
+    # FFmpeg's own decoding threads beside it slowed the loop (H.264 head, ULTRAFAST: 0.76 →
+    # 0.81 of the bare loop's speed with one). Crops and small scales are decode-bound.
+    threads = 1 if crop_flow is None and scale == 1.0 else None
+    for i, ts, img in iter_timed_frames(info, first=first, last=last, scale=scale, decoder_threads=threads):
         if fields:
             img = blend_fields(img)
         if dedup and prev is not None:
@@ -976,6 +1010,9 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
                     reducer.disable_camera()
         else:
             if m == len(rows):  # headers can undercount: grow
+                if pending is not None:  # (its job writes into the rows)
+                    pending.result()
+                    pending = None
                 rows = np.concatenate([rows, np.empty_like(rows)])
                 cams = np.concatenate([cams, np.empty_like(cams)])
             cur = img
@@ -990,22 +1027,25 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
                 noise.append(reducer.background_noise(prev, cur))
             if crop_flow is not None:
                 rows[m], cams[m] = crop_flow(boxes, prev, cur)
+                follow(img)
             else:
                 assert flow_fn is not None
-                rows[m], cams[m] = reducer(flow_fn(prev, cur))
-            # A tracked box follows its feature: the median motion in it (the mean is the
-            # box's motion, which a chin stretching below a lip is not).
-            moved = mover.step(reducer.medians, reducer.camera_at, img)
-            if moved is not None:
-                boxes = moved
-                reducer.set_boxes(moved)
-                offsets.append(mover.pos - mover.start)
+                flow = flow_fn(prev, cur)
+                if pending is not None:
+                    pending.result()  # in order: the boxes may have moved
+                if pool is not None:
+                    pending = pool.submit(reduce_pair, m, flow, img)
+                else:
+                    pending = None
+                    reduce_pair(m, flow, img)
             m += 1
         prev, prev_stats = img, stats
         times.append(ts)
         index.append(i)
         if on_frame is not None:
             on_frame(i)
+    if pending is not None:
+        pending.result()
     sigma = float(np.percentile(noise, 10)) if noise else 0.0
     if sigma >= NOISY_SIGMA:
         notes.append(

@@ -214,7 +214,8 @@ def iter_frames(
 
 
 def iter_timed_frames(
-    info: VideoInfo, *, first: int = 0, last: int | None = None, grey: bool = True, scale: float = 1.0
+    info: VideoInfo, *, first: int = 0, last: int | None = None, grey: bool = True, scale: float = 1.0,
+    decoder_threads: int | None = None,
 ) -> Iterator[tuple[int, float, np.ndarray]]:
     """Stream frames as ``(index, time, image)``: :func:`iter_frames` with each frame's time.
 
@@ -223,6 +224,11 @@ def iter_timed_frames(
     frames, or start at a non-zero timestamp, and ``index / fps`` would then drift from the
     time the picture was taken. The caller checks that the times increase (some containers
     give none: they come back as ``index / fps``, see :func:`frame_times_or_nominal`).
+
+    ``decoder_threads``: FFmpeg's decoding threads (None: its own choice, one per core). The
+    frames are decoded on a reader thread of their own; a caller whose own work keeps every
+    core busy (OpenCV's threaded optical flow) gets more done with one decoding thread than
+    with a decoder that takes the cores from it.
     """
     # A frame, the reader's exception, or None: the end.
     q: queue.Queue[tuple[int, float, np.ndarray] | BaseException | None] = queue.Queue(maxsize=_QUEUE_FRAMES)
@@ -238,7 +244,8 @@ def iter_timed_frames(
         return False
 
     def reader() -> None:
-        cap = cv2.VideoCapture(str(info.path), cv2.CAP_FFMPEG)
+        params = [] if decoder_threads is None else [cv2.CAP_PROP_N_THREADS, int(decoder_threads)]
+        cap = cv2.VideoCapture(str(info.path), cv2.CAP_FFMPEG, params)
         try:
             i = 0
             origin: float | None = None  # timestamp of frame 0: times count from the first frame
