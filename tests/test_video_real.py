@@ -184,7 +184,7 @@ def test_flicker_and_auto_exposure_leave_the_tables(head, clean, tmp_path):
     assert any("brightness changed" in n for n in a.notes), a.notes
     # Light that changes is not noise: the noise is read on the brightness-matched pair
     # (read on the raw pair, this flicker said "σ ≈ 5").
-    assert not any(n.startswith("noisy picture") for n in a.notes), a.notes
+    assert not any(n.startswith("noisy picture") or n.startswith("motion blur") for n in a.notes), a.notes
     raw = _lib(lit, regions_of(src), normalise=False)
     # The flow alone reads flicker as motion, beyond the target (0.074 here with the crops
     # preset's refinement, 0.1 and more with whole-frame 'fine').
@@ -209,6 +209,7 @@ def test_a_noisy_picture_is_reported_and_the_noisy_preset_measures_it_closer(hea
     sigma = float(said[0].split("σ ≈ ")[1].split()[0])
     assert 6.0 <= sigma <= 9.0, said
     assert "--preset noisy" in said[0]
+    assert not any(n.startswith("motion blur") for n in a.notes), a.notes
     assert not any(n.startswith("noisy picture") for n in clean.get("notes", [])), clean.get("notes")
 
     info = open_video(src)
@@ -220,6 +221,27 @@ def test_a_noisy_picture_is_reported_and_the_noisy_preset_measures_it_closer(hea
     err_noisy = float(np.nanmax(np.abs(b.tables["vy"] - truth)))
     assert not np.isnan(b.tables["vy"]).any()
     assert err_noisy <= err_auto - 0.03, (err_auto, err_noisy)
+
+
+@pytest.mark.slow  # draws the head at 640x480, 60 fps (35 s)
+def test_motion_blur_is_reported(head, clean, tmp_path):
+    """A long exposure (each frame the mean of three 60 fps instants, as the variants bench's
+    blur) softens the mouth along its motion the faster it moves: the report says so (here
+    r = −0.68; the same head sharp −0.14). The clean head, its noisy and flickering copies
+    (above) get no such note."""
+    _, video, _ = head
+    src = video("60", "640x480")  # (at 320x240 the mouth moves 0.4 px a frame: too little to smear)
+    blurred = tmp_path / "blur.mkv"
+    ffmpeg("-i", str(src), "-vf", "tmix=frames=3,select='mod(n\\,2)',setpts=N/30/TB", "-r", "30", "-c:v", "ffv1",
+           str(blurred))
+    a = _lib(blurred, regions_of(src))
+    said = [n for n in a.notes if n.startswith("motion blur")]
+    assert len(said) == 1 and "region M's" in said[0], a.notes
+    r = float(said[0].split("(r = ")[1].split(",")[0])
+    assert r <= -0.4
+    assert not any(n.startswith("motion blur") for n in clean.get("notes", [])), clean.get("notes")
+    sharp = _lib(video("30", "640x480"), regions_of(src))
+    assert not any(n.startswith("motion blur") for n in sharp.notes), sharp.notes
 
 
 def _truth_vy(show: Path, regions: Path, size: tuple[int, int], n: int, fps: float = 30.0, gain: float = 1.0) -> np.ndarray:

@@ -867,6 +867,74 @@ def blend_fields(img: np.ndarray) -> np.ndarray:
     return cv2.sepFilter2D(img, -1, np.ones(1), _BLEND, borderType=cv2.BORDER_REFLECT_101)
 
 
+def box_gradients(img: np.ndarray, boxes: list[Box]) -> np.ndarray:
+    """Each box's mean squared grey gradient, across x and along y, shape=(n_boxes, 2)."""
+    out = np.empty((len(boxes), 2))
+    for j, b in enumerate(boxes):
+        crop = img[max(b.y, 0):b.y + b.h, max(b.x, 0):b.x + b.w]
+        if crop.size < 9:
+            out[j] = np.nan
+            continue
+        gx, gy = cv2.spatialGradient(crop)
+        out[j] = cv2.norm(gx, cv2.NORM_L2SQR) / crop.size, cv2.norm(gy, cv2.NORM_L2SQR) / crop.size
+    return out
+
+
+#: A region must move at least this much between frames (px, std) to show motion blur.
+BLUR_MIN_PX = 0.5
+#: Partial correlation of vertical sharpness with speed, below which blur is reported.
+BLUR_R = -0.4
+
+
+def motion_blur(grads: np.ndarray, vy: np.ndarray) -> tuple[int, float] | None:
+    """Whether the fastest region's picture softens with its speed: motion blur.
+
+    A long exposure smears an edge along its motion by the distance moved while the
+    shutter is open, so the region's gradient along the motion (here y, the strings'
+    direction) drops against the one across it when it moves fast. Its pose changes the
+    ratio too (a stretched chin), so the ratio is compared with the speed with the
+    position held (a cubic in the position taken out of both). On the head: r −0.56
+    with a 3-frame exposure, −0.01 … +0.18 without it (lossless, H.264, noise, zoom,
+    60 fps, interlaced).
+
+    Parameters
+    ----------
+    grads : np.ndarray, shape=(m + 1, n_regions, 2)
+        :func:`box_gradients` of every frame.
+    vy : np.ndarray, shape=(m, n_regions)
+        Each region's vertical motion between frames (px per frame).
+
+    Returns
+    -------
+    (int, float) or None
+        The region and its partial correlation when below :data:`BLUR_R`.
+    """
+    m = len(vy)
+    if m < 30 or grads.shape[0] != m + 1:
+        return None
+    j = int(np.argmax(vy.std(axis=0)))
+    if vy[:, j].std() < BLUR_MIN_PX:
+        return None
+    gx, gy = grads[:, j, 0], grads[:, j, 1]
+    if not (np.isfinite(gx).all() and np.isfinite(gy).all()) or (gx <= 0).any() or (gy <= 0).any():
+        return None
+    pos = np.concatenate([[0.0], np.cumsum(vy[:, j])])
+    speed = np.zeros(m + 1)
+    speed[1:] += np.abs(vy[:, j])
+    speed[:-1] += np.abs(vy[:, j])
+    speed[1:-1] /= 2
+    z = (pos - pos.mean()) / (pos.std() or 1.0)
+    held = np.stack([np.ones(m + 1), z, z ** 2, z ** 3], axis=1)
+
+    def residual(y: np.ndarray) -> np.ndarray:
+        return y - held @ np.linalg.lstsq(held, y, rcond=None)[0]
+
+    a, b = residual(np.log(gy / gx)), residual(speed)
+    den = float(np.sqrt((a * a).sum() * (b * b).sum()))
+    r = float((a * b).sum() / den) if den > 0 else 0.0
+    return (j, r) if r <= BLUR_R else None
+
+
 def measure_motion(
     info: VideoInfo,
     regions: Regions,
@@ -986,6 +1054,7 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
     dedup = info.fps >= _REPEAT_MIN_FPS
     diffs: list[float] = []  # mean |difference| of each pair (repeated frames)
     noise: list[float] = []  # the picture's noise on the background, per pair
+    grads: list[np.ndarray] = []  # per frame: each box's mean squared gradient across and along y
     # Whole-frame flow at full size keeps both cores busy (OpenCV's threads, the worker):
     # FFmpeg's own decoding threads beside it slowed the loop (H.264 head, ULTRAFAST: 0.76 →
     # 0.81 of the bare loop's speed with one). Crops and small scales are decode-bound.
@@ -996,6 +1065,7 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
         if dedup and prev is not None:
             diffs.append(cv2.norm(prev, img, cv2.NORM_L1) / img.size)
         stats = float(cv2.mean(img)[0])
+        grads.append(box_gradients(img, boxes))
         if prev is None:
             mover.first(img)
             if remove_camera:
@@ -1054,6 +1124,13 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
             "correlations can be off by 0.1 (the README's limits): more light, or a camera that denoises"
             + ("" if preset in (NOISY_PRESET, None) else
                f", or --preset {NOISY_PRESET} (flow that averages the noise out, at about 2.5x the time)"))
+    blur = motion_blur(np.array(grads), rows[:m, :, 1])
+    if blur is not None:
+        name, r = regions.names[blur[0]], blur[1]
+        notes.append(
+            f"motion blur: region {name}'s picture softens along its motion the faster it moves (r = {r:.2f}, its "
+            "position held), as a long exposure does; the flow then reads the motion averaged over the exposure, and "
+            "the correlations can be off by 0.1 (the README's limits): more light, or a shorter shutter")
     if light[0] and light[1] > 0.01:
         notes.append(
             f"brightness changed between frames in {light[0]} of {m} pairs (by up to {100 * light[1]:.1f} %: "
