@@ -332,7 +332,6 @@ class RegionReducer:
         if self._bg is not None:
             self._sim_step = max(len(self._bg) // _SIMILARITY_SAMPLES, 1)
             sub = self._bg[:: self._sim_step]
-            self._sim_idx = sub
             # Both components of every background sample in the flattened flow: one np.take
             # of these is 2× faster than fancy-indexing rows of the (h·w, 2) flow.
             self._bg_flat = (2 * self._bg[:, None] + np.arange(2)).ravel()
@@ -407,9 +406,8 @@ class RegionReducer:
         """
         out = np.empty((len(self._slices), 2))
         self.medians = np.empty((len(self._slices), 2))
-        step = _BOX_STEP
         for i, (sy, sx) in enumerate(self._slices):
-            out[i], self.medians[i] = mean_and_median_xy(flow[sy, sx][::step, ::step].reshape(-1, 2))
+            out[i], self.medians[i] = mean_and_median_xy(flow[sy, sx][::_BOX_STEP, ::_BOX_STEP].reshape(-1, 2))
         if self._bg is None:
             return self.remove(out, None, None)
         bg = np.take(flow.reshape(-1), self._bg_flat).reshape(-1, 2)
@@ -893,9 +891,9 @@ def motion_blur(grads: np.ndarray, vy: np.ndarray) -> tuple[int, float] | None:
     shutter is open, so the region's gradient along the motion (here y, the strings'
     direction) drops against the one across it when it moves fast. Its pose changes the
     ratio too (a stretched chin), so the ratio is compared with the speed with the
-    position held (a cubic in the position taken out of both). On the head: r −0.56
-    with a 3-frame exposure, −0.01 … +0.18 without it (lossless, H.264, noise, zoom,
-    60 fps, interlaced).
+    position held (a cubic in the position taken out of both). On the head: r −0.56 /
+    −0.61 with a 3-frame exposure (H.264 / lossless), −0.21 interlaced (its blended
+    fields), −0.01 … +0.08 on the other variants.
 
     Parameters
     ----------
@@ -1003,8 +1001,8 @@ def measure_motion(
     mover = BoxMover(boxes, (h, w), follow=follow or ("camera" if remove_camera else "none"), every=track_every)
     crop_flow = CropFlow(reducer, len(boxes), threads=min(os.cpu_count() or 1, 2)) if crops else None
     # Whole-frame flow: a worker reduces pair k's flow (region means, the camera's fit, the
-    # boxes' moves) while the next flow is computed (H.264 head, ULTRAFAST: 0.68 → see
-    # bench/video.py of the bare loop's speed). Crop flow needs the boxes' moves first.
+    # boxes' moves) while the next flow is computed (see the README's speed on H.264, HEVC,
+    # VP9). Crop flow needs the boxes' moves before it computes, so it stays in line.
     pool = ThreadPoolExecutor(1, thread_name_prefix="flow-reduce") if crop_flow is None and (os.cpu_count() or 1) > 1 else None
     with crop_flow.run() if crop_flow is not None else nullcontext(), pool if pool is not None else nullcontext():
         return _measure(info, regions, crop_flow, flow_fn, reducer, mover, boxes, bg, scale=scale, first=first,
