@@ -276,6 +276,8 @@ class RegionReducer:
         h, w = shape
         self.shape = shape
         self.camera = camera
+        self._grids: dict[tuple[int, int], np.ndarray] = {}
+        self._box_sizes: tuple[int, ...] | None = None
         self.set_boxes(boxes)
         self.remove_camera = remove_camera
         self._bg: np.ndarray | None = None
@@ -349,8 +351,39 @@ class RegionReducer:
 
     def set_boxes(self, boxes: list[Box]) -> None:
         """Move the region boxes (region tracking); the background stays as it was set."""
+        h, w = self.shape
         self._slices = [(slice(b.y, b.y + b.h), slice(b.x, b.x + b.w)) for b in boxes]
         self._centres = np.array([[b.x + (b.w - 1) / 2, b.y + (b.h - 1) / 2] for b in boxes], float).reshape(-1, 2)
+        # Every box's samples (each _BOX_STEP-th row and column, clipped to the frame) as
+        # flat indices into the flow, one row per box and component, padded to the longest
+        # box: one np.take and one sort reduce all boxes at once (6 boxes: 0.26 → 0.06 ms
+        # a frame). A box's grid depends on its clipped size only; moving it adds an offset.
+        grids, bases = [], []
+        for sy, sx in self._slices:
+            y0, y1 = max(sy.start, 0), min(sy.stop, h)
+            x0, x1 = max(sx.start, 0), min(sx.stop, w)
+            key = (max(y1 - y0, 0), max(x1 - x0, 0))
+            grid = self._grids.get(key)
+            if grid is None:
+                grid = self._grids[key] = (np.arange(0, key[0], _BOX_STEP)[:, None] * w
+                                           + np.arange(0, key[1], _BOX_STEP)).ravel()
+            grids.append(grid)
+            bases.append(y0 * w + x0)
+        sizes = tuple(len(g) for g in grids)
+        if sizes != self._box_sizes:  # the padding and trimming masks depend on the sizes only
+            self._box_sizes = sizes
+            n = np.array(sizes)
+            pos = np.arange(max(sizes, default=0))
+            self._box_count = n
+            self._box_pad = (pos >= n[:, None])[:, None, :]
+            k = (n * TRIM).astype(int)
+            self._box_middle = ((pos >= k[:, None]) & (pos < (n - k)[:, None]))[:, None, :]
+            self._box_kept = np.maximum(n - 2 * k, 1)[:, None]
+            self._box_pos = np.zeros((len(sizes), max(sizes, default=0)), np.intp)
+        index = self._box_pos.copy()
+        for j, (g, b) in enumerate(zip(grids, bases)):
+            index[j, :len(g)] = b + g
+        self._box_flat = 2 * index[:, None, :] + np.arange(2)[None, :, None]  # (n, 2, longest)
 
     def background_texture(self, image: np.ndarray) -> float:
         """Fraction of the background's sample points with some texture (|gradient| ≥ 2 grey/px).
@@ -404,14 +437,39 @@ class RegionReducer:
         camera : np.ndarray, shape=(2,)
             The camera's motion at the centre of the frame.
         """
-        out = np.empty((len(self._slices), 2))
-        self.medians = np.empty((len(self._slices), 2))
-        for i, (sy, sx) in enumerate(self._slices):
-            out[i], self.medians[i] = mean_and_median_xy(flow[sy, sx][::_BOX_STEP, ::_BOX_STEP].reshape(-1, 2))
+        out, self.medians = self.box_stats(flow)
         if self._bg is None:
             return self.remove(out, None, None)
         bg = np.take(flow.reshape(-1), self._bg_flat).reshape(-1, 2)
         return self.remove(out, bg[:: self._sim_step], bg)  # the similarity samples are every _sim_step-th
+
+    def _corners(self, a: np.ndarray) -> float:
+        """How far the linear part ``a`` of a camera motion (zoom, roll) moves the frame's
+        corners, px (the largest component at one corner plus at the other diagonal's)."""
+        h, w = self.shape
+        return float(np.abs(a @ np.array([w / 2, h / 2])).max() + np.abs(a @ np.array([w / 2, -h / 2])).max())
+
+    def box_stats(self, flow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each box's trimmed mean and median flow, camera included: what
+        :func:`mean_and_median_xy` gives for each box's samples, all boxes at once.
+
+        Parameters
+        ----------
+        flow : np.ndarray, shape=(h, w, 2)
+
+        Returns
+        -------
+        means, medians : np.ndarray, shape=(n_regions, 2)
+        """
+        v = np.take(flow.reshape(-1), self._box_flat)  # (n, 2, longest)
+        if not self._box_count.size:
+            return np.empty((0, 2)), np.empty((0, 2))
+        np.copyto(v, np.inf, where=self._box_pad)  # padding sorts last
+        v.sort(axis=2)
+        # The upper middle for an even count, as median_xy's partial sort gives.
+        med = np.take_along_axis(v, (self._box_count // 2)[:, None, None], axis=2)[:, :, 0]
+        mean = np.where(self._box_middle, v, 0.0).sum(axis=2) / self._box_kept
+        return mean.astype(float), med.astype(float)
 
     def remove(self, out: np.ndarray, sim_flow: np.ndarray | None, bg_flow: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Take the camera's motion out of the region vectors ``out`` (in place).
@@ -438,26 +496,61 @@ class RegionReducer:
         self.camera_at = np.zeros((len(self._slices), 2))  # the camera's motion at each box's centre
         if self._bg is None or sim_flow is None or bg_flow is None:
             return np.zeros(2)
+        cam = median_xy(bg_flow).astype(float)
         if self.camera == "similarity":
             f = sim_flow
-            m, inl = cv2.estimateAffinePartial2D(self._sim_pts, self._sim_pts + f, method=cv2.RANSAC,
-                                                 ransacReprojThreshold=_RANSAC_PX, maxIters=100,
-                                                 confidence=0.99, refineIters=5)
-            self.inliers.append(float(inl.mean()) if m is not None else 0.0)
-            if m is not None:
-                a = m[:, :2] - np.eye(2)
-                h, w = self.shape
-                # Zoom and roll that move the frame's corners by less than 0.1 px are the fit's
-                # noise: leave them out (a still or shaking camera gets the median shift).
-                if float(np.abs(a @ np.array([w / 2, h / 2])).max() + np.abs(a @ np.array([w / 2, -h / 2])).max()) >= 0.1:
-                    cx, cy = (w - 1) / 2, (h - 1) / 2
-                    rel = self._sim_pts - np.array([cx, cy], dtype=np.float32)
-                    shift = median_xy(f - rel @ a.T.astype(np.float32)).astype(float)
-                    self.camera_at = (self._centres - [cx, cy]) @ a.T + shift
-                    return shift
-        cam = median_xy(bg_flow).astype(float)
+            # A still or shaking camera, the common case, first: the samples that follow
+            # the median shift, fitted by least squares. Zoom and roll that move the frame's
+            # corners by less than 0.1 px are the fit's noise and are left out, so that when
+            # these move them by under half that, RANSAC would give the same median shift:
+            # it is skipped (0.16 of the worker's 1 ms a frame on the H.264 head).
+            d = f - cam.astype(np.float32)
+            near = np.einsum("ij,ij->i", d, d) < _RANSAC_PX ** 2
+            if near.mean() < 0.5 or self._corners(_similarity_lstsq(self._sim_pts[near], f[near])) >= 0.05:
+                m, inl = cv2.estimateAffinePartial2D(self._sim_pts, self._sim_pts + f, method=cv2.RANSAC,
+                                                     ransacReprojThreshold=_RANSAC_PX, maxIters=100,
+                                                     confidence=0.99, refineIters=0)
+                if m is None:
+                    self.inliers.append(0.0)
+                else:
+                    near = inl.ravel().astype(bool)
+                    self.inliers.append(float(near.mean()))
+                    # The model is linear in its 4 parameters: least squares on RANSAC's
+                    # inliers is where a Levenberg-Marquardt refinement ends, at a fifth of its cost.
+                    a = _similarity_lstsq(self._sim_pts[near], f[near])
+                    if self._corners(a) >= 0.1:
+                        h, w = self.shape
+                        cx, cy = (w - 1) / 2, (h - 1) / 2
+                        rel = self._sim_pts - np.array([cx, cy], dtype=np.float32)
+                        shift = median_xy(f - rel @ a.T.astype(np.float32)).astype(float)
+                        self.camera_at = (self._centres - [cx, cy]) @ a.T + shift
+                        return shift
+            else:
+                self.inliers.append(float(near.mean()))
         self.camera_at = np.broadcast_to(cam, (len(self._slices), 2)).copy()
         return cam
+
+
+def _similarity_lstsq(pts: np.ndarray, flow: np.ndarray) -> np.ndarray:
+    """The linear part ``a`` (zoom and roll, ``[[s, -r], [r, s]]``) of the similarity motion
+    ``flow ≈ a @ pts + t`` that fits the points best in least squares, shape=(2, 2); zeros
+    for fewer than 2 points.
+
+    Parameters
+    ----------
+    pts, flow : np.ndarray, shape=(n, 2)
+        Positions and their motion.
+    """
+    if len(pts) < 2:
+        return np.zeros((2, 2))
+    p = (pts - pts.mean(axis=0)).astype(float)
+    v = (flow - flow.mean(axis=0)).astype(float)
+    norm = float(np.einsum("ij,ij->", p, p))
+    if norm <= 0.0:
+        return np.zeros((2, 2))
+    s = float(np.einsum("ij,ij->", p, v)) / norm
+    r = float((p[:, 0] @ v[:, 1] - p[:, 1] @ v[:, 0])) / norm
+    return np.array([[s, -r], [r, s]])
 
 
 def match_brightness(image: np.ndarray, ref_mean: float, mean: float) -> tuple[np.ndarray, float]:
@@ -992,28 +1085,52 @@ def measure_motion(
         Fewer than two frames in the span.
     """
     crops = method == "dis" and preset == CROP_PRESET
-    flow_fn = None if crops else make_flow(method, preset=preset)
     h = max(int(round(info.height * scale)), 1)
     w = max(int(round(info.width * scale)), 1)
     boxes = [r.box.scaled(scale, scale) for r in regions.regions]
     bg = regions.background.scaled(scale, scale) if regions.background else None
-    reducer = RegionReducer(boxes, (h, w), background=bg, remove_camera=remove_camera, camera=camera)
-    mover = BoxMover(boxes, (h, w), follow=follow or ("camera" if remove_camera else "none"), every=track_every)
-    crop_flow = CropFlow(reducer, len(boxes), threads=min(os.cpu_count() or 1, 2)) if crops else None
-    # Whole-frame flow: a worker reduces pair k's flow (region means, the camera's fit, the
-    # boxes' moves) while the next flow is computed (see the README's speed on H.264, HEVC,
-    # VP9). Crop flow needs the boxes' moves before it computes, so it stays in line.
-    pool = ThreadPoolExecutor(1, thread_name_prefix="flow-reduce") if crop_flow is None and (os.cpu_count() or 1) > 1 else None
-    with crop_flow.run() if crop_flow is not None else nullcontext(), pool if pool is not None else nullcontext():
-        return _measure(info, regions, crop_flow, flow_fn, reducer, mover, boxes, bg, scale=scale, first=first,
-                        last=last, remove_camera=remove_camera, normalise=normalise, deinterlace=deinterlace,
-                        on_frame=on_frame, preset=preset if method == "dis" else None, pool=pool)
+    # The container's field order comes from ffprobe, a process that takes 0.1-0.15 s to
+    # start (a tenth of a 10 s clip's analysis): it runs beside the frame loop, which reads
+    # the frames as progressive until it answers, and starts again blending the fields in
+    # the rare video it says is interlaced.
+    order: str | None = None
+    probe: Future[str | None] | None = None
+    if deinterlace:
+        one = ThreadPoolExecutor(1, thread_name_prefix="probe")
+        probe = one.submit(field_order, info.path)
+        one.shutdown(wait=False)  # its thread ends with the probe
+    while True:
+        flow_fn = None if crops else make_flow(method, preset=preset)
+        reducer = RegionReducer(boxes, (h, w), background=bg, remove_camera=remove_camera, camera=camera)
+        mover = BoxMover(boxes, (h, w), follow=follow or ("camera" if remove_camera else "none"), every=track_every)
+        crop_flow = CropFlow(reducer, len(boxes), threads=min(os.cpu_count() or 1, 2)) if crops else None
+        # Whole-frame flow: a worker reduces pair k's flow (region means, the camera's fit,
+        # the boxes' moves) while the next flow is computed (see the README's speed on
+        # H.264, HEVC, VP9). Crop flow needs the boxes' moves before it computes: in line.
+        pool = ThreadPoolExecutor(1, thread_name_prefix="flow-reduce") \
+            if crop_flow is None and (os.cpu_count() or 1) > 1 else None
+        try:
+            with crop_flow.run() if crop_flow is not None else nullcontext(), pool if pool is not None else nullcontext():
+                return _measure(info, regions, crop_flow, flow_fn, reducer, mover, list(boxes), bg, scale=scale,
+                                first=first, last=last, remove_camera=remove_camera, normalise=normalise,
+                                order=order, probe=probe, on_frame=on_frame,
+                                preset=preset if method == "dis" else None, pool=pool)
+        except _Interlaced as late:
+            order, probe = late.order, None
+
+
+class _Interlaced(Exception):
+    """ffprobe said "interlaced" after the frame loop had begun reading the frames as they are."""
+
+    def __init__(self, order: str) -> None:
+        super().__init__(order)
+        self.order = order
 
 
 def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow_fn: FlowFn | None,
              reducer: RegionReducer, mover: BoxMover, boxes: list[Box], bg: Box | None, *, scale: float, first: int,
-             last: int | None, remove_camera: bool, normalise: bool, deinterlace: bool,
-             on_frame: Callable[[int], None] | None, preset: str | None = None,
+             last: int | None, remove_camera: bool, normalise: bool, order: str | None,
+             probe: Future[str | None] | None, on_frame: Callable[[int], None] | None, preset: str | None = None,
              pool: ThreadPoolExecutor | None = None) -> MotionSignals:
     """The frame loop of :func:`measure_motion`; with ``pool``, each whole-frame flow is
     reduced in its worker while the loop computes the next one."""
@@ -1034,21 +1151,51 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
         nonlocal boxes
         moved = mover.step(reducer.medians, reducer.camera_at, img)
         if moved is not None:
-            boxes = moved
-            reducer.set_boxes(moved)
+            if moved != boxes:  # (a box moves by whole pixels: most frames none does)
+                boxes = moved
+                reducer.set_boxes(moved)
             offsets.append(mover.pos - mover.start)
 
-    def reduce_pair(k: int, flow: np.ndarray, img: np.ndarray) -> None:
-        rows[k], cams[k] = reducer(flow)
+    def after_pair(k: int, img: np.ndarray, prev: np.ndarray, cur: np.ndarray) -> None:
+        # What the report needs of each frame, on the boxes as they now sit on it.
         follow(img)
+        grads.append(box_gradients(img, boxes))
+        if k % _NOISE_EVERY == 0:
+            # On the brightness-matched pair: flicker is light that changes, not noise
+            # (read on the raw pair, ±10 % LED flicker said σ ≈ 5-6).
+            noise.append(reducer.background_noise(prev, cur))
+
+    def reduce_pair(k: int, flow: np.ndarray, img: np.ndarray, prev: np.ndarray, cur: np.ndarray) -> None:
+        rows[k], cams[k] = reducer(flow)
+        after_pair(k, img, prev, cur)
+
+    ready: tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None  # a flow not yet reduced
+
+    def hand_over() -> None:
+        # Reduce the last flow: in the worker (in order: the boxes may have moved), or here.
+        nonlocal pending, ready
+        if ready is None:
+            return
+        if pending is not None:
+            pending.result()
+        pending = pool.submit(reduce_pair, *ready) if pool is not None else None
+        if pool is None:
+            reduce_pair(*ready)
+        ready = None
     prev_stats = 0.0
     light = [0, 0.0]  # pairs matched, largest change of gain
-    order = field_order(info.path) if deinterlace else None
     fields = order in ("top", "bottom")
-    if fields:
-        notes.append(f"interlaced video ({order} field first, as its container says): each frame's two fields "
-                     "(1/2 frame apart in time) blended and timed at their mean instant, 1/4 frame after the "
-                     "frame's timestamp")
+
+    def settle(wait: bool) -> None:
+        # The field order, once ffprobe has said it: frames read unblended are read again.
+        nonlocal probe, fields, order
+        if probe is None or not (wait or probe.done()):
+            return
+        said, probe = probe.result(), None
+        if said in ("top", "bottom"):
+            if times:
+                raise _Interlaced(said)
+            order, fields = said, True
     dedup = info.fps >= _REPEAT_MIN_FPS
     diffs: list[float] = []  # mean |difference| of each pair (repeated frames)
     noise: list[float] = []  # the picture's noise on the background, per pair
@@ -1058,13 +1205,14 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
     # 0.81 of the bare loop's speed with one). Crops and small scales are decode-bound.
     threads = 1 if crop_flow is None and scale == 1.0 else None
     for i, ts, img in iter_timed_frames(info, first=first, last=last, scale=scale, decoder_threads=threads):
+        settle(False)
         if fields:
             img = blend_fields(img)
         if dedup and prev is not None:
             diffs.append(cv2.norm(prev, img, cv2.NORM_L1) / img.size)
         stats = float(cv2.mean(img)[0])
-        grads.append(box_gradients(img, boxes))
         if prev is None:
+            grads.append(box_gradients(img, boxes))
             mover.first(img)
             if remove_camera:
                 texture = reducer.background_texture(img)
@@ -1089,31 +1237,30 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
                 if gain != 1.0:
                     light[0] += 1
                     light[1] = max(light[1], abs(gain - 1.0))
-            if len(times) % _NOISE_EVERY == 1:
-                # On the brightness-matched pair: flicker is light that changes, not noise
-                # (read on the raw pair, ±10 % LED flicker said σ ≈ 5-6).
-                noise.append(reducer.background_noise(prev, cur))
             if crop_flow is not None:
                 rows[m], cams[m] = crop_flow(boxes, prev, cur)
-                follow(img)
+                after_pair(m, img, prev, cur)
             else:
                 assert flow_fn is not None
-                flow = flow_fn(prev, cur)
-                if pending is not None:
-                    pending.result()  # in order: the boxes may have moved
-                if pool is not None:
-                    pending = pool.submit(reduce_pair, m, flow, img)
-                else:
-                    pending = None
-                    reduce_pair(m, flow, img)
+                # The last pair goes to the worker only now, once this frame is read and
+                # matched: every call the loop makes between two flows would wait for the
+                # GIL while the worker holds it (H.264 head: 0.6 ms a frame of cv2.mean).
+                hand_over()
+                ready = (m, flow_fn(prev, cur), img, prev, cur)
             m += 1
         prev, prev_stats = img, stats
         times.append(ts)
         index.append(i)
         if on_frame is not None:
             on_frame(i)
+    hand_over()
     if pending is not None:
         pending.result()
+    settle(True)
+    if fields:
+        notes.insert(0, f"interlaced video ({order} field first, as its container says): each frame's two fields "
+                     "(1/2 frame apart in time) blended and timed at their mean instant, 1/4 frame after the "
+                     "frame's timestamp")
     sigma = float(np.percentile(noise, 10)) if noise else 0.0
     if sigma >= NOISY_SIGMA:
         notes.append(
