@@ -17,6 +17,7 @@ from animatronic.analysis.flow import (
     DEFAULT_PRESET,
     CropFlow,
     RegionReducer,
+    _similarity_lstsq as flow_lstsq,
     auto_preset,
     blend_fields,
     crop_fraction,
@@ -178,6 +179,64 @@ def test_reducer_removes_the_camera_motion():
     assert np.allclose(regions, [[0.0, 2.0], [0.0, 0.0]])
     kept, _ = RegionReducer([Box(35, 25, 30, 20)], (120, 160), remove_camera=False)(flow)
     assert np.allclose(kept, [[1.5, 1.5]])
+
+
+def test_the_boxes_are_reduced_all_at_once_as_one_by_one():
+    """RegionReducer.box_stats (one take, one sort for every box) gives each box's trimmed
+    mean and median as mean_and_median_xy gives them box by box, at the frame's edges and
+    once the boxes have moved (the padding of the shorter boxes never counts)."""
+    rng = np.random.default_rng(1)
+    field = rng.normal(size=(480, 640, 2)).astype(np.float32)
+    boxes = [Box(290, 93, 59, 37), Box(352, 180, 48, 37), Box(0, 0, 5, 3), Box(600, 450, 40, 30), Box(1, 1, 1, 1)]
+    red = RegionReducer(boxes, (480, 640), remove_camera=False)
+    for moved in (boxes, [Box(b.x + 3, b.y + 2, b.w, b.h) for b in boxes]):
+        red.set_boxes(moved)
+        means, medians = red.box_stats(field)
+        for j, b in enumerate(moved):
+            mean, median = mean_and_median_xy(field[b.y:b.y + b.h, b.x:b.x + b.w][::2, ::2].reshape(-1, 2))
+            assert np.allclose(means[j], mean, rtol=0, atol=1e-6), (b, means[j], mean)
+            assert np.array_equal(medians[j], median), (b, medians[j], median)
+
+
+def test_a_still_camera_skips_ransac_and_a_zoom_does_not(monkeypatch):
+    """The camera's similarity: a least-squares fit on the background samples that follow
+    the median shift decides; a still camera gets the median shift without RANSAC (what
+    RANSAC's fit gave it: a zoom under 0.1 px at the corners is noise), a zooming one gets
+    RANSAC and the zoom at each box's centre."""
+    import animatronic.analysis.flow as flow
+
+    h, w = 240, 320
+    boxes = [Box(60, 60, 40, 30), Box(220, 150, 40, 30)]
+    red = RegionReducer(boxes, (h, w), background=Box(0, 0, w, h))
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    rng = np.random.default_rng(2)
+    calls = []
+    real = cv2.estimateAffinePartial2D
+    monkeypatch.setattr(flow.cv2, "estimateAffinePartial2D", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
+    still = np.dstack([np.full((h, w), 0.7), np.full((h, w), -0.3)]).astype(np.float32)
+    still += rng.normal(0, 0.05, still.shape).astype(np.float32)
+    _, cam = red(still)
+    assert not calls
+    bg = np.take(still.reshape(-1), red._bg_flat).reshape(-1, 2)
+    assert np.array_equal(cam, median_xy(bg).astype(float))
+    assert red.inliers[-1] > 0.99
+    # Zoom 1 % about the centre plus a shift: 1.6 px at the corners.
+    cx, cy = (w - 1) / 2, (h - 1) / 2
+    zoom = np.dstack([0.01 * (xx - cx) + 0.4, 0.01 * (yy - cy) - 0.2]).astype(np.float32)
+    _, cam = red(zoom)
+    assert calls
+    centres = np.array([[b.x + (b.w - 1) / 2, b.y + (b.h - 1) / 2] for b in boxes])
+    assert np.allclose(red.camera_at, 0.01 * (centres - [cx, cy]) + [0.4, -0.2], atol=0.01)
+    assert np.allclose(cam, [0.4, -0.2], atol=0.01)
+
+
+def test_similarity_least_squares_recovers_zoom_and_roll():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0, 640, (500, 2)).astype(np.float32)
+    a = np.array([[0.01, -0.003], [0.003, 0.01]])
+    motion = (pts @ a.T + [1.5, -0.7]).astype(np.float32)
+    assert np.allclose(flow_lstsq(pts, motion), a, atol=1e-6)
+    assert np.array_equal(flow_lstsq(pts[:1], motion[:1]), np.zeros((2, 2)))
 
 
 def test_regions_scale_to_the_video_and_keep_order():

@@ -468,3 +468,44 @@ def test_an_interlaced_video_is_measured_on_its_two_fields_blended(head, clean, 
     # Blended: 0.020 from the clean video's table, woven 0.026, the bare loop 0.26; the
     # first field alone, line-doubled, was 0.14.
     assert table_change(rep, clean) <= min(bare, table_change(woven, clean), 0.05)
+
+
+def test_a_field_order_known_late_reads_the_video_again(head, tmp_path, monkeypatch):
+    """ffprobe runs beside the frame loop (its start-up is a tenth of a 10 s clip's analysis):
+    when it says "interlaced" after frames were read as progressive, the loop starts again
+    blending the fields, and measures what it measures when the order is known at once."""
+    import threading
+
+    import animatronic.analysis.flow as flow
+    from animatronic.analysis.regions import load_regions
+
+    if shutil.which("ffprobe") is None:
+        pytest.skip("needs ffprobe (Debian package ffmpeg) to read the field order")
+    _, video, _ = head
+    src = video("60")
+    inter = tmp_path / "30i.mkv"
+    ffmpeg("-i", str(src), "-vf", "tinterlace=mode=interleave_top,setfield=tff,trim=end=3", "-c:v", "ffv1",
+           "-field_order", "tt", str(inter))
+    info = open_video(inter)
+    reg, _ = load_regions(regions_of(src)).fit_to(info.width, info.height)
+    real = flow.field_order
+    read: list[int] = []
+    six = threading.Event()
+
+    def on_frame(i: int) -> None:
+        read.append(i)
+        if i >= 5:
+            six.set()
+
+    def late(path):
+        six.wait(30)  # answers once six frames were read unblended
+        return real(path)
+
+    monkeypatch.setattr(flow, "field_order", late)
+    again = flow.measure_motion(info, reg, preset="ultrafast", on_frame=on_frame)
+    assert read[:6] == list(range(6)) and read.count(0) == 2, read[:12]  # read twice from the start
+    monkeypatch.setattr(flow, "field_order", lambda path: "top")
+    known = flow.measure_motion(info, reg, preset="ultrafast")
+    assert [n for n in again.notes if "interlaced" in n] == [n for n in known.notes if "interlaced" in n] != []
+    for name in ("vx", "vy", "times"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(known, name), err_msg=name)
