@@ -443,19 +443,24 @@ def _bare_table(video: Path, regions: Path) -> np.ndarray:
     return correlation_matrix(np.array(rows))
 
 
+def _woven(src: Path, out: Path, more: str = "") -> Path:
+    """``src`` (60 fps) as 30i, top field first, lossless; the container says so."""
+    if shutil.which("ffprobe") is None:
+        pytest.skip("needs ffprobe (Debian package ffmpeg) to read the field order")
+    ffmpeg("-i", str(src), "-vf", "tinterlace=mode=interleave_top,setfield=tff" + more, "-c:v", "ffv1",
+           "-field_order", "tt", str(out))
+    return out
+
+
 def test_an_interlaced_video_is_measured_on_its_two_fields_blended(head, clean, tmp_path):
     """30i from a 60 fps head: each frame weaves two instants 1/60 s apart, which moved the
     lag by a quarter of a frame (94.5 ms for 100). The container says "top first"; the
     analysis blends each frame's two fields and times the picture at their mean instant.
     The first field alone (line-doubled) had half the vertical detail: its table was
     further from the clean video's than a bare loop on the woven frames."""
-    if shutil.which("ffprobe") is None:
-        pytest.skip("needs ffprobe (Debian package ffmpeg) to read the field order")
     show, video, _ = head
     src = video("60")
-    inter = tmp_path / "30i.mkv"
-    ffmpeg("-i", str(src), "-vf", "tinterlace=mode=interleave_top,setfield=tff", "-c:v", "ffv1",
-           "-field_order", "tt", str(inter))
+    inter = _woven(src, tmp_path / "30i.mkv")
     rep = analyse(inter, regions_of(src), show, tmp_path / "o")
     assert any("interlaced video (top field first" in n for n in rep["notes"]), rep["notes"]
     woven = analyse(inter, regions_of(src), show, tmp_path / "w", "--no-deinterlace")
@@ -479,13 +484,9 @@ def test_a_field_order_known_late_reads_the_video_again(head, tmp_path, monkeypa
     import animatronic.analysis.flow as flow
     from animatronic.analysis.regions import load_regions
 
-    if shutil.which("ffprobe") is None:
-        pytest.skip("needs ffprobe (Debian package ffmpeg) to read the field order")
     _, video, _ = head
     src = video("60")
-    inter = tmp_path / "30i.mkv"
-    ffmpeg("-i", str(src), "-vf", "tinterlace=mode=interleave_top,setfield=tff,trim=end=3", "-c:v", "ffv1",
-           "-field_order", "tt", str(inter))
+    inter = _woven(src, tmp_path / "30i.mkv", ",trim=end=3")
     info = open_video(inter)
     reg, _ = load_regions(regions_of(src)).fit_to(info.width, info.height)
     real = flow.field_order
