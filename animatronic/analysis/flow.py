@@ -276,8 +276,7 @@ class RegionReducer:
         h, w = shape
         self.shape = shape
         self.camera = camera
-        self._grids: dict[tuple[int, int], np.ndarray] = {}
-        self._box_sizes: tuple[int, ...] | None = None
+        self._box_keys: list[tuple[int, int]] | None = None
         self.set_boxes(boxes)
         self.remove_camera = remove_camera
         self._bg: np.ndarray | None = None
@@ -357,32 +356,28 @@ class RegionReducer:
         # Every box's samples (each _BOX_STEP-th row and column, clipped to the frame) as
         # flat indices into the flow, one row per box and component, padded to the longest
         # box: one np.take and one sort reduce all boxes at once (6 boxes: 0.26 → 0.06 ms
-        # a frame). A box's grid depends on its clipped size only; moving it adds an offset.
-        grids, bases = [], []
+        # a frame). A box's grid depends on its clipped size only; moving it adds an offset
+        # (tracked boxes move on most frames).
+        keys, bases = [], []
         for sy, sx in self._slices:
             y0, y1 = max(sy.start, 0), min(sy.stop, h)
             x0, x1 = max(sx.start, 0), min(sx.stop, w)
-            key = (max(y1 - y0, 0), max(x1 - x0, 0))
-            grid = self._grids.get(key)
-            if grid is None:
-                grid = self._grids[key] = (np.arange(0, key[0], _BOX_STEP)[:, None] * w
-                                           + np.arange(0, key[1], _BOX_STEP)).ravel()
-            grids.append(grid)
+            keys.append((max(y1 - y0, 0), max(x1 - x0, 0)))
             bases.append(y0 * w + x0)
-        sizes = tuple(len(g) for g in grids)
-        if sizes != self._box_sizes:  # the padding and trimming masks depend on the sizes only
-            self._box_sizes = sizes
-            n = np.array(sizes)
-            pos = np.arange(max(sizes, default=0))
+        if keys != self._box_keys:  # the grids and masks depend on the clipped sizes only
+            self._box_keys = keys
+            grids = [(np.arange(0, bh, _BOX_STEP)[:, None] * w + np.arange(0, bw, _BOX_STEP)).ravel() for bh, bw in keys]
+            n = np.array([len(g) for g in grids], int)
+            pos = np.arange(max(n, default=0))
             self._box_count = n
             self._box_pad = (pos >= n[:, None])[:, None, :]
             k = (n * TRIM).astype(int)
             self._box_middle = ((pos >= k[:, None]) & (pos < (n - k)[:, None]))[:, None, :]
             self._box_kept = np.maximum(n - 2 * k, 1)[:, None]
-            self._box_pos = np.zeros((len(sizes), max(sizes, default=0)), np.intp)
-        index = self._box_pos.copy()
-        for j, (g, b) in enumerate(zip(grids, bases)):
-            index[j, :len(g)] = b + g
+            self._box_grid = np.zeros((len(keys), len(pos)), np.intp)  # padding: the box's first sample
+            for j, g in enumerate(grids):
+                self._box_grid[j, :len(g)] = g
+        index = self._box_grid + np.array(bases, np.intp)[:, None]
         self._box_flat = 2 * index[:, None, :] + np.arange(2)[None, :, None]  # (n, 2, longest)
 
     def background_texture(self, image: np.ndarray) -> float:
@@ -541,15 +536,18 @@ def _similarity_lstsq(pts: np.ndarray, flow: np.ndarray) -> np.ndarray:
     pts, flow : np.ndarray, shape=(n, 2)
         Positions and their motion.
     """
-    if len(pts) < 2:
+    n = len(pts)
+    if n < 2:
         return np.zeros((2, 2))
-    p = (pts - pts.mean(axis=0)).astype(float)
-    v = (flow - flow.mean(axis=0)).astype(float)
-    norm = float(np.einsum("ij,ij->", p, p))
+    # One product gives every sum the fit needs: (x, y, u, v)ᵀ(x, y, u, v), centred after.
+    q = np.concatenate([pts, flow], axis=1).astype(float)
+    mean = q.sum(axis=0) / n
+    c = q.T @ q / n - np.outer(mean, mean)
+    norm = c[0, 0] + c[1, 1]
     if norm <= 0.0:
         return np.zeros((2, 2))
-    s = float(np.einsum("ij,ij->", p, v)) / norm
-    r = float((p[:, 0] @ v[:, 1] - p[:, 1] @ v[:, 0])) / norm
+    s = (c[0, 2] + c[1, 3]) / norm
+    r = (c[0, 3] - c[1, 2]) / norm
     return np.array([[s, -r], [r, s]])
 
 
