@@ -489,8 +489,9 @@ def test_a_field_order_known_late_reads_the_video_again(head, tmp_path, monkeypa
     inter = _woven(src, tmp_path / "30i.mkv", ",trim=end=3")
     info = open_video(inter)
     reg, _ = load_regions(regions_of(src)).fit_to(info.width, info.height)
-    real = flow.field_order
+    real, stream = flow.field_order, flow.iter_timed_frames
     read: list[int] = []
+    loops: list[int] = []
     six = threading.Event()
 
     def on_frame(i: int) -> None:
@@ -502,9 +503,15 @@ def test_a_field_order_known_late_reads_the_video_again(head, tmp_path, monkeypa
         six.wait(30)  # answers once six frames were read unblended
         return real(path)
 
+    def counted(*args, **kw):
+        loops.append(1)
+        return stream(*args, **kw)
+
     monkeypatch.setattr(flow, "field_order", late)
+    monkeypatch.setattr(flow, "iter_timed_frames", counted)
     again = flow.measure_motion(info, reg, preset="ultrafast", on_frame=on_frame)
-    assert read[:6] == list(range(6)) and read.count(0) == 2, read[:12]  # read twice from the start
+    assert len(loops) == 2  # read twice from the start...
+    assert read == list(range(info.frame_count)), read[:12]  # ...and each frame reported once
     monkeypatch.setattr(flow, "field_order", lambda path: "top")
     known = flow.measure_motion(info, reg, preset="ultrafast")
     assert [n for n in again.notes if "interlaced" in n] == [n for n in known.notes if "interlaced" in n] != []

@@ -1093,6 +1093,12 @@ def measure_motion(
     # the rare video it says is interlaced.
     order: str | None = None
     probe: Future[str | None] | None = None
+    told = [-1]  # the last frame reported: a loop that starts again does not count its frames twice
+
+    def progress(i: int) -> None:
+        if on_frame is not None and i > told[0]:
+            told[0] = i
+            on_frame(i)
     if deinterlace:
         one = ThreadPoolExecutor(1, thread_name_prefix="probe")
         probe = one.submit(field_order, info.path)
@@ -1111,7 +1117,7 @@ def measure_motion(
             with crop_flow.run() if crop_flow is not None else nullcontext(), pool if pool is not None else nullcontext():
                 return _measure(info, regions, crop_flow, flow_fn, reducer, mover, list(boxes), bg, scale=scale,
                                 first=first, last=last, remove_camera=remove_camera, normalise=normalise,
-                                order=order, probe=probe, on_frame=on_frame,
+                                order=order, probe=probe, on_frame=progress,
                                 preset=preset if method == "dis" else None, pool=pool)
         except _Interlaced as late:
             order, probe = late.order, None
