@@ -355,9 +355,9 @@ class RegionReducer:
         self._centres = np.array([[b.x + (b.w - 1) / 2, b.y + (b.h - 1) / 2] for b in boxes], float).reshape(-1, 2)
         # Every box's samples (each _BOX_STEP-th row and column, clipped to the frame) as
         # flat indices into the flow, one row per box and component, padded to the longest
-        # box: one np.take and one sort reduce all boxes at once (6 boxes: 0.26 → 0.06 ms
-        # a frame). A box's grid depends on its clipped size only; moving it adds an offset
-        # (tracked boxes move on most frames).
+        # box: one np.take and one sort reduce all boxes at once (the H.264 head's 6 boxes:
+        # 0.19 → 0.13 ms a frame). A box's grid depends on its clipped size only; moving it
+        # adds an offset (tracked boxes move on most frames).
         keys, bases = [], []
         for sy, sx in self._slices:
             y0, y1 = max(sy.start, 0), min(sy.stop, h)
@@ -456,9 +456,9 @@ class RegionReducer:
         -------
         means, medians : np.ndarray, shape=(n_regions, 2)
         """
-        v = np.take(flow.reshape(-1), self._box_flat)  # (n, 2, longest)
         if not self._box_count.size:
             return np.empty((0, 2)), np.empty((0, 2))
+        v = np.take(flow.reshape(-1), self._box_flat)  # (n, 2, longest)
         np.copyto(v, np.inf, where=self._box_pad)  # padding sorts last
         v.sort(axis=2)
         # The upper middle for an even count, as median_xy's partial sort gives.
@@ -1115,7 +1115,7 @@ def measure_motion(
             if crop_flow is None and (os.cpu_count() or 1) > 1 else None
         try:
             with crop_flow.run() if crop_flow is not None else nullcontext(), pool if pool is not None else nullcontext():
-                return _measure(info, regions, crop_flow, flow_fn, reducer, mover, list(boxes), bg, scale=scale,
+                return _measure(info, regions, crop_flow, flow_fn, reducer, mover, boxes, bg, scale=scale,
                                 first=first, last=last, remove_camera=remove_camera, normalise=normalise,
                                 order=order, probe=probe, on_frame=progress,
                                 preset=preset if method == "dis" else None, pool=pool)
@@ -1182,8 +1182,10 @@ def _measure(info: VideoInfo, regions: Regions, crop_flow: CropFlow | None, flow
             return
         if pending is not None:
             pending.result()
-        pending = pool.submit(reduce_pair, *ready) if pool is not None else None
-        if pool is None:
+        if pool is not None:
+            pending = pool.submit(reduce_pair, *ready)
+        else:
+            pending = None
             reduce_pair(*ready)
         ready = None
     prev_stats = 0.0
